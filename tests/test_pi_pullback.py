@@ -64,7 +64,8 @@ def _positions(gp, mode, t, dt, fs=0.2):
         prefilter_slices(p, coef, band_factors(121, 5), band_factors(121, 5))
         q = np.empty_like(p)
         c = step_constants(t, dt, np.array([fs]), gp)
-        pullback(coef, q, -6.0, 0.1, -6.0, 0.1, t, dt, np.array([fs]), *c, gp, 1.0, mode, 5)
+        box = np.array([-6.0, 0.1, -6.0, 0.1])
+        pullback(coef, q, box, box, t, dt, np.array([fs]), *c, gp, 1.0, mode, 5)
         pos.append(q[0] - 10.0)
     sl = (slice(45, 76), slice(45, 76))  # |x1|, |x2| <= 1.5
     return x1[sl[0]], x2[sl[1]], pos[0][sl], pos[1][sl]
@@ -151,10 +152,19 @@ def test_pullback_transports_a_gaussian_under_the_linear_map():
     prefilter_slices(p, coef, band_factors(121, 5), band_factors(81, 5))
     q = np.empty_like(p)
     c = step_constants(t, dt, np.array([fs]), gp)
-    pullback(coef, q, -3.0, x1[1] - x1[0], -2.0, x2[1] - x2[0], t, dt, np.array([fs]), *c, gp,
-             1.0 / np.linalg.det(G), MODE_NEWTON, 5)
+    box = np.array([-3.0, x1[1] - x1[0], -2.0, x2[1] - x2[0]])
+    pullback(coef, q, box, box, t, dt, np.array([fs]), *c, gp, 1.0 / np.linalg.det(G),
+             MODE_NEWTON, 5)
     exact = gauss(G @ m + g, G @ P @ G.T)
     assert np.abs(q[0] - exact).max() < 1e-5 * exact.max()
+    # onto another grid (the adaptive box): a shifted, finer 61 x 41 box inside the old one;
+    # the same exact density at its nodes, same tolerance (the source spline is unchanged)
+    y1, y2 = np.linspace(-1.1, 1.3, 61), np.linspace(-1.2, 0.9, 41)
+    q2 = np.empty((1, 61, 41))
+    pullback(coef, q2, box, np.array([y1[0], y1[1] - y1[0], y2[0], y2[1] - y2[0]]), t, dt,
+             np.array([fs]), *c, gp, 1.0 / np.linalg.det(G), MODE_NEWTON, 5)
+    X = np.stack(np.meshgrid(y1, y2, indexing="ij"), -1)
+    assert np.abs(q2[0] - gauss(G @ m + g, G @ P @ G.T)).max() < 1e-5 * exact.max()
 
 
 def test_modes_are_distinct_constants():

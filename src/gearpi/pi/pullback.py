@@ -35,7 +35,7 @@ import numpy as np
 
 from ..model.gear import backlash, backlash_region, loading, mesh_stiffness_piece
 from ..model.sde import gear_rk4_step, rk4_gear_stages
-from .spline import spline_at
+from .spline import PAD, spline_at
 
 MODES = ("backward", "newton", "event")
 MODE_BACKWARD, MODE_NEWTON, MODE_EVENT = 0, 1, 2
@@ -154,47 +154,52 @@ def event_inverse(t1, dt, y1, y2, fs, gp):
 
 
 @nb.njit(cache=True, parallel=True, fastmath=True)
-def pullback(coef, q, x1min, h1, x2min, h2, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode,
-             order):
+def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order):
     """``q[s] = p[s](R_s^{-1}(x')) * jac`` at every node ``x'`` of every slice.
 
     ``coef`` (S, n1 + PAD, n2 + PAD): spline coefficients of ``p`` of degree ``order``
-    (:mod:`gearpi.pi.spline`);
+    (:mod:`gearpi.pi.spline`) on the nodes ``src = (x1min, h1, x2min, h2)``; the nodes ``x'``
+    of ``q`` are ``dst = (y1min, k1, y2min, k2)`` (the same grid, or the engine's next
+    adaptive box: a pullback evaluates the old density anywhere, so moving the grid costs
+    nothing);
     ``q`` (S, n1, n2) output; ``fs`` (S,) frozen F_s per slice; ``Lb`` (S, 4) stage loadings of
     the backward step from ``t + dt`` over ``-dt`` and ``kb`` (4,) its stiffness, ``Lf``, ``kf``
     those of the forward step from ``t`` (:func:`step_constants`); ``mode`` in :data:`MODES`.
     Parallel over (slice, x1 row); negative values are left to the caller. ``fastmath``: the
     node loop vectorises; results differ from strict IEEE order by rounding only (tested).
     """
-    S, n1, n2 = q.shape
-    zeta2 = 2.0 * gp.zeta
+    S, m1, m2 = q.shape
+    n1, n2 = coef.shape[1] - PAD, coef.shape[2] - PAD  # the source grid's node counts
     bl = gp.backlash
+    x1min, h1, x2min, h2 = src[0], src[1], src[2], src[3]
+    y1min, k1, y2min, k2 = dst[0], dst[1], dst[2], dst[3]
     ih1, ih2 = 1.0 / h1, 1.0 / h2
-    for r in nb.prange(S * n1):
-        s = r // n1
-        i1 = r % n1
-        y1 = x1min + i1 * h1
+    zeta2 = 2.0 * gp.zeta
+    for r in nb.prange(S * m1):
+        s = r // m1
+        i1 = r % m1
+        y1 = y1min + i1 * k1
         c = coef[s]
         lb = Lb[s]
         lf = Lf[s]
         qr = q[s, i1]
         if mode == MODE_EVENT:
             r0 = backlash_region(y1)
-            for i2 in range(n2):
-                y2 = x2min + i2 * h2
+            for i2 in range(m2):
+                y2 = y2min + i2 * k2
                 x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
                 if bl and backlash_region(x1) != r0:  # crossed a kink: split the step there
                     x1, x2 = event_inverse(t + dt, dt, y1, y2, fs[s], gp)
                 qr[i2] = jac * spline_at(c, (x1 - x1min) * ih1, (x2 - x2min) * ih2, n1, n2, order)
         elif mode == MODE_NEWTON:
-            for i2 in range(n2):
-                y2 = x2min + i2 * h2
+            for i2 in range(m2):
+                y2 = y2min + i2 * k2
                 x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
                 x1, x2 = _newton_inverse(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
                 qr[i2] = jac * spline_at(c, (x1 - x1min) * ih1, (x2 - x2min) * ih2, n1, n2, order)
         else:
-            for i2 in range(n2):
-                y2 = x2min + i2 * h2
+            for i2 in range(m2):
+                y2 = y2min + i2 * k2
                 x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
                 qr[i2] = jac * spline_at(c, (x1 - x1min) * ih1, (x2 - x2min) * ih2, n1, n2, order)
 

@@ -225,8 +225,9 @@ class PIEngine:
         Lb, kb, Lf, kf = step_constants(t, dt, self.fs, self.gp)
         losses = self._advective_losses(dt, Lf, kf)
         prefilter_slices(self.p, self.coef, self.f1, self.f2)
-        pullback(self.coef, self.q, a1.min, a1.h, a2.min, a2.h, t, dt, self.fs, Lb, kb, Lf, kf,
-                 self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order)
+        box = np.array([a1.min, a1.h, a2.min, a2.h])
+        pullback(self.coef, self.q, box, box, t, dt, self.fs, Lb, kb, Lf, kf, self.gp,
+                 math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order)
         self.p, self.q = self.q, self.p
         self.timing["x"] += time.perf_counter() - t0
         return losses
