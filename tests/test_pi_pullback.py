@@ -21,7 +21,7 @@ from gearpi.pi.pullback import (
     stage_constants,
     step_constants,
 )
-from gearpi.pi.spline import band_factors, new_coefficients, prefilter_slices
+from gearpi.pi.spline import band_factors, new_coefficients, prefilter_slices, spline_at
 
 TP = 2 * math.pi / 0.65
 
@@ -165,6 +165,53 @@ def test_pullback_transports_a_gaussian_under_the_linear_map():
              np.array([fs]), *c, gp, 1.0 / np.linalg.det(G), MODE_NEWTON, 5)
     X = np.stack(np.meshgrid(y1, y2, indexing="ij"), -1)
     assert np.abs(q2[0] - gauss(G @ m + g, G @ P @ G.T)).max() < 1e-5 * exact.max()
+
+
+@nb.njit
+def _pullback_reference(coef, q, src, dst, dt, Lb, kb, gp, jac, order):
+    """The pullback node by node, the straightforward way: rk4_frozen then spline_at."""
+    S, m1, m2 = q.shape
+    n1, n2 = coef.shape[1] - 5, coef.shape[2] - 5
+    for s in range(S):
+        for i1 in range(m1):
+            for i2 in range(m2):
+                x1, x2 = rk4_frozen(dst[0] + i1 * dst[1], dst[2] + i2 * dst[3], -dt, Lb[s], kb,
+                                    2.0 * gp.zeta, gp.backlash)
+                q[s, i1, i2] = jac * spline_at(coef[s], (x1 - src[0]) / src[1],
+                                               (x2 - src[2]) / src[3], n1, n2, order)
+
+
+@pytest.mark.parametrize("order", [3, 5])
+def test_pullback_matches_the_node_by_node_reference_on_any_thread_count(order):
+    """The row-phased kernel (vectorised positions and weights, then the gather) against
+    rk4_frozen + spline_at per node, to 1e-14 of the coefficients' size, onto a destination
+    box reaching past the source grid on every side (nodes whose point leaves it read 0); and
+    bit-identical for 1 and 2 threads."""
+    gp = params()
+    rng = np.random.default_rng(11)
+    S, n1, n2 = 3, 41, 29
+    p = np.ascontiguousarray(rng.random((S, n1, n2)))
+    coef = new_coefficients(S, n1, n2)
+    prefilter_slices(p, coef, band_factors(n1, order), band_factors(n2, order))
+    src = np.array([-2.5, 5.5 / (n1 - 1), -2.0, 4.0 / (n2 - 1)])
+    dst = np.array([-2.9, 6.3 / 36, -2.3, 4.6 / 30])
+    fs = np.array([-0.8, 0.1, 1.3])
+    t, dt, jac = 0.4, TP / 100, 1.01
+    c = step_constants(t, dt, fs, gp)
+    ref, out = np.empty((S, 37, 31)), np.empty((S, 37, 31))
+    _pullback_reference(coef, ref, src, dst, dt, c[0], c[1], gp, jac, order)
+    threads = nb.get_num_threads()
+    try:
+        runs = []
+        for k in sorted({1, threads}):
+            nb.set_num_threads(k)
+            pullback(coef, out, src, dst, t, dt, fs, *c, gp, jac, MODE_BACKWARD, order)
+            runs.append(out.copy())
+    finally:
+        nb.set_num_threads(threads)
+    assert all(np.array_equal(runs[0], r) for r in runs)
+    assert np.abs(runs[0] - ref).max() <= 1e-14 * np.abs(coef).max()
+    assert (ref == 0).sum() > 50 and np.all(runs[0][ref == 0] == 0)
 
 
 def test_modes_are_distinct_constants():

@@ -114,3 +114,29 @@ def test_clip_and_mass_counts_negatives():
     assert clipped == pytest.approx(0.5 * 1.0 * 1.0 + 1.0 * 0.5 * 10.0)
     assert mass == pytest.approx(1 * (1 * 0.5 + 2 * 2 * 0.5 + 2 * 0.25) + 10 * (2 * 3.0))
     assert p.min() == 0.0
+
+
+@pytest.mark.parametrize("order", [3, 5])
+def test_two_phase_evaluation_matches_spline_at(order):
+    """The pullback's evaluation path (spline_cells + spline_gather, fastmath, unsigned flat
+    indices) against the one-point spline_at, to 1e-14 of the block's absolute sum: random
+    points inside, outside (beyond every edge and corner) and exactly on the edges and nodes."""
+    from gearpi.pi.spline import _eval_points, eval_points_fast
+
+    rng = np.random.default_rng(7)
+    n1, n2 = 23, 17
+    c = coefficients2d(rng.standard_normal((n1, n2)), order)
+    u1 = rng.uniform(-2.0, n1 + 1.0, 4000)
+    u2 = rng.uniform(-2.0, n2 + 1.0, 4000)
+    e1 = np.array([0.0, n1 - 1.0, 0.0, n1 - 1.0, -1e-12, n1 - 1 + 1e-12, 5.0, 5.0, 3.0, 7.0])
+    e2 = np.array([0.0, 0.0, n2 - 1.0, n2 - 1.0, 4.0, 4.0, -1e-12, n2 - 1 + 1e-12, 2.0, 9.0])
+    u1, u2 = np.concatenate([u1, e1, np.arange(n1, dtype=float)]), np.concatenate(
+        [u2, e2, np.full(n1, n2 - 1.0)])
+    ref, new = np.empty(u1.size), np.empty(u1.size)
+    _eval_points(c, u1, u2, n1, n2, order, ref)
+    eval_points_fast(c, u1, u2, n1, n2, order, new)
+    scale = np.abs(c).max()
+    assert np.all(np.abs(new - ref) <= 1e-14 * scale)
+    outside = (u1 < 0) | (u1 > n1 - 1) | (u2 < 0) | (u2 > n2 - 1)
+    assert outside.sum() > 500 and np.all(new[outside] == 0.0)
+    assert np.count_nonzero(new[~outside]) == np.count_nonzero(~outside)

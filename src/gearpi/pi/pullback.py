@@ -25,7 +25,10 @@ We use the exact ``exp(2 zeta dt)``; the engine renormalises each step anyway.
 Speed: within one step and slice, the loading ``L(t, F_s)`` at the four RK4 stage times and the
 stiffness of the step's piece are the same for every node, so they are computed once
 (:func:`stage_constants`, with the model's own kernels) and the node loop is plain arithmetic,
-bit-for-bit the same as :func:`~gearpi.model.sde.gear_rk4_step` (tested).
+bit-for-bit the same as :func:`~gearpi.model.sde.gear_rk4_step` (tested). Each x1 row is done
+in three loops over its nodes: the pulled-back points, the spline cells and weights (both
+vectorised), then the 6 x 6 gather; one loop per node doing all three compiled to scalar code
+and ran at 2.4x the time (measured, quintic, case A).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ import numpy as np
 
 from ..model.gear import backlash, backlash_region, loading, mesh_stiffness_piece
 from ..model.sde import gear_rk4_step, rk4_gear_stages
-from .spline import PAD, spline_at
+from .spline import PAD, spline_cells, spline_gather
 
 MODES = ("backward", "newton", "event")
 MODE_BACKWARD, MODE_NEWTON, MODE_EVENT = 0, 1, 2
@@ -153,6 +156,11 @@ def event_inverse(t1, dt, y1, y2, fs, gp):
     return gear_rk4_step(t1 - sig, -(dt - sig), z1, z2, fs, gp)
 
 
+#: x1 rows of the destination grid per parallel task (each task allocates its row buffers
+#: once; rows are independent, so the result does not depend on the thread count)
+ROWS_PER_TASK = 16
+
+
 @nb.njit(cache=True, parallel=True, fastmath=True)
 def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order):
     """``q[s] = p[s](R_s^{-1}(x')) * jac`` at every node ``x'`` of every slice.
@@ -165,43 +173,55 @@ def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order)
     ``q`` (S, n1, n2) output; ``fs`` (S,) frozen F_s per slice; ``Lb`` (S, 4) stage loadings of
     the backward step from ``t + dt`` over ``-dt`` and ``kb`` (4,) its stiffness, ``Lf``, ``kf``
     those of the forward step from ``t`` (:func:`step_constants`); ``mode`` in :data:`MODES`.
-    Parallel over (slice, x1 row); negative values are left to the caller. ``fastmath``: the
-    node loop vectorises; results differ from strict IEEE order by rounding only (tested).
+    Parallel over (slice, x1 row) in tasks of :data:`ROWS_PER_TASK` rows; negative values are
+    left to the caller.
+
+    Per row, three loops: the pulled-back points (backward RK4, vectorised; Newton and event
+    modes per node), then :func:`~gearpi.pi.spline.spline_cells` (vectorised) and
+    :func:`~gearpi.pi.spline.spline_gather`. ``fastmath``: results differ from strict IEEE
+    order, and from the one-point :func:`~gearpi.pi.spline.spline_at`, by rounding only
+    (tested).
     """
     S, m1, m2 = q.shape
     n1, n2 = coef.shape[1] - PAD, coef.shape[2] - PAD  # the source grid's node counts
+    w = coef.shape[2]
     bl = gp.backlash
     x1min, h1, x2min, h2 = src[0], src[1], src[2], src[3]
     y1min, k1, y2min, k2 = dst[0], dst[1], dst[2], dst[3]
     ih1, ih2 = 1.0 / h1, 1.0 / h2
     zeta2 = 2.0 * gp.zeta
-    for r in nb.prange(S * m1):
-        s = r // m1
-        i1 = r % m1
-        y1 = y1min + i1 * k1
-        c = coef[s]
-        lb = Lb[s]
-        lf = Lf[s]
-        qr = q[s, i1]
-        if mode == MODE_EVENT:
-            r0 = backlash_region(y1)
-            for i2 in range(m2):
-                y2 = y2min + i2 * k2
-                x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
-                if bl and backlash_region(x1) != r0:  # crossed a kink: split the step there
-                    x1, x2 = event_inverse(t + dt, dt, y1, y2, fs[s], gp)
-                qr[i2] = jac * spline_at(c, (x1 - x1min) * ih1, (x2 - x2min) * ih2, n1, n2, order)
-        elif mode == MODE_NEWTON:
-            for i2 in range(m2):
-                y2 = y2min + i2 * k2
-                x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
-                x1, x2 = _newton_inverse(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
-                qr[i2] = jac * spline_at(c, (x1 - x1min) * ih1, (x2 - x2min) * ih2, n1, n2, order)
-        else:
-            for i2 in range(m2):
-                y2 = y2min + i2 * k2
-                x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
-                qr[i2] = jac * spline_at(c, (x1 - x1min) * ih1, (x2 - x2min) * ih2, n1, n2, order)
+    rows = S * m1
+    for task in nb.prange((rows + ROWS_PER_TASK - 1) // ROWS_PER_TASK):
+        u1, u2 = np.empty(m2), np.empty(m2)
+        off = np.empty(m2, np.uint64)
+        wa, wb = np.empty((6, m2)), np.empty((6, m2))
+        for r in range(task * ROWS_PER_TASK, min(rows, (task + 1) * ROWS_PER_TASK)):
+            s = r // m1
+            i1 = r % m1
+            y1 = y1min + i1 * k1
+            lb = Lb[s]
+            if mode == MODE_EVENT:
+                r0 = backlash_region(y1)
+                for i2 in range(m2):
+                    y2 = y2min + i2 * k2
+                    x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+                    if bl and backlash_region(x1) != r0:  # crossed a kink: split the step there
+                        x1, x2 = event_inverse(t + dt, dt, y1, y2, fs[s], gp)
+                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+            elif mode == MODE_NEWTON:
+                lf = Lf[s]
+                for i2 in range(m2):
+                    y2 = y2min + i2 * k2
+                    x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+                    x1, x2 = _newton_inverse(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
+                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+            else:
+                for i2 in range(m2):
+                    y2 = y2min + i2 * k2
+                    x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+            spline_cells(u1, u2, n1, n2, w, order, jac, off, wa, wb)
+            spline_gather(coef[s].reshape(-1), w, order, off, wa, wb, q[s, i1])
 
 
 def step_constants(t: float, dt: float, fs: np.ndarray, gp):

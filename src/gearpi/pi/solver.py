@@ -23,8 +23,12 @@ mass error, recorded per step, not hidden).
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
+import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -45,6 +49,62 @@ PULLBACK_MODES = {"backward": MODE_BACKWARD, "newton": MODE_NEWTON, "event": MOD
 KERNEL_KEY_DIGITS = 12
 #: most kernels kept (adaptive stepping makes many distinct lengths)
 KERNEL_CACHE_SIZE = 64
+
+
+# -- BLAS threads -------------------------------------------------------------------------------
+@functools.cache
+def _openblas_controls() -> tuple:
+    """``(get, set)`` thread-count functions of every OpenBLAS loaded in this process (numpy's
+    and scipy's each bring one), found through /proc/self/maps (Linux); () elsewhere."""
+    try:
+        with open("/proc/self/maps") as f:
+            paths = {line.split()[-1] for line in f if "openblas" in line.lower()}
+    except OSError:
+        return ()
+    out = []
+    for path in sorted(p for p in paths if os.path.isfile(p)):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for prefix in ("scipy_openblas", "openblas"):
+            for suffix in ("64_", "_64_", ""):
+                get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
+                put = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
+                if get is not None and put is not None:
+                    get.restype, put.argtypes = ctypes.c_int, [ctypes.c_int]
+                    out.append((get, put))
+                    break
+            else:
+                continue
+            break
+    return tuple(out)
+
+
+@contextmanager
+def blas_threads(n: int):
+    """Limit OpenBLAS to ``n`` threads inside the block (restored after). A PI step calls BLAS
+    for products of a few MFLOP at most (the 31 x 31 filter kernel, marginals); with more
+    than one thread OpenBLAS's idle workers spin after every call and took the cores from the
+    numba kernels that follow (measured: pullback 2x slower inside a run than alone)."""
+    ctl = _openblas_controls()
+    old = [get() for get, _ in ctl]
+    for _, put in ctl:
+        put(n)
+    try:
+        yield
+    finally:
+        for (_, put), k in zip(ctl, old, strict=True):
+            put(k)
+
+
+def _single_threaded_blas(method):
+    @functools.wraps(method)
+    def wrapper(*args, **kwargs):
+        with blas_threads(1):
+            return method(*args, **kwargs)
+
+    return wrapper
 
 
 # -- the Z operators ---------------------------------------------------------------------------
@@ -266,6 +326,7 @@ class PIEngine:
         self.timing["other"] += time.perf_counter() - t0
 
     # -- the run -----------------------------------------------------------------------------
+    @_single_threaded_blas
     def run(self, progress: bool = True, checkpoint=None) -> xr.Dataset:
         """Evolve to the last save time. ``checkpoint``: a :class:`gearpi.checkpoint.
         Checkpointer` (or None): the state after each step is offered to it, and a run it

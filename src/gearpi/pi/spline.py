@@ -16,9 +16,21 @@ tail beyond the end nodes, which is of the order of the density at the boundary.
 Interpolation error O(h^4) (cubic) or O(h^6) (quintic) for smooth data (tested).
 Coefficient arrays are padded, ``coef[s, k1 + PAD_LO, k2 + PAD_LO] = c_{k1, k2}``, shape
 ``(S, n1 + PAD, n2 + PAD)``, so evaluation reads its 4 x 4 or 6 x 6 block without branches.
+
+Speed. Evaluation at many points (the pullback's rows) runs in two phases:
+:func:`spline_cells` (per point: the block's flat offset and the two weight vectors, the mask
+folded into the x1 weights; plain arithmetic that the loop vectoriser turns into SIMD code)
+and :func:`spline_gather` (per point: the 6 x 6 (4 x 4) multiply-add over the block, read
+through unsigned flat indices: numba's negative-index wraparound on signed indices cost 35 %
+of this loop, measured). :func:`spline_at` is the one-point reference (tests compare the two
+to rounding). The prefilter's x2 pass is a recurrence along each row; it runs over blocks of
+:data:`PREFILTER_ROWS` rows at once, so the rows' independent recurrences overlap instead of
+each waiting on its own multiply-add latency (x2 pass 4x faster, measured).
 """
 
 from __future__ import annotations
+
+import math
 
 import numba as nb
 import numpy as np
@@ -55,37 +67,57 @@ def band_factors(n: int, order: int = 3) -> np.ndarray:
     return f
 
 
+#: rows of a slice whose x2 recurrences the prefilter runs together (interleaved)
+PREFILTER_ROWS = 32
+
+
 @nb.njit(cache=True)
-def _prefilter_one(p, c, f1, f2):
-    """Coefficients of one slice ``p`` (n1, n2) into the padded ``c`` (n1 + PAD, n2 + PAD)."""
+def _prefilter_one(p, c, f1, f2, r1, r2):
+    """Coefficients of one slice ``p`` (n1, n2) into the padded ``c`` (n1 + PAD, n2 + PAD);
+    ``r1``, ``r2``: reciprocals of the pivots ``f1[2]``, ``f2[2]``."""
     n1, n2 = p.shape
-    c[:, :] = 0.0
     o = PAD_LO
+    w = c.shape[1]
+    c[:o, :] = 0.0  # the padding; the interior is overwritten below
+    c[o + n1:, :] = 0.0
+    c[o:o + n1, :o] = 0.0
+    c[o:o + n1, o + n2:] = 0.0
     # along x1, vectorised over x2: y_i = p_i - l1 y_{i-1} - l2 y_{i-2}, then back substitution
     for i in range(n1):
         l1, l2 = f1[0, i], f1[1, i]
+        ci, cm1, cm2, pi = c[o + i], c[o + i - 1], c[o + i - 2], p[i]
         for j in range(n2):
-            c[o + i, o + j] = p[i, j] - l1 * c[o + i - 1, o + j] - l2 * c[o + i - 2, o + j]
+            ci[o + j] = pi[j] - l1 * cm1[o + j] - l2 * cm2[o + j]
     for i in range(n1 - 1, -1, -1):
-        u0, u1, u2 = f1[2, i], f1[3, i], f1[4, i]
+        u1, u2, ru = f1[3, i], f1[4, i], r1[i]
+        ci, cp1, cp2 = c[o + i], c[o + i + 1], c[o + i + 2]
         for j in range(n2):
-            c[o + i, o + j] = (c[o + i, o + j] - u1 * c[o + i + 1, o + j]
-                               - u2 * c[o + i + 2, o + j]) / u0
-    # along x2, within each row
-    for i in range(n1):
-        r = c[o + i]
+            ci[o + j] = (ci[o + j] - u1 * cp1[o + j] - u2 * cp2[o + j]) * ru
+    # along x2, a recurrence within each row: PREFILTER_ROWS rows side by side (flat unsigned
+    # indices: no wraparound test in the loop)
+    cf = c.reshape(-1)
+    one, two = np.uint64(1), np.uint64(2)
+    for i0 in range(0, n1, PREFILTER_ROWS):
+        i1 = min(i0 + PREFILTER_ROWS, n1)
         for j in range(n2):
-            r[o + j] = r[o + j] - f2[0, j] * r[o + j - 1] - f2[1, j] * r[o + j - 2]
+            l1, l2 = f2[0, j], f2[1, j]
+            for i in range(i0, i1):
+                k = np.uint64((o + i) * w + o + j)
+                cf[k] = cf[k] - l1 * cf[k - one] - l2 * cf[k - two]
         for j in range(n2 - 1, -1, -1):
-            r[o + j] = (r[o + j] - f2[3, j] * r[o + j + 1] - f2[4, j] * r[o + j + 2]) / f2[2, j]
+            u1, u2, ru = f2[3, j], f2[4, j], r2[j]
+            for i in range(i0, i1):
+                k = np.uint64((o + i) * w + o + j)
+                cf[k] = (cf[k] - u1 * cf[k + one] - u2 * cf[k + two]) * ru
 
 
 @nb.njit(cache=True, parallel=True)
 def prefilter_slices(p, coef, f1, f2):
     """Spline coefficients of every slice: ``p`` (S, n1, n2) -> padded ``coef``
     (S, n1 + PAD, n2 + PAD); ``f1``, ``f2`` from :func:`band_factors`. Parallel over slices."""
+    r1, r2 = 1.0 / f1[2], 1.0 / f2[2]
     for s in nb.prange(p.shape[0]):
-        _prefilter_one(p[s], coef[s], f1, f2)
+        _prefilter_one(p[s], coef[s], f1, f2, r1, r2)
 
 
 @nb.njit(cache=True, inline="always")
@@ -164,10 +196,108 @@ def spline_at(c, u1, u2, n1, n2, order):
     return v if inside else 0.0
 
 
+@nb.njit(cache=True, inline="always")
+def spline_cells(u1, u2, n1, n2, w, order, scale, off, wa, wb):
+    """First phase of evaluating the spline of one slice at points ``(u1[k], u2[k])``
+    (fractional node indices, as :func:`spline_at`): ``off[k]`` (uint64) the flat offset, in
+    the slice's padded coefficients (row length ``w``), of the point's 6 x 6 (quintic) or
+    4 x 4 (cubic) block, ``wa[:, k]`` its x1 weights times ``scale`` (times 0 outside the
+    grid), ``wb[:, k]`` its x2 weights. Same clamping and cells as :func:`spline_at`."""
+    top1, top2 = n1 - 1.0, n2 - 1.0
+    last1, last2 = n1 - 2.0, n2 - 2.0
+    if order == 5:
+        o = float(PAD_LO - 2)
+        for k in range(u1.shape[0]):
+            v1, v2 = u1[k], u2[k]
+            inside = (v1 >= 0.0) & (v1 <= top1) & (v2 >= 0.0) & (v2 <= top2)
+            v1 = min(max(v1, 0.0), top1)
+            v2 = min(max(v2, 0.0), top2)
+            j1 = min(math.floor(v1), last1)
+            j2 = min(math.floor(v2), last2)
+            sc = scale if inside else 0.0
+            a0, a1, a2, a3, a4, a5 = bspline5_weights(v1 - j1)
+            wa[0, k], wa[1, k], wa[2, k] = a0 * sc, a1 * sc, a2 * sc
+            wa[3, k], wa[4, k], wa[5, k] = a3 * sc, a4 * sc, a5 * sc
+            b0, b1, b2, b3, b4, b5 = bspline5_weights(v2 - j2)
+            wb[0, k], wb[1, k], wb[2, k], wb[3, k], wb[4, k], wb[5, k] = b0, b1, b2, b3, b4, b5
+            off[k] = np.uint64((j1 + o) * w + (j2 + o))
+    else:
+        o = float(PAD_LO - 1)
+        for k in range(u1.shape[0]):
+            v1, v2 = u1[k], u2[k]
+            inside = (v1 >= 0.0) & (v1 <= top1) & (v2 >= 0.0) & (v2 <= top2)
+            v1 = min(max(v1, 0.0), top1)
+            v2 = min(max(v2, 0.0), top2)
+            j1 = min(math.floor(v1), last1)
+            j2 = min(math.floor(v2), last2)
+            sc = scale if inside else 0.0
+            a0, a1, a2, a3 = bspline_weights(v1 - j1)
+            wa[0, k], wa[1, k], wa[2, k], wa[3, k] = a0 * sc, a1 * sc, a2 * sc, a3 * sc
+            b0, b1, b2, b3 = bspline_weights(v2 - j2)
+            wb[0, k], wb[1, k], wb[2, k], wb[3, k] = b0, b1, b2, b3
+            off[k] = np.uint64((j1 + o) * w + (j2 + o))
+
+
+@nb.njit(cache=True, inline="always")
+def spline_gather(cf, w, order, off, wa, wb, out):
+    """Second phase: ``out[k] = sum_n wb[n, k] sum_m wa[m, k] cf[off[k] + m w + n]`` over
+    the block (``cf``: the slice's padded coefficients, flat; ``w``: their row length)."""
+    uw = np.uint64(w)
+    u1, u2, u3, u4, u5 = (np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4),
+                          np.uint64(5))
+    if order == 5:
+        for k in range(out.shape[0]):
+            b = off[k]
+            s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+            for m in range(6):
+                a = wa[m, k]
+                s0 += a * cf[b]
+                s1 += a * cf[b + u1]
+                s2 += a * cf[b + u2]
+                s3 += a * cf[b + u3]
+                s4 += a * cf[b + u4]
+                s5 += a * cf[b + u5]
+                b += uw
+            out[k] = (wb[0, k] * s0 + wb[1, k] * s1 + wb[2, k] * s2 + wb[3, k] * s3
+                      + wb[4, k] * s4 + wb[5, k] * s5)
+    else:
+        for k in range(out.shape[0]):
+            b = off[k]
+            s0 = s1 = s2 = s3 = 0.0
+            for m in range(4):
+                a = wa[m, k]
+                s0 += a * cf[b]
+                s1 += a * cf[b + u1]
+                s2 += a * cf[b + u2]
+                s3 += a * cf[b + u3]
+                b += uw
+            out[k] = wb[0, k] * s0 + wb[1, k] * s1 + wb[2, k] * s2 + wb[3, k] * s3
+
+
 @nb.njit(cache=True, parallel=True)
 def _eval_points(c, u1, u2, n1, n2, order, out):
     for i in nb.prange(u1.shape[0]):
         out[i] = spline_at(c, u1[i], u2[i], n1, n2, order)
+
+
+#: points per task of :func:`eval_points_fast`
+_CHUNK = 256
+
+
+@nb.njit(cache=True, parallel=True, fastmath=True)
+def eval_points_fast(c, u1, u2, n1, n2, order, out):
+    """:func:`spline_at` at many points through :func:`spline_cells` and
+    :func:`spline_gather` (the pullback's evaluation path), for tests and diagnostics."""
+    cf = c.reshape(-1)
+    w = c.shape[1]
+    npts = u1.shape[0]
+    for t in nb.prange((npts + _CHUNK - 1) // _CHUNK):
+        lo, hi = t * _CHUNK, min(npts, (t + 1) * _CHUNK)
+        m = hi - lo
+        off = np.empty(m, np.uint64)
+        wa, wb = np.empty((6, m)), np.empty((6, m))
+        spline_cells(u1[lo:hi], u2[lo:hi], n1, n2, w, order, 1.0, off, wa, wb)
+        spline_gather(cf, w, order, off, wa, wb, out[lo:hi])
 
 
 def new_coefficients(S: int, n1: int, n2: int) -> np.ndarray:
