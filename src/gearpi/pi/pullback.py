@@ -28,7 +28,7 @@ stiffness of the step's piece are the same for every node, so they are computed 
 bit-for-bit the same as :func:`~gearpi.model.sde.gear_rk4_step` (tested). Each x1 row is done
 in three loops over its nodes: the pulled-back points, the spline cells and weights (both
 vectorised), then the 6 x 6 gather; one loop per node doing all three compiled to scalar code
-and ran at 2.4x the time (measured, quintic, case A).
+and took 2.1x the time (measured, quintic, case A, one thread).
 """
 
 from __future__ import annotations
