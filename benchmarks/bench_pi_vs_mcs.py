@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_pi_vs_mcs.py [--cases ABCD] [--presets F1,F2,F3]
         [--samples 1000000] [--steppings fixed] [--mcs-dt 0.0025] [--json out.json]
+        [--set KEY=VALUE ...] [--pi-set KEY=VALUE ...] [--cache DIR]
 
 For each (case, preset, stepping): the PI run on the default grid of ``examples/paper.toml``,
 an MCS "reference" run of ``--samples`` paths on the same grid (histogram bins centred on the
@@ -31,10 +32,29 @@ def bin_average(p: np.ndarray) -> np.ndarray:
     return p + (q[2:] - 2.0 * p + q[:-2]) / 24.0
 
 
+def cached_mcs(cfg, folder: Path):
+    """The MCS result of ``cfg`` and its wall time: from ``folder`` when a file with the same
+    config is there (:func:`gearpi.io.read_cached`, keyed by :func:`gearpi.sweep.point_hash`),
+    else computed and stored."""
+    from gearpi.io import read_cached, write_result
+    from gearpi.mcs import solve_mcs
+    from gearpi.sweep import point_hash
+
+    path = folder / f"{point_hash(cfg, 'mcs')}.nc"
+    ds = read_cached(path, "mcs")
+    if ds is not None and ds.attrs.get("config") == cfg.to_toml():
+        return ds, float(ds.attrs["wall_time_s"])
+    t0 = time.perf_counter()
+    ds = solve_mcs(cfg, progress=False)
+    ds.attrs["wall_time_s"] = time.perf_counter() - t0
+    folder.mkdir(parents=True, exist_ok=True)
+    write_result(ds, path)
+    return ds, float(ds.attrs["wall_time_s"])
+
+
 def main() -> None:
     from gearpi.analysis import l1_distance, sampling_l1
     from gearpi.config import load_config
-    from gearpi.mcs import solve_mcs
     from gearpi.pi import solve_pi
 
     ap = argparse.ArgumentParser()
@@ -44,6 +64,10 @@ def main() -> None:
     ap.add_argument("--steppings", default="fixed")
     ap.add_argument("--mcs-dt", type=float, default=None, help="reference dt in t_p")
     ap.add_argument("--set", action="append", default=[], help="extra config overrides")
+    ap.add_argument("--pi-set", action="append", default=[],
+                    help="overrides for the PI run only (the MCS result stays cached)")
+    ap.add_argument("--cache", type=Path, default=ROOT / "out" / "bench-cache",
+                    help="folder of MCS results by config hash (reused when the config matches)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     rows = []
@@ -58,12 +82,10 @@ def main() -> None:
             if args.mcs_dt is not None:
                 base.append(f"mcs.dt={args.mcs_dt}")
             cfg = load_config(ROOT / "examples" / "paper.toml", base)
-            t0 = time.perf_counter()
-            mc = solve_mcs(cfg, progress=False)
-            t_mc = time.perf_counter() - t0
+            mc, t_mc = cached_mcs(cfg, args.cache)
             for stepping in args.steppings.split(","):
                 cfg_pi = load_config(ROOT / "examples" / "paper.toml",
-                                     [*base, f"pi.stepping={stepping!r}"])
+                                     [*base, f"pi.stepping={stepping!r}", *args.pi_set])
                 t0 = time.perf_counter()
                 pi = solve_pi(cfg_pi, progress=False)
                 t_pi = time.perf_counter() - t0

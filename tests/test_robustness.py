@@ -240,8 +240,10 @@ def test_pi_nan_stops_with_the_step_and_time(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("noise", [["noise.preset='F2'"], ["noise.preset='F_alpha2'"],
-                                   ["noise.preset='none'", "noise.kind='white'"]],
-                         ids=["3D", "4D", "2D"])
+                                   ["noise.preset='none'", "noise.kind='white'"],
+                                   ["noise.preset='none'", "noise.kind='white'",
+                                    "pi.adapt_box=true", "grid.x1={min=-8, max=8, n=65}"]],
+                         ids=["3D", "4D", "2D", "2D-adaptive-box"])
 def test_pi_engine_stop_flag_saves_and_resume_through_the_api_is_bitwise(tmp_path, noise):
     """The engine API without the CLI: a stop request (what SIGINT sets) at step 5 saves and
     raises Interrupted(130); a new engine resuming from it ends bit-identical (2D, 3D, 4D:
@@ -249,12 +251,14 @@ def test_pi_engine_stop_flag_saves_and_resume_through_the_api_is_bitwise(tmp_pat
     from gearpi.checkpoint import Checkpointer, Every, Interrupted
     from gearpi.pi import solve_pi
 
-    cfg = load_config(PAPER_TOML, ["time.end=0.3", "pi.dt=0.01", *noise,
+    cfg = load_config(PAPER_TOML, ["time.end=0.3", "pi.dt=0.01",
                                    "grid.x1={min=-2.5, max=3.5, n=21}",
                                    "grid.x2={min=-2.5, max=2.5, n=15}",
                                    "grid.x3={min=-5.0, max=5.0, n=7}",
-                                   "grid.x4={min=-5.0, max=5.0, n=7}"])
+                                   "grid.x4={min=-5.0, max=5.0, n=7}", *noise])
     ref = solve_pi(cfg, progress=False)
+    if cfg.pi.adapt_box:  # the box moved before the stop (the restored box is what's tested)
+        assert np.ptp(ref["step_box_x1_min"].values) > 0
 
     class StopAt5(Checkpointer):
         def after_step(self, state_fn, n=1, stats=None):

@@ -161,11 +161,15 @@ class PIConfig(_Section):
     """Path integration: ``stepping`` fixed (``dt``), adaptive by eq. (21) (``dt_min`` ..
     ``dt_max``) or event (fixed steps, pullback split at ``x1 = +-1``); ``pullback`` inverts the
     RK4 gear step by one backward RK4 step or by Newton on the forward step; ``spline_order``
-    is the degree of the B-splines interpolating in (x1, x2) (3 or 5)."""
+    is the degree of the B-splines interpolating in (x1, x2) (3 or 5); ``adapt_box``: the
+    (x1, x2) grid follows the PDF's support inside the ``[grid]`` box, dropping at most
+    ``box_tail`` of mass per side and axis when it shrinks (:mod:`gearpi.pi.box`)."""
 
     stepping: Literal["fixed", "adaptive", "event"] = "fixed"
     pullback: Literal["backward", "newton"] = "backward"
     spline_order: Literal[3, 5] = 5
+    adapt_box: bool = False
+    box_tail: Annotated[float, Field(gt=0.0, lt=1e-3)] = 1e-9
     dt: Pos = 0.01
     dt_max: Pos = 0.02
     dt_min: Pos = 0.002

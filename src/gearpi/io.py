@@ -46,7 +46,7 @@ def make_result(
     """Assemble a result Dataset.
 
     ``marginals``: axis name -> array (n_time, n_axis); ``joint_x1_x2``: (n_time, n1, n2);
-    ``mass``: (n_time,); ``data_vars``: extra variables as ``name -> (dims, values)``;
+    ``mass``: (n_time,); ``data_vars``: extra variables as ``name -> (dims, values[, attrs])``;
     ``attrs``: extra attributes (method statistics).
     """
     coords = {"time": np.asarray(times, dtype=float)}
@@ -62,8 +62,8 @@ def make_result(
     ds["pdf_x1_x2"].attrs["long_name"] = "joint PDF of (x1, x2)"
     ds["mass"] = ("time", np.asarray(mass, dtype=float))
     ds["mass"].attrs["long_name"] = "probability mass on the grid"
-    for name, (dims, values) in (data_vars or {}).items():
-        ds[name] = (dims, np.asarray(values))
+    for name, (dims, values, *var_attrs) in (data_vars or {}).items():
+        ds[name] = (dims, np.asarray(values), *var_attrs)
     ds.attrs.update(
         method=method,
         config=cfg.to_toml(),

@@ -169,6 +169,20 @@ def gear_accel_array(t, x1, x2, fs, p: GearParams) -> np.ndarray:
 
 
 @nb.njit(cache=True)
+def _backlash_loop(q, enabled, out):
+    for i in range(out.shape[0]):
+        out[i] = backlash(q[i], enabled)
+
+
+def backlash_array(q, enabled: bool) -> np.ndarray:
+    """:func:`backlash` on a numpy array (same kernel, looped in numba)."""
+    q = np.asarray(q, dtype=float)
+    out = np.empty(q.size)
+    _backlash_loop(q.ravel(), enabled, out)
+    return out.reshape(q.shape)
+
+
+@nb.njit(cache=True)
 def _stiffness_loop(t, p, out):
     for i in range(out.shape[0]):
         out[i] = mesh_stiffness(t[i], p)

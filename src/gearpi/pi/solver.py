@@ -36,9 +36,10 @@ import numpy as np
 import xarray as xr
 
 from ..config import Config
-from ..grid import Grid, resolve_grid
+from ..grid import Axis, Grid, resolve_grid
 from ..io import make_result
-from ..model.gear import white_noise_variance
+from ..model.gear import backlash_array, white_noise_variance
+from .box import bin_average_matrix, next_box, outside_mass
 from .kernel import Kernel1D, gaussian_kernel
 from .pullback import MODE_BACKWARD, MODE_EVENT, MODE_NEWTON, pullback, step_constants
 from .spline import band_factors, clip_and_mass, new_coefficients, prefilter_slices
@@ -144,15 +145,20 @@ class WhiteZ:
     """``Z(h)`` of white noise: ``x2 <- x2 + N(0, v)`` as a kernel along x2 (2D system)."""
 
     def __init__(self, grid: Grid, gp):
-        self.x2 = grid["x2"].nodes
-        self.w1 = grid["x1"].weights
         self.gp = gp
         self.kernels = _CachedKernels()
         self.faces = ()
+        self.set_box(grid["x1"], grid["x2"])
+
+    def set_box(self, a1, a2) -> None:
+        """The (x1, x2) axes the density lives on now (the engine's adaptive box)."""
+        self.x2 = a2.nodes
+        self.w1 = a1.weights
+        self.box_key = round(a2.h, KERNEL_KEY_DIGITS)  # the kernel depends on the spacing only
 
     def apply(self, t, h, src, dst, slice_mass):
         v = white_noise_variance(t, h, self.gp)
-        k = self.kernels.get(round(v, KERNEL_KEY_DIGITS + 3),
+        k = self.kernels.get((round(v, KERNEL_KEY_DIGITS + 3), self.box_key),
                              lambda: gaussian_kernel(self.x2, 1.0, v))
         np.matmul(src[0], k.K.T, out=dst[0])
         # per x1 row the x2 profile leaves with fractions lo / hi
@@ -214,6 +220,11 @@ class Marginals:
         for name in self.grid.names[2:]:
             wz = np.outer(wz, self.w[name]).ravel()
         self.wz = wz
+        self.set_box(self.grid["x1"], self.grid["x2"])
+
+    def set_box(self, a1, a2) -> None:
+        """Weights of the (x1, x2) axes the density lives on now (the adaptive box)."""
+        self.w["x1"], self.w["x2"] = a1.weights, a2.weights
         self.w12 = np.outer(self.w["x1"], self.w["x2"]).ravel()
 
     def slice_mass(self, p):
@@ -237,6 +248,24 @@ class Marginals:
             out["x3"] = sm2 @ self.w["x4"]
             out["x4"] = self.w["x3"] @ sm2
         return out, j
+
+
+def box_spec(box) -> np.ndarray:
+    """``(x1min, h1, x2min, h2)`` of a box ``(x1 axis, x2 axis)`` for :func:`pullback`."""
+    a1, a2 = box
+    return np.array([a1.min, a1.h, a2.min, a2.h])
+
+
+def _face_density(p: np.ndarray, axis: int, a, pos: float):
+    """``p`` (S, n1, n2) interpolated linearly along ``axis`` (1: x1, 2: x2) at ``pos`` on the
+    axis ``a``; None outside ``[a.min, a.max]`` (the density is zero there)."""
+    u = (pos - a.min) / a.h
+    if u < -1e-9 or u > a.n - 1 + 1e-9:
+        return None
+    i = min(max(int(math.floor(u)), 0), a.n - 2)
+    w = min(max(u - i, 0.0), 1.0)
+    lo, hi = np.take(p, i, axis=axis), np.take(p, i + 1, axis=axis)
+    return (1.0 - w) * lo + w * hi
 
 
 # -- the engine -----------------------------------------------------------------------------------
@@ -266,9 +295,16 @@ class PIEngine:
         self.q = np.empty_like(self.p)
         self.coef = new_coefficients(S, a1.n, a2.n)
         self.faces = ("x1_lo", "x1_hi", "x2_lo", "x2_hi", *self.zop.faces)
+        #: the configured (x1, x2) axes: the domain, and the grid of the saved PDFs
+        self.domain = (a1, a2)
+        #: the axes the density lives on now (the domain unless ``[pi] adapt_box``)
+        self.box = self.domain
+        self.adapt = cfg.pi.adapt_box
         self.history: dict[str, list] = {k: [] for k in
                                          ("t", "dt", "mass", "loss", "defect", "clipped_mass",
-                                          "clipped_nodes", *(f"loss_{f}" for f in self.faces))}
+                                          "clipped_nodes", *(f"loss_{f}" for f in self.faces),
+                                          "box_x1_min", "box_x1_max", "box_x2_min",
+                                          "box_x2_max")}
         self.timing = {"x": 0.0, "z": 0.0, "other": 0.0}
 
     # -- operators on the state ------------------------------------------------------------
@@ -280,29 +316,80 @@ class PIEngine:
         return losses
 
     def x_step(self, t: float, dt: float) -> dict:
+        """The gear step: prefilter, then pull the nodes of the next box (the current one, or
+        :func:`~gearpi.pi.box.next_box` with ``adapt_box``) back into the current spline."""
         t0 = time.perf_counter()
-        a1, a2 = self.grid["x1"], self.grid["x2"]
         Lb, kb, Lf, kf = step_constants(t, dt, self.fs, self.gp)
-        losses = self._advective_losses(dt, Lf, kf)
+        old = self.box
+        new = self._next_box(t, dt, Lf, kf) if self.adapt else old
+        losses = self._advective_losses(dt, Lf, kf, new)
+        if new != old:
+            self._merge(losses, self._trim_losses(new))
         prefilter_slices(self.p, self.coef, self.f1, self.f2)
-        box = np.array([a1.min, a1.h, a2.min, a2.h])
-        pullback(self.coef, self.q, box, box, t, dt, self.fs, Lb, kb, Lf, kf, self.gp,
-                 math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order)
+        pullback(self.coef, self.q, box_spec(old), box_spec(new), t, dt, self.fs, Lb, kb, Lf,
+                 kf, self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order)
         self.p, self.q = self.q, self.p
+        self._set_box(new)
         self.timing["x"] += time.perf_counter() - t0
         return losses
 
-    def _advective_losses(self, dt: float, Lf: np.ndarray, k: np.ndarray) -> dict:
-        """First-order outflow ``dt * int_face p max(v_n, 0)`` through the four x faces."""
+    def _set_box(self, box) -> None:
+        self.box = box
+        self.red.set_box(*box)
+        if hasattr(self.zop, "set_box"):
+            self.zop.set_box(*box)
+
+    def _native_marginals(self) -> tuple[np.ndarray, np.ndarray]:
+        j = self.red.joint(self.p)
+        return j @ self.red.w["x2"], self.red.w["x1"] @ j
+
+    def _next_box(self, t: float, dt: float, Lf: np.ndarray, kf: np.ndarray):
+        """:func:`gearpi.pi.box.next_box` for the step from ``t``: the drift bound from this
+        step's stage loadings ``Lf`` (all slices) and stiffness ``kf``."""
+        m1, m2 = self._native_marginals()
+        zeta2, load, kmax = 2.0 * self.gp.zeta, float(np.abs(Lf).max()), float(kf.max())
+
+        def accel_bound(lo1, hi1, lo2, hi2):
+            f = max(abs(backlash_array(np.array([lo1, hi1]), self.gp.backlash)))
+            return load + zeta2 * max(abs(lo2), abs(hi2)) + kmax * f
+
+        noise = 0.0
+        if self.flt.n_states == 0:
+            noise = math.sqrt(max(white_noise_variance(t, dt, self.gp), 0.0))
+        return next_box(self.box, self.domain, m1, m2, self.cfg.pi.box_tail, dt, accel_bound,
+                        noise)
+
+    def _trim_losses(self, new) -> dict:
+        """Mass of the current density outside the ``new`` box, per face (module
+        :mod:`gearpi.pi.box`: at most ``box_tail`` per side and axis)."""
+        m1, m2 = self._native_marginals()
+        out = {}
+        for (face_lo, face_hi), a, m, b in ((("x1_lo", "x1_hi"), self.box[0], m1, new[0]),
+                                            (("x2_lo", "x2_hi"), self.box[1], m2, new[1])):
+            out[face_lo], out[face_hi] = outside_mass(a.nodes, m, b.min, b.max)
+        return out
+
+    def _advective_losses(self, dt: float, Lf: np.ndarray, k: np.ndarray, new=None) -> dict:
+        """First-order outflow ``dt * int_face p max(v_n, 0)`` through the four faces of the
+        box ``new`` (default: the current one); the density on a face is interpolated
+        linearly between the current nodes (0 outside the current box)."""
+        a1, a2 = self.box
+        new = self.box if new is None else new
         p, w, wz = self.p, self.red.w, self.red.wz
-        x1, x2 = self.grid["x1"].nodes, self.grid["x2"].nodes
-        v_lo, v_hi = np.maximum(-x2, 0.0), np.maximum(x2, 0.0)
-        out = {"x1_lo": dt * wz @ (p[:, 0, :] @ (w["x2"] * v_lo)),
-               "x1_hi": dt * wz @ (p[:, -1, :] @ (w["x2"] * v_hi))}
-        f = np.where(x1 > 1, x1 - 1, np.where(x1 < -1, x1 + 1, 0.0)) if self.gp.backlash else x1
-        for face, i2, sign in (("x2_lo", 0, -1.0), ("x2_hi", -1, 1.0)):
-            a = Lf[:, :1] - 2.0 * self.gp.zeta * x2[i2] - k[0] * f[None, :]
-            out[face] = dt * wz @ ((p[:, :, i2] * np.maximum(sign * a, 0.0)) @ w["x1"])
+        x1, x2 = a1.nodes, a2.nodes
+        f = backlash_array(x1, self.gp.backlash)
+        out = {}
+        for face, pos, sign in (("x1_lo", new[0].min, -1.0), ("x1_hi", new[0].max, 1.0)):
+            pf = _face_density(p, 1, a1, pos)
+            out[face] = 0.0 if pf is None else dt * wz @ (pf @ (w["x2"] * np.maximum(
+                sign * x2, 0.0)))
+        for face, pos, sign in (("x2_lo", new[1].min, -1.0), ("x2_hi", new[1].max, 1.0)):
+            pf = _face_density(p, 2, a2, pos)
+            if pf is None:
+                out[face] = 0.0
+                continue
+            acc = Lf[:, :1] - 2.0 * self.gp.zeta * pos - k[0] * f[None, :]
+            out[face] = dt * wz @ ((pf * np.maximum(sign * acc, 0.0)) @ w["x1"])
         return {k_: float(v) for k_, v in out.items()}
 
     def finish_step(self, t1: float, dt: float, m_before: float, losses: dict) -> None:
@@ -323,6 +410,9 @@ class PIEngine:
         h["clipped_nodes"].append(int(n_neg))
         for f in self.faces:
             h[f"loss_{f}"].append(losses.get(f, 0.0))
+        for a in self.box:
+            h[f"box_{a.name}_min"].append(a.min)
+            h[f"box_{a.name}_max"].append(a.max)
         self.timing["other"] += time.perf_counter() - t0
 
     # -- the run -----------------------------------------------------------------------------
@@ -335,11 +425,12 @@ class PIEngine:
 
         cfg = self.cfg
         sched = Schedule(cfg, self.grid["x1"].nodes)
+        x1_now = lambda: self.box[0].nodes  # noqa: E731 - the adaptive box moves the nodes
         save = np.asarray(cfg.save_times())
         saved_t, saved = [], []
         if np.any(np.isclose(save, 0.0, atol=1e-15)):
             saved_t.append(0.0)
-            saved.append(self.red.all(self.p) + (self.red.mass(self.p),))
+            saved.append(self._snapshot())
         t_end = sched.t_end
         wall0 = time.perf_counter()
         bar = tqdm(total=round(t_end / cfg.time_scale, 6), disable=not progress,
@@ -350,8 +441,8 @@ class PIEngine:
         if t_end <= 0.0:  # nothing to evolve: the result is the initial PDF
             bar.close()
             return self._result(saved_t, saved, 0, time.perf_counter() - wall0)
-        pdf_x1 = self.red.all(self.p)[0]["x1"]
-        t1 = sched.next_time(t, pdf_x1)
+        pdf_x1 = self._native_marginals()[0]
+        t1 = sched.next_time(t, pdf_x1, x1_now())
         mass = self.red.mass(self.p)
         losses = self.z_step(t, 0.5 * (t1 - t))
         n_steps = 0
@@ -368,16 +459,16 @@ class PIEngine:
                 self.finish_step(t1, dt, mass, losses)
                 mass = self.history["mass"][-1]
                 saved_t.append(t1)
-                saved.append(self.red.all(self.p) + (mass,))
+                saved.append(self._snapshot(mass))
                 if t1 >= t_end:
                     t, n_steps = t1, n_steps + 1
                     break
-                pdf_x1 = saved[-1][0]["x1"]
-                t2 = sched.next_time(t1, pdf_x1)
+                pdf_x1 = self._native_marginals()[0]
+                t2 = sched.next_time(t1, pdf_x1, x1_now())
                 losses = self.z_step(t1, 0.5 * (t2 - t1))
             else:
-                pdf_x1 = self.red.joint(self.p) @ self.red.w["x2"]
-                t2 = sched.next_time(t1, pdf_x1)
+                pdf_x1 = self._native_marginals()[0]
+                t2 = sched.next_time(t1, pdf_x1, x1_now())
                 lz = self.z_step(t + 0.5 * dt, 0.5 * dt + 0.5 * (t2 - t1))
                 self._merge(losses, lz)
                 self.finish_step(t1, dt, mass, losses)
@@ -400,6 +491,22 @@ class PIEngine:
         wall = time.perf_counter() - wall0
         return self._result(saved_t, saved, n_steps, wall)
 
+    def _snapshot(self, mass: float | None = None) -> tuple:
+        """A save: ``(marginals, joint (x1, x2), mass, native)`` on the configured grid; with
+        the adaptive box the PDFs are bin averages over its bins (:func:`~gearpi.pi.box.
+        bin_average_matrix`) and ``native`` keeps the box and the marginals on its nodes."""
+        marg, joint = self.red.all(self.p)
+        mass = self.red.mass(self.p) if mass is None else mass
+        native = {"box": np.array([self.box[0].min, self.box[0].max, self.box[1].min,
+                                   self.box[1].max]),
+                  "x1": marg["x1"], "x2": marg["x2"]}
+        if self.adapt:
+            A1 = bin_average_matrix(self.box[0], self.domain[0])
+            A2 = bin_average_matrix(self.box[1], self.domain[1])
+            marg = {**marg, "x1": A1 @ marg["x1"], "x2": A2 @ marg["x2"]}
+            joint = A1 @ joint @ A2.T
+        return marg, joint, mass, native
+
     def _checkpoint_state(self, t, t1, mass, losses, n_steps, saved_t, saved, wall0):
         """``(arrays, meta)`` of the loop state between two steps (p already carries the
         next step's first half Z step; ``losses`` are that half step's)."""
@@ -408,6 +515,8 @@ class PIEngine:
                   "saved_joint": np.array([s[1] for s in saved]).reshape(
                       k, self.grid["x1"].n, self.grid["x2"].n),
                   "saved_mass": np.array([s[2] for s in saved], dtype=float)}
+        for key, n in (("box", 4), ("x1", self.grid["x1"].n), ("x2", self.grid["x2"].n)):
+            arrays[f"saved_native_{key}"] = np.array([s[3][key] for s in saved]).reshape(k, n)
         for n in names:
             arrays[f"saved_{n}"] = np.array([s[0][n] for s in saved]).reshape(k, self.grid[n].n)
         for key, values in self.history.items():
@@ -417,7 +526,8 @@ class PIEngine:
             for f, a in enumerate(value if isinstance(value, tuple) else (value,)):
                 arrays[f"kernel_{j}_{f}"] = a
         meta = {"t": t, "t1": t1, "mass": mass, "losses": losses, "n_steps": n_steps,
-                "wall_time_s": time.perf_counter() - wall0, "kernel_keys": list(cache)}
+                "wall_time_s": time.perf_counter() - wall0, "kernel_keys": list(cache),
+                "box": [[a.min, a.max] for a in self.box]}
         return arrays, meta
 
     def _kernel_cache(self) -> dict:
@@ -433,14 +543,18 @@ class PIEngine:
         self.p[...] = arrays["p"]
         saved_t[:] = arrays["saved_t"].tolist()
         saved[:] = [({n: arrays[f"saved_{n}"][j] for n in self.grid.names},
-                     arrays["saved_joint"][j], float(arrays["saved_mass"][j]))
+                     arrays["saved_joint"][j], float(arrays["saved_mass"][j]),
+                     {key: arrays[f"saved_native_{key}"][j] for key in ("box", "x1", "x2")})
                     for j in range(len(saved_t))]
+        self._set_box(tuple(Axis(a.name, lo, hi, a.n)
+                            for a, (lo, hi) in zip(self.domain, meta["box"], strict=True)))
         for key in self.history:
             self.history[key] = arrays[f"history_{key}"].tolist()
         cache = self._kernel_cache()
         cache.clear()
         for j, key in enumerate(meta["kernel_keys"]):
             parts = [arrays[f"kernel_{j}_{f}"] for f in range(3) if f"kernel_{j}_{f}" in arrays]
+            key = tuple(key) if isinstance(key, list) else key  # JSON turned tuples to lists
             cache[key] = parts[0] if len(parts) == 1 else Kernel1D(*parts)
         return (meta["t"], meta["t1"], meta["mass"], dict(meta["losses"]), meta["n_steps"],
                 time.perf_counter() - meta["wall_time_s"])
@@ -457,6 +571,17 @@ class PIEngine:
         mass = np.array([s[2] for s in saved])
         h = self.history
         data_vars = {f"step_{k}": (("step",), np.asarray(v)) for k, v in h.items()}
+        box = np.array([s[3]["box"] for s in saved]).reshape(len(saved), 4)
+        for j, name in enumerate(("box_x1_min", "box_x1_max", "box_x2_min", "box_x2_max")):
+            data_vars[name] = (("time",), box[:, j], {"long_name": "PI's (x1, x2) box"})
+        for j, ax in enumerate(("x1", "x2")):
+            lo, hi, n = box[:, 2 * j], box[:, 2 * j + 1], self.grid[ax].n
+            data_vars[f"native_{ax}"] = (("time", f"native_{ax}_node"),
+                                         lo[:, None] + (hi - lo)[:, None] * np.linspace(0, 1, n))
+            data_vars[f"native_pdf_{ax}"] = (("time", f"native_{ax}_node"),
+                                             np.array([s[3][ax] for s in saved]).reshape(-1, n),
+                                             {"long_name": f"marginal PDF of {ax} at the nodes "
+                                                           "of the box (point values)"})
         nodes = int(np.prod(self.grid.shape))
         attrs = {
             "stepping": self.cfg.pi.stepping,
@@ -469,6 +594,8 @@ class PIEngine:
             "time_x_step_s": self.timing["x"],
             "time_z_step_s": self.timing["z"],
             "grid_shape": list(self.grid.shape),
+            "adapt_box": int(self.adapt),
+            "saved_pdfs": "bin averages" if self.adapt else "node values",
             "initial_truncation": self.initial_truncation,
             "total_loss": float(np.sum(h["loss"])),
             "total_clipped_mass": float(np.sum(h["clipped_mass"])),

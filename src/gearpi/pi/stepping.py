@@ -48,11 +48,15 @@ class Schedule:
         self.t_end = float(self.breaks[-1])
         self._fixed = fixed_schedule(cfg) if self.kind != "adaptive" else None
 
-    def next_time(self, t: float, pdf_x1: np.ndarray) -> float:
+    def next_time(self, t: float, pdf_x1: np.ndarray, x1_nodes: np.ndarray | None = None
+                  ) -> float:
+        """``pdf_x1`` on ``x1_nodes`` (default: the nodes given at construction; the PI
+        engine's adaptive box passes its current ones)."""
         tol = END_RTOL * max(1.0, abs(t))
         if self._fixed is not None:
             return float(self._fixed[np.searchsorted(self._fixed, t + tol, side="left")])
-        dt = eq21_dt(self.x1, pdf_x1, self.dt_min, self.dt_max)
+        x1 = self.x1 if x1_nodes is None else x1_nodes
+        dt = eq21_dt(x1, pdf_x1, self.dt_min, self.dt_max)
         nxt = float(self.breaks[np.searchsorted(self.breaks, t + tol, side="left")])
         n = max(1, math.ceil((nxt - t) / dt - 1e-9))
         return nxt if n == 1 else t + (nxt - t) / n
