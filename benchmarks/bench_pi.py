@@ -1,12 +1,19 @@
 """Speed of the PI engine (issue 4): one step, a full run, and a straightforward scipy version.
 
-    .venv/bin/python benchmarks/bench_pi.py [--repeats 20] [--scipy-steps 20] [--no-full]
+    .venv/bin/python benchmarks/bench_pi.py [--repeats 50] [--scipy-steps 20] [--no-full]
+                                            [--before] [--order 5]
 
 Case A, filter F2, paper parameters, 121 x 81 x 31 nodes, dt = t_p/100, 10 t_p (1000 steps).
 
-- one step: the engine's ``x_step`` (prefilter + pullback), ``z_step`` (kernel product) and
-  the bookkeeping, each the minimum over ``--repeats`` calls (min, not mean: the machine is
-  shared, the minimum is the least disturbed run); node updates per second = nodes / step time.
+- one step: the engine's ``x_step`` (step constants, advective losses, prefilter + pullback),
+  ``z_step`` (kernel product) and the bookkeeping, and the two kernels of ``x_step`` alone,
+  each the minimum and median over ``--repeats`` calls (min: the least disturbed run on a
+  shared machine); node updates per second = nodes / (sum of the minima). Timed with BLAS
+  held to one thread, as inside a run (``gearpi.pi.solver.blas_threads``).
+- ``--before``: the same, and the full run, also with the kernels as they were before the
+  speed work (``pi_kernels_before.py``: pullback, prefilter, clip) and BLAS unlimited, timed
+  alternately with the current ones in this process, with the ratios: on a shared machine
+  only such side-by-side ratios mean much.
 - full run: ``solve_pi`` wall time (numba compiled beforehand by a short warm-up run).
 - scipy: the same chain done the direct way, ``scipy.ndimage.map_coordinates(order=3)`` over
   the whole 3D array at the pulled-back points (numpy RK4), then the filter kernel as point
@@ -14,7 +21,8 @@ Case A, filter F2, paper parameters, 121 x 81 x 31 nodes, dt = t_p/100, 10 t_p (
   ``--scipy-steps`` steps and scaled to 1000.
 - memory: the engine's state arrays, in copies of the grid.
 
-Prints markdown tables. Timings on a shared machine are noisy: the load average is printed.
+Prints markdown tables and the load average (start and end): timings on a shared machine are
+noisy.
 """
 
 from __future__ import annotations
@@ -22,22 +30,60 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # pi_kernels_before
 
 
-def best(f, repeats):
-    f()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def best(fs, repeats):
+    """min and median seconds of each callable in ``fs``, called alternately ``repeats``
+    times (after one warm-up call each), so that all see the same machine load."""
+    for f in fs:
         f()
-        ts.append(time.perf_counter() - t0)
-    return min(ts), float(np.median(ts))
+    ts = [[] for _ in fs]
+    for _ in range(repeats):
+        for f, t in zip(fs, ts, strict=True):
+            t0 = time.perf_counter()
+            f()
+            t.append(time.perf_counter() - t0)
+    return [(min(t), float(np.median(t))) for t in ts]
+
+
+@contextmanager
+def kernels(which):
+    """Run the block with the current kernels and BLAS held to one thread (``"now"``, as a run
+    does) or with the kernels before the speed work and BLAS unlimited (``"before"``)."""
+    from gearpi.pi import solver
+
+    if which == "now":
+        with solver.blas_threads(1):
+            yield
+        return
+    import pi_kernels_before as old
+
+    names = ("pullback", "prefilter_slices", "clip_and_mass")
+    saved = {n: getattr(solver, n) for n in names}
+    for n in names:
+        setattr(solver, n, getattr(old, n))
+    try:
+        yield
+    finally:
+        for n, f in saved.items():
+            setattr(solver, n, f)
+
+
+def in_kernels(which, f):
+    def g():
+        with kernels(which):
+            f()
+
+    return g
 
 
 def scipy_step_factory(cfg):
@@ -92,14 +138,28 @@ def scipy_step_factory(cfg):
     return p, step
 
 
+def full_run(cfg, which):
+    """A run's wall time and result; ``"before"`` skips the run's BLAS thread limit."""
+    from gearpi.pi import PIEngine
+
+    e = PIEngine(cfg)
+    run = PIEngine.run if which == "now" else getattr(PIEngine.run, "__wrapped__", PIEngine.run)
+    with kernels(which):
+        t0 = time.perf_counter()
+        ds = run(e, False)
+        return time.perf_counter() - t0, ds
+
+
 def main() -> None:
     from gearpi.config import load_config
-    from gearpi.pi import PIEngine, solve_pi
+    from gearpi.pi import PIEngine
+    from gearpi.pi.pullback import step_constants
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--repeats", type=int, default=50)
     ap.add_argument("--scipy-steps", type=int, default=20)
     ap.add_argument("--no-full", action="store_true")
+    ap.add_argument("--before", action="store_true")
     ap.add_argument("--order", type=int, default=5)
     args = ap.parse_args()
     import numba
@@ -113,36 +173,62 @@ def main() -> None:
     nodes = int(np.prod(e.grid.shape))
     e.x_step(0.0, dt)
     e.z_step(0.0, dt)
-    tx = best(lambda: e.x_step(0.3, dt), args.repeats)
-    tz = best(lambda: e.z_step(0.3, dt), args.repeats)
-    tb = best(lambda: e.finish_step(0.3, dt, 1.0, {}), args.repeats)
-    total = tx[0] + tz[0] + tb[0]
-    print(f"grid {e.grid.shape} = {nodes} nodes\n")
-    print("| part | min (ms) | median (ms) |\n|---|---|---|")
-    for name, t in (("X: prefilter + pullback", tx), ("Z: kernel product", tz),
-                    ("clip + mass + renormalise", tb)):
-        print(f"| {name} | {1e3 * t[0]:.2f} | {1e3 * t[1]:.2f} |")
-    print(f"| **one step** | {1e3 * total:.2f} | |")
-    print(f"\nnode updates per second (one step, min): **{nodes / total:.3g}**\n")
+    a1, a2 = e.grid["x1"], e.grid["x2"]
+    box = np.array([a1.min, a1.h, a2.min, a2.h])
+    consts = step_constants(0.3, dt, e.fs, e.gp)
+    jac = math.exp(2.0 * e.gp.zeta * dt)
+
+    def pb():
+        from gearpi.pi import solver
+
+        solver.pullback(e.coef, e.q, box, box, 0.3, dt, e.fs, *consts, e.gp, jac, e.mode,
+                        e.order)
+
+    def pf():
+        from gearpi.pi import solver
+
+        solver.prefilter_slices(e.p, e.coef, e.f1, e.f2)
+
+    parts = {"prefilter (in X)": pf, "pullback (in X)": pb,
+             "X: x_step (constants, losses, prefilter, pullback)": lambda: e.x_step(0.3, dt),
+             "Z: z_step (kernel product, slice masses)": lambda: e.z_step(0.3, dt),
+             "clip + mass + renormalise": lambda: e.finish_step(0.3, dt, 1.0, {})}
+    which = ("before", "now") if args.before else ("now",)
+    res = {k: best([in_kernels(w, f) for w in which], args.repeats) for k, f in parts.items()}
+    print(f"grid {e.grid.shape} = {nodes} nodes, {args.repeats} calls each (min / median ms)\n")
+    head = " | ".join(f"{w} min | {w} median" for w in which)
+    print(f"| part | {head} |" + (" before / now (min) |" if args.before else ""))
+    print("|---" * (1 + 2 * len(which) + args.before) + "|")
+    for name, r in res.items():
+        cells = " | ".join(f"{1e3 * t[0]:.2f} | {1e3 * t[1]:.2f}" for t in r)
+        print(f"| {name} | {cells} |" + (f" {r[0][0] / r[1][0]:.2f}x |" if args.before else ""))
+    step = [sum(res[k][j][0] for k in list(res)[2:]) for j in range(len(which))]
+    cells = " | ".join(f"**{1e3 * t:.2f}** | " for t in step)
+    print(f"| **one step** (X + Z + clip) | {cells}|"
+          + (f" **{step[0] / step[1]:.2f}x** |" if args.before else ""))
+    total = step[-1]
+    print(f"\nnode updates per second (one step, min): **{nodes / total:.3g}**"
+          + (f" (before: {nodes / step[0]:.3g})" if args.before else "") + "\n")
     mem = sum(a.nbytes for a in (e.p, e.q, e.coef))
     print(f"state arrays (p, q, spline coefficients): {mem / 2**20:.1f} MiB = "
           f"{mem / (8 * nodes):.2f} copies of the grid\n")
+    wall = None
     if not args.no_full:
-        solve_pi(load_config(ROOT / "examples" / "paper.toml", ["time.end=0.05"]),
-                 progress=False)
-        t0 = time.perf_counter()
-        ds = solve_pi(cfg, progress=False)
-        wall = time.perf_counter() - t0
-        print(f"full run, case A, 10 t_p, {ds.attrs['n_steps']} steps: **{wall:.1f} s** "
-              f"({ds.attrs['node_updates_per_s']:.3g} node updates/s over the steps)\n")
-    else:
-        wall = None
-    p, step = scipy_step_factory(cfg)
-    p = step(p, 0.0, dt)  # warm
+        warm = load_config(ROOT / "examples" / "paper.toml",
+                           ["time.end=0.05", f"pi.spline_order={args.order}"])
+        for w in which:
+            full_run(warm, w)
+        for w in which:
+            wall, ds = full_run(cfg, w)
+            print(f"full run ({w}), case A, 10 t_p, {ds.attrs['n_steps']} steps: "
+                  f"**{wall:.1f} s** ({ds.attrs['node_updates_per_s']:.3g} node updates/s over "
+                  f"the steps; load {os.getloadavg()[0]:.1f})\n")
+    p, step_fn = scipy_step_factory(cfg)
+    p = step_fn(p, 0.0, dt)  # warm
     t0 = time.perf_counter()
     t = 0.0
     for _ in range(args.scipy_steps):
-        p = step(p, t, dt)
+        p = step_fn(p, t, dt)
         t += dt
     ts = (time.perf_counter() - t0) / args.scipy_steps
     print(f"scipy map_coordinates version: {1e3 * ts:.1f} ms / step -> {1000 * ts:.0f} s "

@@ -20,12 +20,12 @@ Coefficient arrays are padded, ``coef[s, k1 + PAD_LO, k2 + PAD_LO] = c_{k1, k2}`
 Speed. Evaluation at many points (the pullback's rows) runs in two phases:
 :func:`spline_cells` (per point: the block's flat offset and the two weight vectors, the mask
 folded into the x1 weights; plain arithmetic that the loop vectoriser turns into SIMD code)
-and :func:`spline_gather` (per point: the 6 x 6 (4 x 4) multiply-add over the block, read
-through unsigned flat indices: numba's negative-index wraparound on signed indices cost 35 %
-of this loop, measured). :func:`spline_at` is the one-point reference (tests compare the two
-to rounding). The prefilter's x2 pass is a recurrence along each row; it runs over blocks of
-:data:`PREFILTER_ROWS` rows at once, so the rows' independent recurrences overlap instead of
-each waiting on its own multiply-add latency (x2 pass 4x faster, measured).
+and :func:`spline_gather` (per point: the 6 x 6 (4 x 4) multiply-add over the block, each
+block row read as short vectors, :func:`_block_sum`). :func:`spline_at` is the one-point
+reference (tests compare the two to rounding). The prefilter's x2 pass is a recurrence along
+each row; it runs over blocks of :data:`PREFILTER_ROWS` rows at once, so the rows'
+independent recurrences overlap instead of each waiting on its own multiply-add latency (x2
+pass 4x faster, measured).
 """
 
 from __future__ import annotations
@@ -34,6 +34,10 @@ import math
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 ORDERS = (3, 5)
 #: padding of the coefficient arrays below / above the node range (quintic support: 2 and 3)
@@ -238,40 +242,80 @@ def spline_cells(u1, u2, n1, n2, w, order, scale, off, wa, wb):
             off[k] = np.uint64((j1 + o) * w + (j2 + o))
 
 
+def _block_sum(rows: int, lanes: tuple[int, ...]):
+    """An intrinsic ``f(cf, base, w, a, b) = sum_n b[n] sum_m a[m] cf[base + m w + n]`` over a
+    ``rows`` x ``rows`` block of the flat array ``cf`` (``base``, ``w``: uint64; ``a``, ``b``:
+    tuples of ``rows`` floats). Each block row is loaded as vectors of ``lanes`` doubles (4 + 2
+    for the quintic's 6) and accumulated with vector FMAs, then dotted with ``b``. numba's
+    loop vectoriser cannot do this (the loop is over points, each reading its own block), and
+    its SLP vectoriser is off by default: the scalar form was 1.7x slower (measured). No
+    bounds check: the caller's offsets come from :func:`spline_cells`."""
+    if sum(lanes) != rows:
+        raise ValueError("lanes must add up to rows")
+    i32, dbl = ir.IntType(32), ir.DoubleType()
+
+    @intrinsic
+    def block_sum(typingctx, cf, base, w, a, b):
+        sig = types.float64(cf, base, w, a, b)
+
+        def codegen(context, builder, signature, args):
+            cfv, basev, wv, av, bv = args
+            data = context.make_array(signature.args[0])(context, builder, cfv).data
+            acc = [None] * len(lanes)
+            for m in range(rows):
+                row = builder.gep(data, [builder.add(basev, builder.mul(
+                    wv, ir.Constant(basev.type, m)))], inbounds=True)
+                am = builder.extract_value(av, m)
+                start = 0
+                for j, n in enumerate(lanes):
+                    vt = ir.VectorType(dbl, n)
+                    ptr = builder.gep(row, [ir.Constant(basev.type, start)], inbounds=True)
+                    v = builder.load(builder.bitcast(ptr, vt.as_pointer()), align=8)
+                    splat = builder.shuffle_vector(
+                        builder.insert_element(ir.Constant(vt, ir.Undefined), am,
+                                               ir.Constant(i32, 0)),
+                        ir.Constant(vt, ir.Undefined), ir.Constant(ir.VectorType(i32, n),
+                                                                   [0] * n))
+                    if m == 0:
+                        acc[j] = builder.fmul(splat, v)
+                    else:
+                        fma = cgutils.get_or_insert_function(
+                            builder.module, ir.FunctionType(vt, [vt, vt, vt]),
+                            f"llvm.fma.v{n}f64")
+                        acc[j] = builder.call(fma, [splat, v, acc[j]])
+                    start += n
+            total, k = None, 0
+            for j, n in enumerate(lanes):
+                for lane in range(n):
+                    t = builder.fmul(builder.extract_element(acc[j], ir.Constant(i32, lane)),
+                                     builder.extract_value(bv, k))
+                    total = t if total is None else builder.fadd(total, t)
+                    k += 1
+            return total
+
+        return sig, codegen
+
+    return block_sum
+
+
+_block_sum6 = _block_sum(6, (4, 2))
+_block_sum4 = _block_sum(4, (4,))
+
+
 @nb.njit(cache=True, inline="always")
 def spline_gather(cf, w, order, off, wa, wb, out):
     """Second phase: ``out[k] = sum_n wb[n, k] sum_m wa[m, k] cf[off[k] + m w + n]`` over
     the block (``cf``: the slice's padded coefficients, flat; ``w``: their row length)."""
     uw = np.uint64(w)
-    u1, u2, u3, u4, u5 = (np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4),
-                          np.uint64(5))
     if order == 5:
         for k in range(out.shape[0]):
-            b = off[k]
-            s0 = s1 = s2 = s3 = s4 = s5 = 0.0
-            for m in range(6):
-                a = wa[m, k]
-                s0 += a * cf[b]
-                s1 += a * cf[b + u1]
-                s2 += a * cf[b + u2]
-                s3 += a * cf[b + u3]
-                s4 += a * cf[b + u4]
-                s5 += a * cf[b + u5]
-                b += uw
-            out[k] = (wb[0, k] * s0 + wb[1, k] * s1 + wb[2, k] * s2 + wb[3, k] * s3
-                      + wb[4, k] * s4 + wb[5, k] * s5)
+            out[k] = _block_sum6(cf, off[k], uw,
+                                 (wa[0, k], wa[1, k], wa[2, k], wa[3, k], wa[4, k], wa[5, k]),
+                                 (wb[0, k], wb[1, k], wb[2, k], wb[3, k], wb[4, k], wb[5, k]))
     else:
         for k in range(out.shape[0]):
-            b = off[k]
-            s0 = s1 = s2 = s3 = 0.0
-            for m in range(4):
-                a = wa[m, k]
-                s0 += a * cf[b]
-                s1 += a * cf[b + u1]
-                s2 += a * cf[b + u2]
-                s3 += a * cf[b + u3]
-                b += uw
-            out[k] = wb[0, k] * s0 + wb[1, k] * s1 + wb[2, k] * s2 + wb[3, k] * s3
+            out[k] = _block_sum4(cf, off[k], uw, (wa[0, k], wa[1, k], wa[2, k], wa[3, k]),
+                                 (wb[0, k], wb[1, k], wb[2, k], wb[3, k]))
 
 
 @nb.njit(cache=True, parallel=True)
@@ -327,20 +371,21 @@ def coefficients2d(p: np.ndarray, order: int = 3) -> np.ndarray:
     return coef[0]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath={"reassoc", "contract", "nsz"})
 def _clip_slice(p, w1, w2):
+    # branch-free so the row loop vectorises (reassociated sums: rounding only; no nnan, so a
+    # NaN still propagates into the mass); 1.9x faster than the branching loop (measured)
     m, g, k = 0.0, 0.0, 0
     for i in range(p.shape[0]):
         row = p[i]
         acc, nacc = 0.0, 0.0
         for j in range(p.shape[1]):
             v = row[j]
-            if v < 0.0:
-                nacc += w2[j] * v
-                k += 1
-                row[j] = 0.0
-            else:
-                acc += w2[j] * v
+            neg = v < 0.0
+            nacc += w2[j] * (v if neg else 0.0)
+            acc += w2[j] * (0.0 if neg else v)
+            k += 1 if neg else 0
+            row[j] = 0.0 if neg else v
         m += w1[i] * acc
         g += w1[i] * nacc
     return m, -g, k
