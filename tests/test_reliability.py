@@ -253,7 +253,8 @@ def test_pi_regimes_match_mcs_within_sampling_error():
     against the MCS histogram of the same chain ("rkm", 2e5 samples). Bound: 5 standard
     errors sqrt(p (1 - p) / n) plus 0.005 = half an L1 error of 0.01 in the x1 marginal
     (|P_PI(A) - P_MCS(A)| <= L1 / 2 for every event A). Measured: back side 0.0167 vs 0.0172,
-    contact 0.1593 vs 0.1583. About 20 s (PI)."""
+    contact 0.1593 vs 0.1583. The same bound for the probabilities counted from the MCS paths
+    (``*_counted``). About 20 s (PI)."""
     pytest.importorskip("gearpi.pi")
     pytest.importorskip("gearpi.mcs")
     from conftest import PAPER_TOML
@@ -265,7 +266,12 @@ def test_pi_regimes_match_mcs_within_sampling_error():
     pi = R.add_reliability(solve(cfg, "pi", progress=False), levels=LEVELS)
     mc = R.add_reliability(solve(cfg, "mcs", progress=False), levels=LEVELS)
     assert mc.attrs["reliability_rule"] == "histogram"
+    counted = {"p_regime": mc["p_regime_counted"].values,  # counted from the paths
+               "exceedance": mc["exceedance_counted"].sel(level_counted=LEVELS,
+                                                          method="nearest").values}
+    np.testing.assert_allclose(mc["level_counted"].sel(level_counted=LEVELS, method="nearest"),
+                               LEVELS, atol=1e-12)  # the levels are x1 nodes
     for name in ("p_regime", "exceedance"):
-        p = mc[name].values
-        se = np.sqrt(p * (1 - p) / cfg.mcs.n_samples)
-        np.testing.assert_array_less(np.abs(pi[name].values - p), 5 * se + 0.005)
+        for p in (mc[name].values, counted[name]):
+            se = np.sqrt(p * (1 - p) / cfg.mcs.n_samples)
+            np.testing.assert_array_less(np.abs(pi[name].values - p), 5 * se + 0.005)

@@ -19,7 +19,8 @@ variable named ``pdf_*`` is divided by the product of the factors of its state a
 Jacobian of the scaling), so it still integrates to its mass on the new coordinates. The
 measures of :func:`gearpi.reliability.add_reliability` keep their meaning: probabilities and
 events per period are unchanged, the ``level`` axis and ``x1_mean/std/rms/quantile`` go to um,
-the crossing rates from per unit model time to per second (times ``omega_n``); the MCS's
+the crossing rates from per unit model time to per second (times ``omega_n``; the MCS's
+counted ones too, with ``level_counted`` in um and ``crossing_window_start`` in ms); the MCS's
 ``state_mean``, ``state_mean_stderr`` and ``state_cov`` are scaled per state. The other
 variables (``mass``, ...) are left as they are. CF ``units`` attributes are set;
 :func:`axis_label` gives plot labels. Compute reliability measures on the dimensionless
@@ -84,7 +85,12 @@ def axis_scales(cfg: Config) -> dict[str, tuple[float, str, str]]:
 
 #: variables of :mod:`gearpi.reliability` and the MCS result measured like x1, or rates
 X1_VALUED = ("x1_quantile", "x1_mean", "x1_std", "x1_rms")
-RATES = ("upcrossing_rate", "downcrossing_rate", "contact_loss_rate")
+RATES = ("upcrossing_rate", "downcrossing_rate", "contact_loss_rate",
+         "upcrossing_rate_counted", "downcrossing_rate_counted", "contact_loss_rate_counted")
+#: model-time valued variables (the MCS's counting windows)
+TIME_VALUED = ("crossing_window_start",)
+#: coordinates measured like x1 (levels of the PDF-based and of the counted measures)
+LEVEL_COORDS = ("level", "level_counted")
 STATE_VALUED = ("state_mean", "state_mean_stderr", "state_cov")
 
 
@@ -97,6 +103,8 @@ def _value_factor(var: xr.DataArray, name: str, f: dict[str, float]):
         return f["x1"]
     if name in RATES:  # per unit model time -> per second
         return 1e3 / f["time"]
+    if name in TIME_VALUED:
+        return f["time"]
     if name in STATE_VALUED:  # per element of the state/state2 axes
         fac = np.ones([1] * var.ndim)
         for k, d in enumerate(var.dims):
@@ -113,8 +121,9 @@ def _rescale(ds: xr.Dataset, f: dict[str, float], inverse: bool = False) -> xr.D
     """Coordinates (and the x1 ``level``) times their factor, the variables of
     :func:`_value_factor` times theirs; ``inverse``: divided instead."""
     coord = {n: v for n, v in f.items() if n in ds.coords}
-    if "level" in ds.coords:
-        coord["level"] = f["x1"]
+    for level in LEVEL_COORDS:
+        if level in ds.coords:
+            coord[level] = f["x1"]
     out = ds.assign_coords({n: ds[n].values * (1 / v if inverse else v)
                             for n, v in coord.items()})
     for name in ds.data_vars:
@@ -140,8 +149,11 @@ def _set_units(out: xr.Dataset, scales: dict) -> None:
             out[name].attrs.update(units="s-1", description="crossings per second")
         elif name in STATE_VALUED:
             out[name].attrs["description"] = "each state in the units of its coordinate"
-    if "level" in out.coords:
-        out["level"].attrs.update(units="um", long_name="level of q")
+        elif name in TIME_VALUED:
+            out[name].attrs["units"] = "ms"
+    for level in LEVEL_COORDS:
+        if level in out.coords:
+            out[level].attrs.update(units="um", long_name="level of q")
 
 
 def to_physical(ds: xr.Dataset) -> xr.Dataset:
@@ -170,11 +182,11 @@ def to_dimensionless(ds: xr.Dataset) -> xr.Dataset:
     f = {k.removeprefix("units_factor_"): v for k, v in ds.attrs.items()
          if k.startswith("units_factor_")}
     out = _rescale(ds, f, inverse=True)
-    for n in [*f, "level"]:
+    for n in [*f, *LEVEL_COORDS]:
         if n in out.coords:
             out[n].attrs["units"] = "1"
     for name in out.data_vars:
-        if str(name).startswith("pdf_") or str(name) in X1_VALUED or str(name) in RATES:
+        if str(name).startswith("pdf_") or str(name) in (*X1_VALUED, *RATES, *TIME_VALUED):
             out[name].attrs["units"] = "1"
         if str(name) in RATES:
             out[name].attrs["description"] = "crossings per unit model time"

@@ -2,18 +2,20 @@
 
 Samples are simulated in chunks of ``[mcs] chunk_size``; chunk ``k`` draws from its own
 ``numpy.random.Generator(PCG64(SeedSequence(seed).spawn(n_chunks)[k]))`` and keeps only
-histograms (integer counts) and moment sums. Chunks are merged in chunk order (counts are
-integers, so their sum is exact in any order; the float moment sums are added in chunk
-order), hence the result is bit-identical whatever the thread count or the number of dask
-workers. Memory: a batch of ``BATCH_PER_THREAD * threads`` chunks is in flight, each holding
-``BLOCK`` sample states plus its histograms; nothing grows with ``n_samples``
-(:func:`memory_estimate`).
+histograms (integer counts), moment sums and the counts of the reliability measures
+(regimes, exceedance and level crossings along the paths, issue 7). Chunks are merged in
+chunk order (counts are integers, so their sum is exact in any order; the float moment sums
+are added in chunk order), hence the result is bit-identical whatever the thread count or
+the number of dask workers. Memory: a batch of ``BATCH_PER_THREAD * threads`` chunks is in
+flight, each holding ``BLOCK`` sample states plus its histograms and counts; nothing grows
+with ``n_samples`` (:func:`memory_estimate`; the run to a steady state,
+:mod:`gearpi.mcs.stationary`, keeps every sample's state between periods).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numba as nb
@@ -23,6 +25,7 @@ from numba.typed import List as TypedList
 from ..config import Config
 from ..grid import Grid
 from ..model.gear import GearParams
+from ..reliability import BACKSIDE_LEVEL, CONTACT_LEVEL
 from ..schedule import fixed_schedule
 from . import kernels as K
 
@@ -34,6 +37,12 @@ CHUNKS_PER_TASK = 2
 TIME_RTOL = 1e-9
 #: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
 REFERENCE_REFINEMENT = 10
+#: the counted crossing rate at a save time t_s averages over (t_s - t_w, t_s], t_w this many
+#: mesh periods: the period average, which has a limit at a periodic steady state (Rice's
+#: instantaneous rate does not; PI's equivalent is ``reliability.events_per_period``)
+CROSSING_WINDOW_PERIODS = 1.0
+#: levels counted directly besides the x1 nodes: the backlash boundaries, in this order
+EXTRA_LEVELS = (BACKSIDE_LEVEL, CONTACT_LEVEL)
 
 
 class Plan(NamedTuple):
@@ -54,6 +63,13 @@ class Plan(NamedTuple):
     seed: int
     n_samples: int
     chunk_size: int
+    lev: np.ndarray  # (2,) counted levels a_j = lev[0] + j / lev[1]: the x1 nodes
+    n_lev: int
+    extra: np.ndarray  # (2,) EXTRA_LEVELS
+    mark_ptr: np.ndarray  # (n_steps + 2,) int64: crossing-window marks per time index
+    mark_save: np.ndarray  # (n_marks,) int64
+    mark_sign: np.ndarray  # (n_marks,) int64
+    window: np.ndarray  # (n_save, 2): model times (start, end) of each crossing window
 
     @property
     def d(self) -> int:
@@ -69,26 +85,39 @@ class Plan(NamedTuple):
 
 @dataclass
 class Tally:
-    """Merged chunk results: counts (int64) and moment sums (float64, added in chunk order)."""
+    """Merged chunk results: counts (int64) and moment sums (float64, added in chunk order).
+    The count arrays ``above .. cross_x`` are those of :func:`kernels.simulate_chunk`."""
 
     marg: np.ndarray  # (n_save, 4, n_max)
     joint: np.ndarray  # (n_save, n1, n2)
     outside: np.ndarray  # (n_save, 4, 3): below, above, NaN per axis
     sums: np.ndarray  # (n_save, d)
     sums2: np.ndarray  # (n_save, d, d)
+    above: np.ndarray  # (n_save, n_lev + 1): samples by number of levels below x1
+    above_x: np.ndarray  # (n_save, n_extra): samples with x1 > extra level
+    cross: np.ndarray  # (n_save, 2, n_lev + 1): up/down crossings, difference over levels
+    cross_x: np.ndarray  # (n_save, 2, n_extra): up/down crossings of the extra levels
     next_chunk: int = 0
 
     @classmethod
     def zeros(cls, plan: Plan, n_chunks: int | None = None) -> Tally:
         lead = () if n_chunks is None else (n_chunks,)
         s, d, nmax = plan.n_save, plan.d, int(plan.nbin.max())
+        nl, ne = plan.n_lev + 1, plan.extra.size
         return cls(
             np.zeros(lead + (s, 4, nmax), np.int64),
             np.zeros(lead + (s, int(plan.nbin[0]), int(plan.nbin[1])), np.int64),
             np.zeros(lead + (s, 4, 3), np.int64),
             np.zeros(lead + (s, d)),
             np.zeros(lead + (s, d, d)),
+            np.zeros(lead + (s, nl), np.int64),
+            np.zeros(lead + (s, ne), np.int64),
+            np.zeros(lead + (s, 2, nl), np.int64),
+            np.zeros(lead + (s, 2, ne), np.int64),
         )
+
+    #: the integer count arrays (summed over chunks in any order, exactly)
+    COUNTS = ("marg", "joint", "outside", "above", "above_x", "cross", "cross_x")
 
     def merge(self, first_chunk: int, part: Tally) -> None:
         """Add ``part`` (chunk-leading arrays of chunks ``first_chunk, ...``); must be the next
@@ -96,9 +125,8 @@ class Tally:
         if first_chunk != self.next_chunk:
             raise RuntimeError(f"chunk {first_chunk} merged out of order "
                                f"(expected {self.next_chunk})")
-        self.marg += part.marg.sum(axis=0)
-        self.joint += part.joint.sum(axis=0)
-        self.outside += part.outside.sum(axis=0)
+        for name in self.COUNTS:
+            getattr(self, name)[...] += getattr(part, name).sum(axis=0)
         for j in range(part.sums.shape[0]):  # sequential, in chunk order
             self.sums += part.sums[j]
             self.sums2 += part.sums2[j]
@@ -111,15 +139,30 @@ def chunk_generator(seed: int, k: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(k,))))
 
 
-def run_chunks(plan: Plan, first: int, count: int) -> Tally:
+def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
+               fresh: bool = True) -> Tally:
     """Simulate chunks ``first .. first + count - 1`` (in parallel over numba threads);
-    returns their per-chunk results (leading axis: chunk)."""
+    returns their per-chunk results (leading axis: chunk).
+
+    ``gens``: the chunks' generators (default: fresh ones, :func:`chunk_generator`; given
+    ones advance in place); ``states``: (sum of the chunk lengths, 4) sample states the
+    chunks start from (unless ``fresh``) and end in, chunk after chunk (default: none kept)."""
     part = Tally.zeros(plan, count)
-    gens = TypedList([chunk_generator(plan.seed, k) for k in range(first, first + count)])
+    if gens is None:
+        gens = [chunk_generator(plan.seed, k) for k in range(first, first + count)]
     sizes = np.array([plan.chunk_len(k) for k in range(first, first + count)], np.int64)
-    K.simulate_batch(gens, sizes, plan.consts, plan.save_at, plan.init, plan.gp, plan.nf,
-                     plan.out, plan.scheme, plan.lin, plan.lo, plan.inv_h, plan.nbin,
-                     part.marg, part.joint, part.outside, part.sums, part.sums2)
+    if states is None:
+        states, offsets = np.empty((0, 4)), np.zeros(count + 1, np.int64)
+    else:
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        if states.shape != (offsets[-1], 4):
+            raise ValueError(f"states: shape {states.shape}, expected ({offsets[-1]}, 4)")
+    K.simulate_batch(TypedList(gens), sizes, plan.consts, plan.save_at, plan.init, plan.gp,
+                     plan.nf, plan.out, plan.scheme, plan.lin, plan.lo, plan.inv_h, plan.nbin,
+                     plan.lev, plan.n_lev, plan.extra, plan.mark_ptr, plan.mark_save,
+                     plan.mark_sign, states, offsets, fresh, part.marg, part.joint,
+                     part.outside, part.sums, part.sums2, part.above, part.above_x,
+                     part.cross, part.cross_x)
     return part
 
 
@@ -161,15 +204,51 @@ def _save_indices(times: np.ndarray, save: list[float]) -> np.ndarray:
     return save_at
 
 
-def make_plan(cfg: Config, grid: Grid, step_times=None) -> tuple[Plan, np.ndarray, float]:
-    """The worker plan of ``cfg``, with the step times and nominal dt used."""
-    times, dt = step_times_for(cfg, step_times)
-    save = cfg.save_times()
+def crossing_marks(times: np.ndarray, save_at: np.ndarray, t_w: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Crossing windows of the save times: save ``s`` at time index ``k1`` counts the
+    crossings over ``(t_k0, t_k1]``, ``t_k0`` the step time nearest to ``t_k1 - t_w`` (0 if
+    that is before the start; ``k0 = k1`` for a save at the start: an empty window).
+
+    Returns the kernel's marks ``(mark_ptr (n_steps + 2,), mark_save, mark_sign)`` (``(k0,
+    -1)`` and ``(k1, +1)`` per save, see :func:`kernels._apply_marks`) and the windows
+    ``(n_save, 2)`` in model time."""
+    n_save = int(save_at.max()) + 1
+    window = np.zeros((n_save, 2))
+    marks = []
+    tol = TIME_RTOL * max(1.0, abs(times[-1]))
+    for k1 in np.flatnonzero(save_at >= 0):
+        s = int(save_at[k1])
+        target = times[k1] - t_w
+        k0 = 0 if target <= times[0] + tol else int(np.argmin(np.abs(times[: k1 + 1] - target)))
+        window[s] = times[k0], times[k1]
+        if k0 < k1:
+            marks += [(k0, s, -1), (k1, s, 1)]
+    marks.sort()
+    idx = np.array([m[0] for m in marks], np.int64)
+    ptr = np.searchsorted(idx, np.arange(times.size + 1), side="left").astype(np.int64)
+    return (ptr, np.array([m[1] for m in marks], np.int64),
+            np.array([m[2] for m in marks], np.int64), window)
+
+
+def make_plan(cfg: Config, grid: Grid, step_times=None, *, times=None, save=None,
+              dt: float | None = None) -> tuple[Plan, np.ndarray, float]:
+    """The worker plan of ``cfg``, with the step times and nominal dt used.
+
+    ``times``/``save``/``dt`` (model time): a piece of a longer run instead of ``cfg``'s
+    schedule and save times (:mod:`gearpi.mcs.stationary`: one mesh period)."""
+    if times is None:
+        times, dt = step_times_for(cfg, step_times)
+    save = cfg.save_times() if save is None else save
     if times[-1] < save[-1] * (1 - TIME_RTOL):
         raise ValueError(f"step_times: end at {times[-1]}, before the last save time {save[-1]}")
     save_at = _save_indices(times, save)
     last = int(np.flatnonzero(save_at >= 0).max())
     times, save_at = times[: last + 1], save_at[: last + 1]
+    t_p = cfg.gear().t_p
+    mark_ptr, mark_save, mark_sign, window = crossing_marks(times, save_at,
+                                                            CROSSING_WINDOW_PERIODS * t_p)
+    x1 = grid["x1"]
     scheme = K.SCHEMES.index(cfg.mcs.scheme)
     flt, gp = cfg.noise_filter(), cfg.gear().params()
     consts = K.step_constants(times, gp, flt, scheme, post=save_at[1:] >= 0)
@@ -184,7 +263,9 @@ def make_plan(cfg: Config, grid: Grid, step_times=None) -> tuple[Plan, np.ndarra
         lo[a], inv_h[a], nbin[a] = ax.edges[0], 1.0 / ax.h, ax.n
     plan = Plan(consts, save_at, init, K.kernel_params(gp), flt.n_states, flt.out, scheme,
                 gp.case <= 1, lo, inv_h, nbin, len(save), int(cfg.mcs.seed),
-                int(cfg.mcs.n_samples), int(cfg.mcs.chunk_size))
+                int(cfg.mcs.n_samples), int(cfg.mcs.chunk_size),
+                np.array([x1.nodes[0], 1.0 / x1.h]), x1.n, np.array(EXTRA_LEVELS),
+                mark_ptr, mark_save, mark_sign, window)
     return plan, times, dt
 
 
@@ -193,7 +274,9 @@ def memory_estimate(plan: Plan, threads: int) -> int:
     ``BATCH_PER_THREAD * threads`` chunk results plus the merged tally, the step constants
     and each thread's block of sample states."""
     one = Tally.zeros(plan)
-    per_tally = sum(a.nbytes for a in (one.marg, one.joint, one.outside, one.sums, one.sums2))
+    per_tally = sum(getattr(one, f.name).nbytes for f in fields(one)
+                    if isinstance(getattr(one, f.name), np.ndarray))
     batch = BATCH_PER_THREAD * threads
-    states = threads * K.BLOCK * (4 + 6) * 8
-    return (batch + 1) * per_tally + plan.consts.nbytes + plan.save_at.nbytes + states
+    states = threads * K.BLOCK * (4 + 8) * 8
+    marks = plan.mark_ptr.nbytes + plan.mark_save.nbytes + plan.mark_sign.nbytes
+    return (batch + 1) * per_tally + plan.consts.nbytes + plan.save_at.nbytes + marks + states

@@ -12,6 +12,7 @@ from tqdm.auto import tqdm
 from ..config import Config
 from ..grid import Grid, resolve_grid
 from ..io import make_result
+from ..reliability import REGIMES
 from .engine import (
     BATCH_PER_THREAD,
     CHUNKS_PER_TASK,
@@ -66,7 +67,8 @@ def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
     return ds
 
 
-_TALLY_FIELDS = ("marg", "joint", "outside", "sums", "sums2")
+_TALLY_FIELDS = ("marg", "joint", "outside", "sums", "sums2", "above", "above_x", "cross",
+                 "cross_x")
 
 
 def _tally_state(tally: Tally, wall: float) -> tuple[dict, dict]:
@@ -82,6 +84,13 @@ def _resumed_tally(plan: Plan, checkpoint) -> tuple[Tally, float]:
     if saved is None:
         return tally, 0.0
     arrays, meta = saved
+    missing = [k for k in _TALLY_FIELDS if k not in arrays]
+    if missing:
+        from ..checkpoint import CheckpointRefused
+
+        raise CheckpointRefused(f"checkpoint error: {checkpoint.path} holds no {missing[0]} "
+                                "(written before the counted reliability measures); remove "
+                                "it to start afresh")
     for k in _TALLY_FIELDS:
         getattr(tally, k)[...] = arrays[k]  # shapes fixed by the plan (same config hash)
     tally.next_chunk = int(meta["next_chunk"])
@@ -142,8 +151,11 @@ def _run_dask(plan: Plan, bar, workers: int | None, scheduler: str | None, tally
             cluster.close()
 
 
-def assemble(cfg: Config, grid: Grid, plan: Plan, tally: Tally, times, dt) -> xr.Dataset:
-    """Densities, mass, outside fractions and moments from the merged counts and sums."""
+def assemble(cfg: Config, grid: Grid, plan: Plan, tally: Tally, times, dt,
+             save_times=None) -> xr.Dataset:
+    """Densities, mass, outside fractions, moments and the counted reliability measures
+    (:func:`counted_measures`) from the merged counts and sums; ``save_times`` (model time)
+    default ``cfg.save_times()``."""
     n = plan.n_samples
     names = grid.names
     marginals = {ax.name: tally.marg[:, a, : ax.n] / (n * ax.h) for a, ax in enumerate(grid.axes)}
@@ -172,12 +184,85 @@ def assemble(cfg: Config, grid: Grid, plan: Plan, tally: Tally, times, dt) -> xr
         "rng": "PCG64, SeedSequence(seed).spawn(n_chunks)[k] for chunk k",
         "binning": "bins centred on the nodes; a sample is binned only inside the whole grid",
     }
-    ds = make_result(cfg, "mcs", grid, cfg.save_times(), marginals, joint, inside / n,
+    data_vars.update(counted_measures(plan, tally, cfg.gear().t_p))
+    save_times = cfg.save_times() if save_times is None else save_times
+    ds = make_result(cfg, "mcs", grid, save_times, marginals, joint, inside / n,
                      data_vars, attrs)
-    ds = ds.assign_coords(axis=list(names), state=list(names), state2=list(names))
+    ds = ds.assign_coords(axis=list(names), state=list(names), state2=list(names),
+                          level_counted=("level_counted", grid["x1"].nodes),
+                          regime=("regime", list(REGIMES)))
     ds["state_mean"].attrs["long_name"] = "ensemble mean (all samples, inside the grid or not)"
     ds["state_cov"].attrs["long_name"] = "ensemble covariance (unbiased)"
+    ds["level_counted"].attrs.update(long_name="level of x1 (counted measures)", units="1")
+    for name, (long_name, units) in COUNTED_ATTRS.items():
+        ds[name].attrs.update(long_name=long_name, units=units)
+    for name in COUNTED_RATES:
+        ds[name].attrs["description"] = ("crossings per path per unit model time, averaged "
+                                          "over (crossing_window_start, time]")
+    ds.attrs["counting"] = COUNTING_NOTE
     return ds
+
+
+#: how the ``*_counted`` variables are made (stored as the result attribute ``counting``)
+COUNTING_NOTE = (
+    "counted from the samples, not from the histogram: probabilities are fractions of all "
+    "n_samples paths at the save time (inside the grid or not; NaN paths in none); crossings "
+    "are counted along every path at every step (x_prev <= a < x_new: up) over the window "
+    "(crossing_window_start, time], about one mesh period, and divided by n_samples and the "
+    "window length")
+COUNTED_ATTRS = {
+    "p_contact_loss_counted": ("fraction of paths with x1 <= 1 (no drive-side contact)", "1"),
+    "p_backside_impact_counted": ("fraction of paths with x1 < -1 (back-side contact)", "1"),
+    "p_regime_counted": ("fraction of paths in each contact regime: x1 < -1, "
+                         "-1 <= x1 <= 1, x1 > 1", "1"),
+    "exceedance_counted": ("fraction of paths with x1 > level_counted", "1"),
+    "upcrossing_rate_counted": ("counted mean up-crossing rate of x1 through level_counted",
+                                "1"),
+    "downcrossing_rate_counted": ("counted mean down-crossing rate of x1 through "
+                                  "level_counted", "1"),
+    "contact_loss_rate_counted": ("counted mean rate of contact-loss events: "
+                                  "down-crossings of x1 = 1", "1"),
+    "contact_loss_per_period_counted": ("counted contact-loss events per mesh period, "
+                                        "t_p * contact_loss_rate_counted", "1"),
+    "crossing_window_start": ("start of the window of the counted crossing rates "
+                              "(model time)", "1"),
+}
+COUNTED_RATES = ("upcrossing_rate_counted", "downcrossing_rate_counted",
+                 "contact_loss_rate_counted")
+
+
+def counted_measures(plan: Plan, tally: Tally, t_p: float) -> dict:
+    """The reliability measures of :mod:`gearpi.reliability`, counted (``name -> (dims,
+    values)``; the kernels' counts, :func:`kernels.simulate_chunk`).
+
+    With ``n`` paths, ``N_a`` of them with ``x1 > a`` at the save time and ``C^+_a`` up-
+    crossings of ``a`` over the window ``(t_0, t_s]`` (summed over the paths):
+    ``P(x1 > a) = N_a / n``, regimes from ``N_{-1}``, ``N_{1}``, ``nu+(a) = C^+_a / (n (t_s -
+    t_0))``. By the ergodic/continuity argument (Rice), ``E[C^+_a] = n int_{t_0}^{t_s}
+    nu+(a, t) dt``, so the counted rate estimates the window average of Rice's rate, up to
+    the crossings a discrete path misses between two steps (a pair of crossings inside one
+    step; O(dt^2) relative for a C^1 path x1 with x2 = dx1/dt continuous)."""
+    n = plan.n_samples
+    finite = n - tally.outside[:, 0, 2]  # NaN in x1 counts nowhere
+    suffix = np.cumsum(tally.above[:, ::-1], axis=1)[:, ::-1]
+    exceed = suffix[:, 1:] / n  # sum over the gaps above level j
+    n_back, n_cont = finite - tally.above_x[:, 0], tally.above_x[:, 1]  # EXTRA_LEVELS order
+    regime = np.stack([n_back, tally.above_x[:, 0] - n_cont, n_cont], axis=-1) / n
+    length = plan.window[:, 1] - plan.window[:, 0]
+    per = np.where(length > 0, 1.0 / (n * np.where(length > 0, length, 1.0)), np.nan)
+    cross = np.cumsum(tally.cross, axis=-1)[..., : plan.n_lev]
+    loss_rate = tally.cross_x[:, 1, 1] * per
+    return {
+        "p_contact_loss_counted": (("time",), (finite - n_cont) / n),
+        "p_backside_impact_counted": (("time",), n_back / n),
+        "p_regime_counted": (("time", "regime"), regime),
+        "exceedance_counted": (("time", "level_counted"), exceed),
+        "upcrossing_rate_counted": (("time", "level_counted"), cross[:, 0] * per[:, None]),
+        "downcrossing_rate_counted": (("time", "level_counted"), cross[:, 1] * per[:, None]),
+        "contact_loss_rate_counted": (("time",), loss_rate),
+        "contact_loss_per_period_counted": (("time",), loss_rate * t_p),
+        "crossing_window_start": (("time",), plan.window[:, 0]),
+    }
 
 
 __all__ = ["assemble", "solve_mcs"]
