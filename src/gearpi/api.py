@@ -13,20 +13,29 @@ class NotAvailable(RuntimeError):
     """A method whose engine has not landed yet."""
 
 
-def solve(cfg: Config, method: str = "pi", *, progress: bool = True, **options) -> xr.Dataset:
+def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability: bool = True,
+          **options) -> xr.Dataset:
     """Evolve the response PDF of ``cfg`` with ``method`` (``"pi"`` or ``"mcs"``) and return
     the result Dataset of the DESIGN.md contract. ``options`` go to the engine (MCS:
-    ``workers``, ``scheduler``)."""
+    ``workers``, ``scheduler``). ``reliability``: add the measures of
+    :func:`gearpi.reliability.add_reliability` (from the PDFs; an MCS result also holds the
+    same measures counted from its paths, ``*_counted``). ``[time] end = "stationary"`` runs
+    to the periodic steady state (:mod:`gearpi.stationary`)."""
     if method == "pi":
         try:
-            from .pi import solve_pi
+            from .pi import solve_pi as engine
         except ImportError:
             raise NotAvailable("method 'pi' is not available yet") from None
-        return solve_pi(cfg, progress=progress, **options)
-    if method == "mcs":
+    elif method == "mcs":
         try:
-            from .mcs import solve_mcs
+            from .mcs import solve_mcs as engine
         except ImportError:
             raise NotAvailable("method 'mcs' is not available yet") from None
-        return solve_mcs(cfg, progress=progress, **options)
-    raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    else:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    ds = engine(cfg, progress=progress, **options)
+    if reliability:
+        from .reliability import add_reliability
+
+        ds = add_reliability(ds)
+    return ds

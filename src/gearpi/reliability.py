@@ -108,8 +108,9 @@ def moments(pdf, nodes, rule: str = "trapezoid") -> tuple[np.ndarray, np.ndarray
     a, b = segments(nodes, rule)
     pl, pr = _ends(pdf, rule)
     m0, m1, m2 = (piece_moment(a, b, pl, pr, -np.inf, np.inf, n) for n in (0, 1, 2))
-    mean = m1 / m0
-    second = m2 / m0
+    with np.errstate(invalid="ignore", divide="ignore"):  # no mass on the grid: NaN
+        mean = m1 / m0
+        second = m2 / m0
     return mean, np.sqrt(np.maximum(second - mean**2, 0.0)), np.sqrt(second)
 
 
@@ -290,8 +291,11 @@ def add_reliability(ds: xr.Dataset, levels=None, rule: str | None = None) -> xr.
     downcrossing_rate(time, level)`` (levels: default the x1 nodes), ``contact_loss_rate,
     contact_loss_per_period(time)``, ``contact_loss_last_period`` (scalar, by
     :func:`events_per_period`), ``x1_quantile(time, quantile)``, ``x1_mean, x1_std,
-    x1_rms(time)``; CF ``long_name``/``units`` on each; attribute ``reliability_rule``."""
+    x1_rms(time)``; CF ``long_name``/``units`` on each; attribute ``reliability_rule``.
+    Measures ``ds`` already holds are replaced (the MCS's ``*_counted`` ones are kept)."""
     rule = rule or default_rule(ds)
+    # measures already there (gearpi.api.solve adds them) are replaced, levels and all
+    ds = ds.drop_vars([n for n in (*_ATTRS, "level", "quantile") if n in ds.variables])
     arrays = reliability_arrays(ds, levels, rule)
     levels = ds["x1"].values if levels is None else np.asarray(levels, dtype=float)
     out = ds.assign_coords(level=("level", levels), quantile=("quantile", list(QUANTILES)),
