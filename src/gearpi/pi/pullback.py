@@ -28,7 +28,13 @@ stiffness of the step's piece are the same for every node, so they are computed 
 bit-for-bit the same as :func:`~gearpi.model.sde.gear_rk4_step` (tested). Each x1 row is done
 in three loops over its nodes: the pulled-back points, the spline cells and weights (both
 vectorised), then the 6 x 6 gather; one loop per node doing all three compiled to scalar code
-and took 2.1x the time (measured, quintic, case A, one thread).
+and took 4-5x the time (measured side by side, quintic, case A, one thread: now 10.6 ns a
+node).
+
+numba's on-disk cache (``cache=True``) keys :func:`pullback` on this file only: an edit to
+the kernels it inlines from :mod:`.spline` or :mod:`gearpi.model` is not seen, and the old
+machine code is loaded (measured here: a stale pullback ran the previous gather, 25 % slower).
+After editing those, delete ``src/gearpi/**/__pycache__/*.nb[ic]``.
 """
 
 from __future__ import annotations
