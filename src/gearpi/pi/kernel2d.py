@@ -1,35 +1,68 @@
 """The second-order filter's transition kernel on the (x3, x4) grid (the 4D system, issue 5).
 
-``Z(h)``: ``z' ~ N(Phi z, Q)`` with ``z = (G, F)``, Phi and Q 2 x 2 (eq. 10, exact,
-:meth:`~gearpi.model.noise.NoiseFilter.transition`). As in 1D (:mod:`gearpi.pi.kernel`) the
-density along the filter plane is the zero-padded tensor cubic spline of its node values and the
-new node values are its integrals against the Gaussian,
+``Z(h)``: ``z' ~ N(Phi z, Q)`` with ``z = (x3, x4) = (G, F_s)``, ``Phi = expm(A h)`` and ``Q``
+2 x 2 from the filter of eq. (10) (``dG = -alpha F dt``, ``dF = (G - beta F) dt + gamma dW``,
+PSD eq. 12; the exact transition is :meth:`~gearpi.model.noise.NoiseFilter.transition`). As
+in 1D (:mod:`gearpi.pi.kernel`) the density on the filter plane is the zero-padded tensor
+cubic spline ``q(z) = sum_j c_j B_j(z)`` of its node values ``q_j`` (``c = (M3 (x) M4)^-1 q``,
+``M`` the collocation matrices) and the new node values are its exact integrals against the
+Gaussian:
 
-    K_{i,j} = int N(z_i; Phi z, Q) C_j(z) dz
-            = E_xi[ C_j(Phi^{-1}(z_i - L xi)) ] / |det Phi|,   Q = L L^T, xi ~ N(0, I),
+    p'(z_i) = sum_j G_ij c_j,   G_ij = int N(z_i; Phi z, Q) B_j(z) dz
+                                     = E_xi[ B_j(Phi^-1 (z_i - L xi)) ] / |det Phi|,     (1)
 
-a dense (n3 n4) x (n3 n4) matrix applied by one BLAS product. ``L = V diag(sigma)`` from the
-eigen-decomposition of Q: for small h, Q is nearly singular (the G direction gets variance
-~h^3), so the narrow direction takes a few Gauss-Hermite points and the wide one Gauss-Legendre
-points on pieces no longer than a fraction of the spacing (the integrand is piecewise cubic).
+``Q = L L^T``, ``xi ~ N(0, I)``. ``L = V diag(sigma)`` from the eigen-decomposition of Q: for
+small h, Q is nearly singular (the G direction gets variance ~h^3), so the narrow direction
+takes a few Gauss-Hermite points and the wide one Gauss-Legendre points on pieces no longer
+than a fraction of the spacing (the integrand is piecewise cubic). The quadrature stops at
+``XI_MAX`` standard deviations, so ``G`` is exactly zero beyond a band.
+
+**Applying it.** ``K = G (M3^-1 (x) M4^-1)`` (:func:`gaussian_kernel_2d`) is dense, since
+the inverse collocation matrices are. But ``G`` is block-banded along x3 (slices ``s = i3 n4
++ i4``): over one step G moves by ``-alpha F h`` (a cell or two) and its noise is
+``O(h^{3/2})``, so a target row ``i3`` only sees the source rows ``lo(i3) .. lo(i3) + W - 1``.
+The operator therefore runs as
+
+    c3 = (M3^-1 (x) I) q                          banded LU solve along x3
+    p'[i3] = Gb[i3, :, lo(i3) n4 : (lo(i3) + W) n4] @ c3[lo(i3) n4 : (lo(i3) + W) n4]    (2)
+
+with ``Gb = G (I (x) M4^-1)``: M4^-1 stays folded in along x4, where the F noise spreads over
+most of the axis anyway. (2) is the same linear map as ``K`` up to rounding (tested) and
+takes ``W / n3`` of its multiply-adds (W = 7 of 25 at dt = t_p/100 on the default filter
+grid). It runs per tile of :data:`COLUMN_TILE` (x1, x2) nodes, one thread each: the tile of
+``c3`` stays in cache through the solve and the ``n3`` small products (BLAS inside numba),
+where one dense product would be a single BLAS call on one thread (the engine holds BLAS to
+one thread during a run, :func:`gearpi.pi.solver.blas_threads`). Measured in BENCHMARKS.md
+(Path integration, 4D speed).
+
+Why not two 1D conditional steps: ``N(z'; Phi z, Q) = N(z3'; (Phi z)_3, Q33) N(z4'; (Phi z)_4
++ r (z3' - (Phi z)_3), s^2)`` (``r = Q43 / Q33``) does factor, but both factors depend on the
+whole source ``z`` and the second also on ``z3'``, so the integral over ``z`` does not split
+into two 1D integrals along grid axes; splitting it needs shears of the filter plane
+(resampling: interpolation error), where (2) is exact against the basis.
+
 Mass leaving through the x3 / x4 faces is not separated per face here: the engine records the
-Z step's discrete mass change as ``loss_x3x4``. When Q is not nearly singular (large steps)
-the narrow axis also takes Gauss-Legendre pieces.
+Z step's discrete mass change as ``loss_x3x4``.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 from .kernel import _basis_values
-from .spline import collocation_matrix
+from .spline import band_factors, collocation_matrix
 
 #: Gauss-Hermite points along Q's narrow axis, and Gauss-Legendre points per piece along the
 #: wide axis; the wide axis is cut at +-XI_MAX standard deviations in pieces mapping to at most
 #: PIECE_FRACTION of the finer grid spacing
 GH_POINTS, GL_POINTS, XI_MAX, PIECE_FRACTION = 7, 6, 7.0, 0.5
+#: (x1, x2) nodes per thread task of eq. (2): the task's (n3 n4, COLUMN_TILE) tile (625 x 128
+#: doubles = 640 KiB on a 25 x 25 filter grid) stays in L2 through the solve and the products
+#: (measured under load: 64 and 128 best, 256 and 512 ~20 % slower)
+COLUMN_TILE = 128
 
 
 def _quadrature_xi(sig_wide: float, span: float, h: float):
@@ -43,9 +76,11 @@ def _quadrature_xi(sig_wide: float, span: float, h: float):
     return xi, wt
 
 
-def gaussian_kernel_2d(z3: np.ndarray, z4: np.ndarray, Phi: np.ndarray, Q: np.ndarray):
-    """``K`` ((n3 n4), (n3 n4)) of ``z' ~ N(Phi z, Q)`` on the tensor grid ``z3 x z4``
-    (flattened with ``z4`` fastest, like the engine's slices)."""
+def basis_integrals_2d(z3: np.ndarray, z4: np.ndarray, Phi: np.ndarray,
+                       Q: np.ndarray) -> np.ndarray:
+    """``G`` of eq. (1), ((n3 n4), (n3 n4)), acting on tensor cubic B-spline coefficients,
+    rows = target nodes, columns = basis functions, both flattened with ``z4`` fastest (like
+    the engine's slices). Exactly zero outside the band the quadrature reaches."""
     n3, n4 = z3.size, z4.size
     h3, h4 = z3[1] - z3[0], z4[1] - z4[0]
     evals, V = np.linalg.eigh(0.5 * (Q + Q.T))
@@ -72,13 +107,107 @@ def gaussian_kernel_2d(z3: np.ndarray, z4: np.ndarray, Phi: np.ndarray, Q: np.nd
         B3 = _basis_values(s[:, 0], z3[0], h3, n3)  # (m, n3)
         B4 = _basis_values(s[:, 1], z4[0], h4, n4)  # (m, n4)
         G[i] = ((B3 * w[:, None]).T @ B4).ravel()
-    G /= abs(np.linalg.det(Phi))
+    return G / abs(np.linalg.det(Phi))
+
+
+def gaussian_kernel_2d(z3: np.ndarray, z4: np.ndarray, Phi: np.ndarray, Q: np.ndarray):
+    """The dense ``K = G (M3^-1 (x) M4^-1)`` ((n3 n4), (n3 n4)) of ``z' ~ N(Phi z, Q)``,
+    acting on node values (the reference form of :class:`BandedKernel2D`)."""
+    G = basis_integrals_2d(z3, z4, Phi, Q)
+    n3, n4 = z3.size, z4.size
     Minv = np.kron(np.linalg.inv(collocation_matrix(n3)), np.linalg.inv(collocation_matrix(n4)))
     return G @ Minv
 
 
+class BandedKernel2D:
+    """Eq. (2). State: ``Gb`` (n3, n4, n3 n4); derived: the band width ``W`` (source rows of
+    x3 per target row), the first source row ``lo`` (n3,) of each target row, and the band
+    blocks ``A`` (n3, n4, W n4) (contiguous, zero where Gb is)."""
+
+    def __init__(self, Gb: np.ndarray):
+        n3, n4, N = Gb.shape
+        self.Gb, self.n3, self.n4 = Gb, n3, n4
+        nz = (Gb.reshape(n3, n4, n3, n4) != 0.0).any(axis=(1, 3))  # (target i3, source j3)
+        first = np.where(nz.any(axis=1), nz.argmax(axis=1), 0)
+        last = np.where(nz.any(axis=1), n3 - nz[:, ::-1].argmax(axis=1), 1)
+        self.W = W = max(1, int((last - first).max()))
+        self.lo = np.clip(first, 0, n3 - W).astype(np.int64)
+        G4 = Gb.reshape(n3, n4, n3, n4)
+        self.A = np.ascontiguousarray(np.stack(
+            [G4[i, :, self.lo[i]:self.lo[i] + W, :].reshape(n4, W * n4) for i in range(n3)]))
+        self.f3 = band_factors(n3)
+        self.m3inv = np.linalg.inv(collocation_matrix(n3))
+
+    @classmethod
+    def build(cls, z3, z4, Phi, Q) -> BandedKernel2D:
+        n3, n4 = z3.size, z4.size
+        G = basis_integrals_2d(z3, z4, Phi, Q).reshape(n3 * n4, n3, n4)
+        Gb = G @ np.linalg.inv(collocation_matrix(n4)).T  # (I (x) M4^-1) along x4
+        return cls(np.ascontiguousarray(Gb.reshape(n3, n4, n3 * n4)))
+
+    def apply(self, src2: np.ndarray, dst2: np.ndarray) -> None:
+        """``dst2 = K src2`` for node values ``src2`` ((n3 n4), m) (eq. 2)."""
+        band_product(self.f3, self.A, self.lo, src2, dst2, self.n3, self.n4)
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        """``K v`` for one vector ``v`` (n3 n4,) (dense, for the mass bookkeeping)."""
+        N = self.n3 * self.n4
+        return self.Gb.reshape(N, N) @ (self.m3inv @ v.reshape(self.n3, self.n4)).ravel()
+
+
+@nb.njit(cache=True)
+def _solve_strided(f, c, first, stride, n, w):
+    """In place ``M^-1`` along the rows ``first + i stride`` (i < n) of ``c`` (., w), for
+    each of the ``w`` columns; ``f`` (5, n) the LU factors of the banded ``M``
+    (:func:`gearpi.pi.spline.band_factors`)."""
+    for i in range(1, n):
+        r, r1 = c[first + i * stride], c[first + (i - 1) * stride]
+        l1, l2 = f[0, i], f[1, i]
+        if i >= 2 and l2 != 0.0:
+            r2 = c[first + (i - 2) * stride]
+            for k in range(w):
+                r[k] -= l1 * r1[k] + l2 * r2[k]
+        else:
+            for k in range(w):
+                r[k] -= l1 * r1[k]
+    for i in range(n - 1, -1, -1):
+        r = c[first + i * stride]
+        u0, u1, u2 = f[2, i], f[3, i], f[4, i]
+        if i + 1 < n:
+            r1 = c[first + (i + 1) * stride]
+            for k in range(w):
+                r[k] -= u1 * r1[k]
+        if i + 2 < n and u2 != 0.0:
+            r2 = c[first + (i + 2) * stride]
+            for k in range(w):
+                r[k] -= u2 * r2[k]
+        for k in range(w):
+            r[k] /= u0
+
+
+@nb.njit(cache=True, parallel=True)
+def band_product(f3, A, lo, src, dst, n3, n4):
+    """Eq. (2) on ``src`` -> ``dst`` ((n3 n4), m): per tile of :data:`COLUMN_TILE` columns
+    (a thread each) copy the tile, solve the x3 collocation system in place, then one small
+    product ``A[i3] @ tile[lo[i3] n4 : (lo[i3] + W) n4]`` per target row ``i3``."""
+    S, m = src.shape
+    Wn = A.shape[2]
+    n_tiles = (m + COLUMN_TILE - 1) // COLUMN_TILE
+    for t in nb.prange(n_tiles):
+        j0 = t * COLUMN_TILE
+        j1 = min(m, j0 + COLUMN_TILE)
+        c = np.ascontiguousarray(src[:, j0:j1])
+        for i4 in range(n4):
+            _solve_strided(f3, c, i4, n4, n3, j1 - j0)
+        for i3 in range(n3):
+            a = lo[i3] * n4
+            dst[i3 * n4:(i3 + 1) * n4, j0:j1] = np.dot(A[i3], c[a:a + Wn])
+
+
 class SecondOrderZ:
-    """``Z(h)`` of the second-order filter for the engine (:mod:`gearpi.pi.solver`)."""
+    """``Z(h)`` of the second-order filter for the engine (:mod:`gearpi.pi.solver`): eq. (2)
+    on the slices ``p[s, i1, i2]``, ``s = i3 n4 + i4``. The kernel cache holds ``G`` of eq.
+    (1) as (n3, n4, n3 n4) arrays keyed by the rounded step length (part of a checkpoint)."""
 
     faces = ("x3x4",)
 
@@ -87,16 +216,32 @@ class SecondOrderZ:
         self.w = np.outer(_trapezoid(self.z3), _trapezoid(self.z4)).ravel()
         self.flt = flt
         self._cache: dict = {}
+        self._kernels: dict = {}  # key -> BandedKernel2D of the cached Gb (derived)
+
+    def kernel(self, h: float) -> BandedKernel2D:
+        key = round(h, 12)
+        Gb = self._cache.get(key)
+        if Gb is not None and Gb.ndim != 3:  # a dense K of an older checkpoint: rebuild
+            Gb = None
+        if Gb is None:
+            if len(self._cache) >= 16:
+                old = next(iter(self._cache))
+                del self._cache[old]
+                self._kernels.pop(old, None)
+            k = BandedKernel2D.build(self.z3, self.z4, *self.flt.transition(h))
+            self._cache[key] = k.Gb
+            self._kernels[key] = k
+            return k
+        k = self._kernels.get(key)
+        if k is None or k.Gb is not Gb:  # restored from a checkpoint
+            k = self._kernels[key] = BandedKernel2D(Gb)
+        return k
 
     def apply(self, t, h, src, dst, slice_mass):
-        key = round(h, 12)
-        K = self._cache.get(key)
-        if K is None:
-            if len(self._cache) >= 16:
-                self._cache.pop(next(iter(self._cache)))
-            K = self._cache[key] = gaussian_kernel_2d(self.z3, self.z4, *self.flt.transition(h))
-        np.matmul(K, src.reshape(src.shape[0], -1), out=dst.reshape(dst.shape[0], -1))
-        moved = float(self.w @ (K @ slice_mass))
+        k = self.kernel(h)
+        S = src.shape[0]
+        k.apply(src.reshape(S, -1), dst.reshape(S, -1))
+        moved = float(self.w @ k.matvec(slice_mass))
         return {"x3x4": float(self.w @ slice_mass) - moved}
 
 
