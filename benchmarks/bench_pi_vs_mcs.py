@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -32,28 +33,59 @@ def bin_average(p: np.ndarray) -> np.ndarray:
     return p + (q[2:] - 2.0 * p + q[:-2]) / 24.0
 
 
-def cached_mcs(cfg, folder: Path):
-    """The MCS result of ``cfg`` and its wall time: from ``folder`` when a file with the same
-    config is there (:func:`gearpi.io.read_cached`, keyed by :func:`gearpi.sweep.point_hash`),
-    else computed and stored."""
+def cached_solve(cfg, folder: Path, method: str = "mcs"):
+    """``(result, wall_s, cpu_s)`` of ``cfg`` solved by ``method`` ("mcs" or "pi"): from
+    ``folder`` when a file with the same method and config is there
+    (:func:`gearpi.io.read_cached`, keyed by :func:`gearpi.sweep.point_hash`), else computed
+    and stored. The times are those of the run that made the file (CPU: all threads of the
+    process; NaN in files written before it was recorded)."""
+    import resource
+
     from gearpi.io import read_cached, write_result
     from gearpi.mcs import solve_mcs
+    from gearpi.pi import solve_pi
     from gearpi.sweep import point_hash
 
-    path = folder / f"{point_hash(cfg, 'mcs')}.nc"
-    ds = read_cached(path, "mcs")
-    if ds is not None and ds.attrs.get("config") == cfg.to_toml():
-        return ds, float(ds.attrs["wall_time_s"])
-    t0 = time.perf_counter()
-    ds = solve_mcs(cfg, progress=False)
-    ds.attrs["wall_time_s"] = time.perf_counter() - t0
-    folder.mkdir(parents=True, exist_ok=True)
-    write_result(ds, path)
-    return ds, float(ds.attrs["wall_time_s"])
+    def cpu():
+        r = resource.getrusage(resource.RUSAGE_SELF)
+        return r.ru_utime + r.ru_stime
+
+    path = folder / f"{point_hash(cfg, method)}.nc"
+    ds = read_cached(path, method)
+    if ds is None or ds.attrs.get("config") != cfg.to_toml():
+        t0, c0 = time.perf_counter(), cpu()
+        ds = (solve_mcs if method == "mcs" else solve_pi)(cfg, progress=False)
+        ds.attrs["wall_time_s"] = time.perf_counter() - t0
+        ds.attrs["cpu_time_s"] = cpu() - c0
+        folder.mkdir(parents=True, exist_ok=True)
+        write_result(ds, path)
+    return ds, float(ds.attrs["wall_time_s"]), float(ds.attrs.get("cpu_time_s", math.nan))
+
+
+def cached_mcs(cfg, folder: Path):
+    """The MCS result of ``cfg`` and its wall time (:func:`cached_solve`)."""
+    ds, wall, _ = cached_solve(cfg, folder, "mcs")
+    return ds, wall
+
+
+def distances(pi, mc, n_samples: int) -> dict:
+    """At the last save time of both results (same grid): ``l1_x1, l1_x2`` (PI's node values
+    against the MCS histogram), ``l1_bin_x1, l1_bin_x2`` (PI's bin averages,
+    :func:`bin_average`) and ``noise_x1, noise_x2`` (the L1 of the MCS sampling noise alone,
+    ``gearpi.analysis.sampling_l1``)."""
+    from gearpi.analysis import l1_distance, sampling_l1
+
+    row = {}
+    for ax in ("x1", "x2"):
+        x = pi[ax].values
+        p, m = pi[f"pdf_{ax}"].values[-1], mc[f"pdf_{ax}"].values[-1]
+        row[f"l1_{ax}"] = l1_distance(p, m, x)
+        row[f"l1_bin_{ax}"] = l1_distance(bin_average(p), m, x)
+        row[f"noise_{ax}"] = sampling_l1(m, n_samples, x)
+    return row
 
 
 def main() -> None:
-    from gearpi.analysis import l1_distance, sampling_l1
     from gearpi.config import load_config
     from gearpi.pi import solve_pi
 
@@ -90,13 +122,8 @@ def main() -> None:
                 pi = solve_pi(cfg_pi, progress=False)
                 t_pi = time.perf_counter() - t0
                 row = {"case": case, "filter": preset, "stepping": stepping, "pi_s": t_pi,
-                       "mcs_s": t_mc, "samples": args.samples}
-                for ax in ("x1", "x2"):
-                    x = pi[ax].values
-                    p, m = pi[f"pdf_{ax}"].values[-1], mc[f"pdf_{ax}"].values[-1]
-                    row[f"l1_{ax}"] = l1_distance(p, m, x)
-                    row[f"l1_bin_{ax}"] = l1_distance(bin_average(p), m, x)
-                    row[f"noise_{ax}"] = sampling_l1(m, args.samples, x)
+                       "mcs_s": t_mc, "samples": args.samples,
+                       **distances(pi, mc, args.samples)}
                 rows.append(row)
                 print(f"| {case} | {preset} | {stepping} | {t_pi:.1f} | {t_mc:.1f} | "
                       f"{row['l1_x1']:.4f} | {row['l1_x2']:.4f} | {row['l1_bin_x1']:.4f} | "
