@@ -41,17 +41,19 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # pi_kernels_before
 
 
-def best(fs, repeats):
-    """min and median seconds of each callable in ``fs``, called alternately ``repeats``
-    times (after one warm-up call each), so that all see the same machine load."""
-    for f in fs:
-        f()
+def best(fs, repeats, block=5):
+    """min and median seconds of each callable in ``fs``, called ``repeats`` times each in
+    turns of ``block`` calls (after one warm-up call), so that all see the same machine load;
+    turns rather than strict alternation, so that one variant's caches and BLAS threads
+    disturb the other's calls less."""
     ts = [[] for _ in fs]
-    for _ in range(repeats):
+    for _ in range(0, repeats, block):
         for f, t in zip(fs, ts, strict=True):
-            t0 = time.perf_counter()
             f()
-            t.append(time.perf_counter() - t0)
+            for _ in range(block):
+                t0 = time.perf_counter()
+                f()
+                t.append(time.perf_counter() - t0)
     return [(min(t), float(np.median(t))) for t in ts]
 
 
