@@ -140,3 +140,15 @@ def test_two_phase_evaluation_matches_spline_at(order):
     outside = (u1 < 0) | (u1 > n1 - 1) | (u2 < 0) | (u2 > n2 - 1)
     assert outside.sum() > 500 and np.all(new[outside] == 0.0)
     assert np.count_nonzero(new[~outside]) == np.count_nonzero(~outside)
+
+
+def test_clip_and_mass_gives_the_x1_marginal_after_clipping():
+    rng = np.random.default_rng(4)
+    p = rng.standard_normal((5, 13, 9)) + 0.5
+    w1, w2, wz = rng.random(13), rng.random(9), rng.random(5)
+    m1 = np.empty(13)
+    q = p.copy()
+    m, _, _ = clip_and_mass(q, w1, w2, wz, m1)
+    want = np.einsum("s,sij,j->i", wz, np.maximum(p, 0.0), w2)
+    np.testing.assert_allclose(m1, want, rtol=1e-14)
+    assert m == pytest.approx(w1 @ want, rel=1e-14)

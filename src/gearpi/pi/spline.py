@@ -374,9 +374,10 @@ def coefficients2d(p: np.ndarray, order: int = 3) -> np.ndarray:
 
 
 @nb.njit(cache=True, fastmath={"reassoc", "contract", "nsz"})
-def _clip_slice(p, w1, w2):
+def _clip_slice(p, w1, w2, rows):
     # branch-free so the row loop vectorises (reassociated sums: rounding only; no nnan, so a
-    # NaN still propagates into the mass); 1.9x faster than the branching loop (measured)
+    # NaN still propagates into the mass); 1.9x faster than the branching loop (measured).
+    # rows[i]: the x2 integral of row i after clipping
     m, g, k = 0.0, 0.0, 0
     for i in range(p.shape[0]):
         row = p[i]
@@ -388,20 +389,32 @@ def _clip_slice(p, w1, w2):
             acc += w2[j] * (0.0 if neg else v)
             k += 1 if neg else 0
             row[j] = 0.0 if neg else v
+        rows[i] = acc
         m += w1[i] * acc
         g += w1[i] * nacc
     return m, -g, k
 
 
 @nb.njit(cache=True, parallel=True)
-def clip_and_mass(p, w1, w2, wz):
-    """Set negative values of ``p`` (S, n1, n2) to 0; return (trapezoid mass after clipping,
-    clipped mass, number of clipped nodes). ``wz`` (S,) are the filter-axis weights."""
+def _clip_all(p, w1, w2, wz, rows):
     S = p.shape[0]
     out = np.zeros((S, 3))
     for s in nb.prange(S):
-        m, g, k = _clip_slice(p[s], w1, w2)
+        m, g, k = _clip_slice(p[s], w1, w2, rows[s])
         out[s, 0] = wz[s] * m
         out[s, 1] = wz[s] * g
         out[s, 2] = k
     return out[:, 0].sum(), out[:, 1].sum(), out[:, 2].sum()
+
+
+def clip_and_mass(p, w1, w2, wz, marginal_x1=None):
+    """Set negative values of ``p`` (S, n1, n2) to 0; return (trapezoid mass after clipping,
+    clipped mass, number of clipped nodes). ``wz`` (S,) are the filter-axis weights.
+    ``marginal_x1`` (n1,), if given, receives the x1 marginal after clipping
+    (``sum_s wz[s] sum_j w2[j] p[s, :, j]``) from the same pass over ``p``, in a fixed
+    order (the same for any thread count)."""
+    rows = np.empty(p.shape[:2])
+    m, g, k = _clip_all(p, w1, w2, wz, rows)
+    if marginal_x1 is not None:
+        np.dot(wz, rows, out=marginal_x1)
+    return m, g, k
