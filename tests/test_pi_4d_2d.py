@@ -11,6 +11,13 @@ import math
 import numpy as np
 import pytest
 
+from conftest import PAPER_TOML, linear_cfg
+from gearpi.analysis import l1_distance, sampling_l1
+from gearpi.config import load_config
+from gearpi.pi import solve_pi
+from test_pi import l1_to_exact
+
+WHITE = ("noise.preset='none'", "noise.kind='white'")
 TP = 2 * math.pi / 0.65
 
 
@@ -36,3 +43,95 @@ def test_banded_filter_kernel_is_the_dense_kernel(h_periods):
     assert np.abs(dst - ref).max() <= 1e-13 * np.abs(ref).max()
     assert np.abs(k.matvec(src[:, 0]) - ref[:, 0]).max() <= 1e-13 * np.abs(ref[:, 0]).max()
     assert k.W <= (5 if h_periods == 0.01 else 13) < z3.size  # measured 5 and 13
+
+
+def sampling_l1_sd(p_hat, n_samples: int, x) -> float:
+    """Standard deviation of the L1 distance between a histogram of ``n_samples`` and its
+    true density from sampling alone (plug-in ``p_hat`` on the uniform nodes ``x``): bin counts
+    ``X_i ~ Binomial(n, p_i)``, ``Var|X_i - n p_i| = n p_i (1 - p_i) - (E|X_i - n p_i|)^2``,
+    bins taken as independent (the multinomial's correlations are negative and O(p_i p_j))."""
+    from gearpi.analysis import binomial_mad
+
+    h = x[1] - x[0]
+    w = np.full(x.size, h)
+    w[[0, -1]] *= 0.5
+    prob = np.clip(np.asarray(p_hat) * h, 0.0, 1.0)
+    var_abs = n_samples * prob * (1 - prob) - binomial_mad(n_samples, prob) ** 2
+    return float(np.sqrt(np.sum((w / h / n_samples) ** 2 * np.clip(var_abs, 0.0, None))))
+
+
+def test_white_noise_pi_matches_mcs_within_sampling_noise():
+    """2D white noise, case A with backlash (no exact solution), paper parameters, default
+    121 x 81 grid, 1 t_p: PI against an MCS "reference" run of 1e5 paths at dt = t_p/400.
+
+    Tolerance = what sampling alone allows: the expected sampling L1 (``sampling_l1``) plus 4
+    of its standard deviations (:func:`sampling_l1_sd`, 0.0019 here), plus PI's own error.
+    Measured over 10 seeds: L1 mean 0.0191 (x1), 0.0114 (x2) against sampling L1 0.0190,
+    0.0105; sd over seeds 0.0021, 0.0020 (the formula's 0.0019 agrees). PI's own allowance
+    0.004: PI 121 x 81 against PI 241 x 161 at dt = t_p/200 differs by 5e-4 (x1), 8e-4 (x2),
+    and node values against bin averages (what a histogram estimates) by 5e-4, 3e-3. Power:
+    PI with the noise intensity 20 % too high (0.06) gives L1 0.064 / 0.052, twice the
+    tolerance (0.030 / 0.022); that run must fail the same check."""
+    from gearpi.mcs import solve_mcs
+
+    n = 100_000
+    sets = [*WHITE, "time.end=1.0", f"mcs.n_samples={n}", "mcs.scheme='reference'",
+            "mcs.dt=0.0025", "mcs.seed=3"]
+    cfg = load_config(PAPER_TOML, sets)
+    mc = solve_mcs(cfg, progress=False)
+    pi = solve_pi(cfg, progress=False)
+    wrong = solve_pi(load_config(PAPER_TOML, [*sets, "model.noise_intensity=0.06"]),
+                     progress=False)
+    for ax in ("x1", "x2"):
+        x = pi[ax].values
+        m = mc[f"pdf_{ax}"].values[-1]
+        tol = sampling_l1(m, n, x) + 4 * sampling_l1_sd(m, n, x) + 0.004
+        assert l1_distance(pi[f"pdf_{ax}"].values[-1], m, x) <= tol, ax
+        assert l1_distance(wrong[f"pdf_{ax}"].values[-1], m, x) > tol, ax
+
+
+#: the linear 4D check's grid: (x1, x2) box holding the linear response's +-5 sigma over 10 t_p
+#: (as tests/test_pi.py's LINEAR_GRID) on 81 x 61 nodes, filter axes +-5 std on 15 nodes
+LINEAR_4D_GRID = ("grid.x1={min=-2.5, max=3.0, n=81}", "grid.x2={min=-2.5, max=2.5, n=61}",
+                  "grid.x3={min=-5, max=5, n=15}", "grid.x4={min=-5, max=5, n=15}")
+
+
+@pytest.mark.slow
+def test_second_order_filter_linear_matches_exact_at_1_5_10_periods():
+    """Issue 5: linear model, case A, F_alpha2 (the preset with the widest response: its PSD
+    peaks at the mesh stiffness's natural frequency), dt = t_p/100, 81 x 61 x 15 x 15 nodes:
+    L1 <= 0.003 in x1 and x2 at 1, 5 and 10 t_p (issue 5's target). Measured: x1 1.0e-4,
+    1.0e-3, 1.2e-3; x2 2.6e-4, 1.3e-3, 1.8e-3 (on 61 x 41 x 15 x 15 the 10 t_p errors are
+    4.7e-3, 4.5e-3: the final std of x1 is 0.19, 2.8 x1 spacings on 81 nodes, 1.9 on 61).
+    The filter marginals only <= 0.01 (15 nodes over +-5 std; measured 3.6e-3 .. 5.1e-3, the
+    stationary tail leaking through the faces). ~400 s of a loaded 2-core machine."""
+    cfg = linear_cfg("noise.preset='F_alpha2'", "time.save=[1.0, 5.0, 10.0]", *LINEAR_4D_GRID)
+    ds = solve_pi(cfg, progress=False)
+    err = l1_to_exact(ds, cfg, ("x1", "x2", "x3", "x4"))
+    assert err[:, :2].max() <= 0.003, err
+    assert err[:, 2:].max() <= 0.01, err
+
+
+def test_first_order_filter_tends_to_white_noise_as_alpha_grows():
+    """Issue 5: at fixed low-frequency PSD level (gamma = alpha: S(0) = 1 / (2 pi), unit white
+    noise) the 3D response tends to the 2D white-noise one as alpha grows, provided alpha dt
+    stays small (the chain freezes F_s over a gear step: at alpha dt ~ 3 the 3D run is off by
+    L1 0.11, BENCHMARKS.md). Case A, 1 t_p, 81 x 61 (x3: 21 nodes over +-5 std), each run at
+    alpha dt = 0.1 with the 2D run at the same dt. Measured L1 (x1, x2): alpha 2: 0.016,
+    0.018; alpha 8: 0.0038, 0.0070 (ratios 0.24, 0.39; the colored-noise correction decays
+    like 1 / alpha until PI's own error, ~3e-3 here, takes over). Asserted: the alpha 2 gap
+    is resolved (> 0.01) and alpha 8 at most half of it."""
+    grid = ("grid.x1={min=-2, max=3.5, n=81}", "grid.x2={min=-2, max=2, n=61}")
+    gaps = []
+    for a in (2.0, 8.0):
+        base = ["time.end=1.0", "noise.preset='none'", f"pi.dt={0.1 / (a * TP)!r}", *grid]
+        white = solve_pi(load_config(PAPER_TOML, [*base, *WHITE[1:]]), progress=False)
+        half = 5 * math.sqrt(a / 2)  # stationary std of F: gamma / sqrt(2 alpha)
+        cfg = load_config(PAPER_TOML, [*base, "noise.kind='first_order'", f"noise.alpha={a}",
+                                       f"noise.gamma={a}", f"grid.x3={{min={-half}, "
+                                       f"max={half}, n=21}}"])
+        ds = solve_pi(cfg, progress=False)
+        gaps.append([l1_distance(ds[f"pdf_{x}"].values[-1], white[f"pdf_{x}"].values[-1],
+                                 ds[x].values) for x in ("x1", "x2")])
+    gaps = np.array(gaps)
+    assert np.all(gaps[0] > 0.01) and np.all(gaps[1] <= 0.5 * gaps[0]), gaps
