@@ -1,7 +1,7 @@
 """Speed of the PI engine (issue 4): one step, a full run, and a straightforward scipy version.
 
     .venv/bin/python benchmarks/bench_pi.py [--repeats 50] [--scipy-steps 20] [--no-full]
-                                            [--before] [--order 5]
+                                            [--before] [--order 5] [--threads N]
 
 Case A, filter F2, paper parameters, 121 x 81 x 31 nodes, dt = t_p/100, 10 t_p (1000 steps).
 
@@ -163,8 +163,12 @@ def main() -> None:
     ap.add_argument("--no-full", action="store_true")
     ap.add_argument("--before", action="store_true")
     ap.add_argument("--order", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all)")
     args = ap.parse_args()
     import numba
+
+    if args.threads:
+        numba.set_num_threads(args.threads)
 
     cfg = load_config(ROOT / "examples" / "paper.toml", [f"pi.spline_order={args.order}"])
     tp = 2 * math.pi / cfg.model.Omega_h
