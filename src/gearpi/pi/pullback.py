@@ -34,7 +34,8 @@ node).
 numba's on-disk cache (``cache=True``) keys :func:`pullback` on this file only: an edit to
 the kernels it inlines from :mod:`.spline` or :mod:`gearpi.model` is not seen, and the old
 machine code is loaded (measured here: a stale pullback ran the previous gather, 25 % slower).
-After editing those, delete ``src/gearpi/**/__pycache__/*.nb[ic]``.
+After editing those, delete ``src/gearpi/**/__pycache__/*.nb[ic]``; a change to the spline
+kernels also bumps :data:`SPLINE_KERNELS_REVISION` here, which invalidates every tree's cache.
 """
 
 from __future__ import annotations
@@ -162,6 +163,9 @@ def event_inverse(t1, dt, y1, y2, fs, gp):
     return gear_rk4_step(t1 - sig, -(dt - sig), z1, z2, fs, gp)
 
 
+#: bumped with every change to :func:`~gearpi.pi.spline.spline_cells` / ``spline_gather``: an
+#: edit of this file is what invalidates numba's cache of :func:`pullback` (module docstring)
+SPLINE_KERNELS_REVISION = 3
 #: x1 rows of the destination grid per parallel task (each task allocates its row buffers
 #: once; rows are independent, so the result does not depend on the thread count)
 ROWS_PER_TASK = 16
