@@ -25,7 +25,7 @@ block row read as short vectors, :func:`_block_sum`). :func:`spline_at` is the o
 reference (tests compare the two to rounding). The prefilter's x2 pass is a recurrence along
 each row; it runs over blocks of :data:`PREFILTER_ROWS` rows at once, so the rows'
 independent recurrences overlap instead of each waiting on its own multiply-add latency (x2
-pass 4x faster, measured).
+pass about 8x faster, measured).
 """
 
 from __future__ import annotations
