@@ -394,15 +394,14 @@ def _clip_slice(p, w1, w2, rows):
 
 
 @nb.njit(cache=True, parallel=True)
-def _clip_all(p, w1, w2, wz, rows):
-    S = p.shape[0]
-    out = np.zeros((S, 3))
-    for s in nb.prange(S):
+def _clip_all(p, w1, w2, wz, rows, out):
+    # per slice only: a ``.sum()`` in here would become a parallel reduction whose order
+    # depends on the thread count (it did: the mass differed in the last bit, 1 vs 2 threads)
+    for s in nb.prange(p.shape[0]):
         m, g, k = _clip_slice(p[s], w1, w2, rows[s])
         out[s, 0] = wz[s] * m
         out[s, 1] = wz[s] * g
         out[s, 2] = k
-    return out[:, 0].sum(), out[:, 1].sum(), out[:, 2].sum()
 
 
 def clip_and_mass(p, w1, w2, wz, marginal_x1=None):
@@ -411,8 +410,9 @@ def clip_and_mass(p, w1, w2, wz, marginal_x1=None):
     ``marginal_x1`` (n1,), if given, receives the x1 marginal after clipping
     (``sum_s wz[s] sum_j w2[j] p[s, :, j]``) from the same pass over ``p``, in a fixed
     order (the same for any thread count)."""
-    rows = np.empty(p.shape[:2])
-    m, g, k = _clip_all(p, w1, w2, wz, rows)
+    rows, out = np.empty(p.shape[:2]), np.empty((p.shape[0], 3))
+    _clip_all(p, w1, w2, wz, rows, out)
     if marginal_x1 is not None:
         np.dot(wz, rows, out=marginal_x1)
-    return m, g, k
+    m, g, k = out.sum(axis=0)
+    return float(m), float(g), float(k)
