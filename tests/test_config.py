@@ -40,7 +40,7 @@ BAD = [
     ({"time": {"unit": "seconds"}}, ["time.unit", "'periods'"]),
     ({"grid": {"x1": {"min": 1, "max": 0, "n": 5}}}, ["grid.x1", "min", "max"]),
     ({"grid": {"x1": {"min": 0, "max": 1, "n": 1}}}, ["grid.x1.n", "1", ">= 4"]),
-    ({"grid": {"x1": {"min": 0, "max": 1}}}, ["grid.x1.n", "required"]),
+    ({"grid": {"x1": {"min": 10}}}, ["grid.x1", "min (10)", "smaller than max"]),
     ({"pi": {"stepping": "magic"}}, ["pi.stepping", "'fixed'"]),
     ({"pi": {"dt": 0}}, ["pi.dt", "> 0"]),
     ({"pi": {"dt_min": 0.5, "dt_max": 0.1}}, ["pi", "dt_min"]),

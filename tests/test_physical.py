@@ -423,8 +423,9 @@ def test_example_config_loads_and_lands_in_the_papers_regime():
 # -- results in physical units ---------------------------------------------------------------
 def gaussian_result(mu=(0.3, -0.1), sd=(0.4, 0.3)):
     """A result Dataset whose x1, x2 PDFs are known Gaussians (independent, so the joint is
-    their product), on the grid of the example config."""
-    cfg = load_config(EXAMPLE)
+    their product), on the grid of the example config with x2 widened to +-2.5 (>= 8 std of
+    the default Gaussian, so truncation stays below the 1e-6 the moment checks allow)."""
+    cfg = load_config(EXAMPLE, ["grid.x2.min=-2.5", "grid.x2.max=2.5"])
     grid = resolve_grid(cfg)
     gauss = [np.exp(-0.5 * ((grid[a].nodes - m) / s) ** 2) / (s * math.sqrt(2 * math.pi))
              for a, m, s in zip(("x1", "x2"), mu, sd, strict=True)]

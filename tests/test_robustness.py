@@ -371,7 +371,7 @@ def test_loss_thresholds():
     grid = resolve_grid(load_config(PAPER_TOML))
     assert loss_messages({"x1_hi": LOSS_WARN / 2}, grid) == []
     (msg,) = loss_messages({"x1_hi": 2 * LOSS_WARN, "x2_lo": 0.0}, grid)
-    assert "x1_hi" in msg and "grid.x1.max (now 3.5)" in msg
+    assert "x1_hi" in msg and f"grid.x1.max (now {grid['x1'].max:.4g})" in msg
     with pytest.raises(GuardError, match=r"grid\.x3\.min"):
         loss_messages({"x3_lo": 2 * LOSS_HARD}, grid)
     assert len(loss_messages({"x3_lo": 2 * LOSS_HARD}, grid, allow=True)) == 1

@@ -137,13 +137,15 @@ class TimeConfig(_Section):
 
 
 class AxisConfig(_Section):
-    min: float
-    max: float
-    n: Annotated[int, Field(ge=4)]  # cubic B-splines need at least 4 nodes
+    """One axis; a key left out takes its default (:func:`gearpi.grid.resolve_grid`)."""
+
+    min: float | None = None
+    max: float | None = None
+    n: Annotated[int, Field(ge=4)] | None = None  # cubic B-splines need at least 4 nodes
 
     @model_validator(mode="after")
     def _bounds(self):
-        if not self.min < self.max:
+        if self.min is not None and self.max is not None and not self.min < self.max:
             raise ValueError(f"min ({self.min}) must be smaller than max ({self.max})")
         return self
 
@@ -471,9 +473,15 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
 
 def config_from_dict(data: dict) -> Config:
     try:
-        return Config.model_validate(data)
+        cfg = Config.model_validate(data)
     except ValidationError as err:
         raise ConfigError(_format_error(err, Config)) from None
+    g = cfg.grid
+    if any(a is not None and None in (a.min, a.max) for a in (g.x1, g.x2, g.x3, g.x4)):
+        from .grid import resolve_grid  # an axis given in part: its defaults must fit
+
+        resolve_grid(cfg)
+    return cfg
 
 
 def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] = ()) -> Config:

@@ -679,3 +679,31 @@ def format_report(report: dict) -> str:
         f"{it['periods_used_mean']:.0f} periods on average (max {it['periods_used_max']})",
     ]
     return "\n".join(lines)
+
+
+# -- the region the PDF can reach (default grid bounds) --------------------------------------
+#: points on the initial PDF's ellipse (eq. 20) whose deterministic orbits bound the default grid
+ENVELOPE_RING = 32
+#: radius of that ellipse, in initial standard deviations (99.98 % of a 2D Gaussian inside)
+ENVELOPE_STDS = 4.0
+
+
+def envelope(cfg: Config, periods: float, *, steps_per_period: int = 100
+             ) -> tuple[float, float, float, float]:
+    """``(x1_min, x1_max, x2_min, x2_max)`` swept over ``periods`` mesh periods by the noise-free
+    flow (eqs. 1-2 with ``F_s = 0``) from the centre of the initial PDF and
+    :data:`ENVELOPE_RING` points on its ``ENVELOPE_STDS``-sigma ellipse. The flow contracts
+    area (``exp(-2 zeta t)``), so these orbits bound the deterministic transport of the initial
+    PDF's bulk onto its attractors; :func:`gearpi.grid.resolve_grid` adds the noise's spread."""
+    gear = cfg.gear()
+    m, s = cfg.initial.mean, cfg.initial.std
+    a = 2.0 * math.pi * np.arange(ENVELOPE_RING) / ENVELOPE_RING
+    x1 = np.concatenate([[m[0]], m[0] + ENVELOPE_STDS * s[0] * np.cos(a)])
+    x2 = np.concatenate([[m[1]], m[1] + ENVELOPE_STDS * s[1] * np.sin(a)])
+    n = max(1, math.ceil(periods - 1e-9))
+    lo1, hi1, lo2, hi2 = np.inf, -np.inf, np.inf, -np.inf
+    for u, v in zip(x1, x2, strict=True):
+        o = orbit(gear, u, v, n, steps_per_period=steps_per_period)
+        lo1, hi1 = min(lo1, o.q_min, o.x1.min()), max(hi1, o.q_max, o.x1.max())
+        lo2, hi2 = min(lo2, o.x2.min()), max(hi2, o.x2.max())
+    return float(lo1), float(hi1), float(lo2), float(hi2)

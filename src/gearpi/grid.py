@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from .config import AxisConfig, Config
+from .config import AxisConfig, Config, ConfigError
 
 #: default node counts per axis (x1, x2, then filter axes for 1 and 2 filter states)
-DEFAULT_N = {"x1": 121, "x2": 81, "x3_first": 31, "x3_second": 25, "x4": 25}
+#: 241 x 161 in (x1, x2): the coarsest measured to meet issue 4's L1 <= 0.015 against MCS at
+#: 10 t_p in cases A (F1, F2, F3) and B (121 x 81 misses it for A-F1, A-F3 and B; BENCHMARKS)
+DEFAULT_N = {"x1": 241, "x2": 161, "x3_first": 31, "x3_second": 25, "x4": 25}
 #: half-width of a default filter axis, in stationary standard deviations
 FILTER_HALF_WIDTH_STD = 5.0
 
@@ -70,22 +74,87 @@ class Grid:
         return tuple(a.n for a in self.axes)
 
 
+#: half-width added to the deterministic envelope, in stationary response std of the noise
+NOISE_MARGIN_STD = 5.0
+#: half-width of the initial-PDF part of the default box, in initial std (eq. 20)
+INITIAL_HALF_WIDTH_STD = 5.0
+
+
+def response_noise_std(cfg: Config) -> tuple[float, float]:
+    """Stationary std of ``(x1, x2)`` that the noise alone drives in the linear oscillator
+    ``x1'' + 2 zeta x1' + k_mean x1 = g F_s`` (the mean mesh stiffness; ``g`` the noise's gain on
+    the load: ``lambda`` in case A, ``lambda c`` in B, ``A lambda`` in D, and in C
+    ``A min(lambda t_end, 1)``: a frequency error moves the phase by ``lambda F_s t``).
+    A Lyapunov equation of the (x1, x2, filter) system; for sizing the grid, not an answer."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    from .model.gear import mesh_stiffness_array
+
+    gp = cfg.gear().params()
+    flt = cfg.noise_filter()
+    tp = 2.0 * np.pi / gp.Omega_h
+    amp = gp.F_ah * gp.c
+    t_end = max(cfg.save_times())
+    g = (gp.lam, gp.lam * gp.c, amp * min(gp.lam * t_end, 1.0), amp * gp.lam)[gp.case]
+    k = float(mesh_stiffness_array(np.linspace(0.0, tp, 64, endpoint=False), gp).mean())
+    n = flt.n_states
+    M = np.zeros((2 + n, 2 + n))
+    M[0, 1], M[1, 0], M[1, 1] = 1.0, -k, -2.0 * gp.zeta
+    B = np.zeros(2 + n)
+    if n == 0:
+        B[1] = g
+    else:
+        M[1, 2 + flt.out] = g
+        M[2:, 2:] = flt.drift_matrix
+        B[2:] = flt.diffusion_vector
+    P = solve_continuous_lyapunov(M, -np.outer(B, B))
+    return float(np.sqrt(P[0, 0])), float(np.sqrt(P[1, 1]))
+
+
+@lru_cache(maxsize=64)
+def _default_xbox(toml: str) -> tuple[float, float, float, float]:
+    cfg = Config.model_validate(tomllib.loads(toml))  # valid: it came from a Config
+    from .deterministic import envelope
+
+    m, s = cfg.initial.mean, cfg.initial.std
+    periods = max(cfg.save_times()) * cfg.model.Omega_h / (2 * np.pi)
+    e1lo, e1hi, e2lo, e2hi = envelope(cfg, periods)
+    s1, s2 = response_noise_std(cfg)
+    w = INITIAL_HALF_WIDTH_STD
+    return (min(m[0] - w * s[0], e1lo - NOISE_MARGIN_STD * s1),
+            max(m[0] + w * s[0], e1hi + NOISE_MARGIN_STD * s1),
+            min(m[1] - w * s[1], e2lo - NOISE_MARGIN_STD * s2),
+            max(m[1] + w * s[1], e2hi + NOISE_MARGIN_STD * s2))
+
+
+def default_xbox(cfg: Config) -> tuple[float, float, float, float]:
+    """Default ``(x1_min, x1_max, x2_min, x2_max)``: the initial PDF's +-5 std box (eq. 20)
+    joined with the noise-free orbits of its bulk over the run (:func:`gearpi.deterministic.
+    envelope`: transients and attractors) widened by :data:`NOISE_MARGIN_STD` times
+    :func:`response_noise_std`. Cached per config."""
+    return _default_xbox(cfg.to_toml())
+
+
 def _axis(name: str, given: AxisConfig | None, lo: float, hi: float, n: int) -> Axis:
-    if given is not None:
-        return Axis(name, given.min, given.max, given.n)
-    return Axis(name, lo, hi, n)
+    """An axis from its ``[grid]`` entry, each key left out taking its default."""
+    g = given or AxisConfig()
+    a = Axis(name, lo if g.min is None else g.min, hi if g.max is None else g.max,
+             n if g.n is None else g.n)
+    if not a.min < a.max:
+        raise ConfigError(f"config error: grid.{name}: min ({a.min:.6g}) must be smaller than "
+                          f"max ({a.max:.6g}) (a key left out takes its default)")
+    return a
 
 
 def resolve_grid(cfg: Config) -> Grid:
-    """The grid of ``cfg``: axes given in ``[grid]`` as they are; the others from the initial
-    PDF (mean +- 5 std) widened to cover the paper's attractors (x1 in [-2, 3.5],
-    x2 in [-2, 2]) and, for filter axes, +- 5 stationary std of the filter."""
-    m, s = cfg.initial.mean, cfg.initial.std
+    """The grid of ``cfg``: keys given in ``[grid]`` as they are, the others by default: the
+    (x1, x2) bounds of :func:`default_xbox`, filter axes +- :data:`FILTER_HALF_WIDTH_STD`
+    stationary std, node counts :data:`DEFAULT_N`."""
     g = cfg.grid
-    axes = [
-        _axis("x1", g.x1, min(m[0] - 5 * s[0], -2.0), max(m[0] + 5 * s[0], 3.5), DEFAULT_N["x1"]),
-        _axis("x2", g.x2, min(m[1] - 5 * s[1], -2.0), max(m[1] + 5 * s[1], 2.0), DEFAULT_N["x2"]),
-    ]
+    need = any(a is None or a.min is None or a.max is None for a in (g.x1, g.x2))
+    lo1, hi1, lo2, hi2 = default_xbox(cfg) if need else (0.0, 1.0, 0.0, 1.0)
+    axes = [_axis("x1", g.x1, lo1, hi1, DEFAULT_N["x1"]),
+            _axis("x2", g.x2, lo2, hi2, DEFAULT_N["x2"])]
     flt = cfg.noise_filter()
     if flt.n_states:
         std = np.sqrt(np.diag(flt.stationary_covariance())) * FILTER_HALF_WIDTH_STD

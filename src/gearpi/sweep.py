@@ -173,7 +173,38 @@ def make_points(base: dict, params: Sequence[Param]) -> list[Point]:
         except ConfigError as err:
             raise SweepError(f"sweep point {label}: {err}") from None
         points.append(Point(index, values, cfg, label))
-    return points
+    return _common_xgrid(points)
+
+
+def _common_xgrid(points: list[Point]) -> list[Point]:
+    """Give every point the same (x1, x2) axes, so that their PDFs stack: where the default
+    grid differs between points (its bounds follow each point's orbits and noise,
+    :func:`gearpi.grid.default_xbox`), the union of the points' boxes with the largest node
+    count. Axes given in full in the base config or swept are left as they are."""
+    from .grid import resolve_grid
+
+    grids = [resolve_grid(pt.cfg) for pt in points]
+    fixed = {}
+    for name in ("x1", "x2"):
+        axes = [g[name] for g in grids]
+        if all(a == axes[0] for a in axes):
+            continue
+        fixed[name] = {"min": min(a.min for a in axes), "max": max(a.max for a in axes),
+                       "n": max(a.n for a in axes)}
+    if not fixed:
+        return points
+    out = []
+    for pt in points:
+        data = tomllib.loads(pt.cfg.to_toml())
+        grid = data.setdefault("grid", {})
+        for name, axis in fixed.items():
+            given = getattr(pt.cfg.grid, name)
+            if given is not None and None not in (given.min, given.max, given.n):
+                continue  # given (or swept) in full: the user's axis
+            grid[name] = {**axis, **{k: v for k, v in (given.model_dump() if given else {}
+                                                       ).items() if v is not None}}
+        out.append(Point(pt.index, pt.values, config_from_dict(data), pt.label))
+    return out
 
 
 def load_base(path: str | Path, overrides: Sequence[str] = ()) -> dict:

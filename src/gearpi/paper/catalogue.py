@@ -52,7 +52,7 @@ class Level:
 
 QUICK = Level("quick", (56, 41, 15), (41, 31, 11, 11), 0.02, 20_000, 0.005, 20, True, (31, 21),
               note="coarse grids and few samples: the whole set in minutes")
-FULL = Level("full", (121, 81, 31), (101, 71, 21, 21), 0.01, 1_000_000, 0.002, 50, False,
+FULL = Level("full", (241, 161, 31), (101, 71, 21, 21), 0.01, 1_000_000, 0.002, 50, False,
              (61, 41), note="gearpi's default 3D grid, a 4D grid of 3.2 million nodes, 10^6 "
              "MCS samples")
 LEVELS = {"quick": QUICK, "full": FULL}

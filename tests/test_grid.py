@@ -1,0 +1,50 @@
+"""Default grids (gearpi.grid.resolve_grid): partly given axes, bounds from the initial PDF, the
+noise-free orbits and the noise's spread."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import PAPER_TOML, linear_cfg
+from gearpi.config import ConfigError, load_config
+from gearpi.exact import gaussian_moments
+from gearpi.grid import DEFAULT_N, default_xbox, resolve_grid, response_noise_std
+
+
+def test_axis_keys_left_out_take_their_defaults():
+    full = resolve_grid(load_config(PAPER_TOML))
+    part = resolve_grid(load_config(PAPER_TOML, ["grid.x1.n=61", "grid.x2.max=3.0"]))
+    assert part["x1"].n == 61 and part["x1"].min == full["x1"].min
+    assert part["x1"].max == full["x1"].max
+    assert part["x2"].max == 3.0 and part["x2"].min == full["x2"].min
+    assert part["x2"].n == DEFAULT_N["x2"] and part["x3"] == full["x3"]
+    with pytest.raises(ConfigError, match=r"grid.x1: min \(9\) must be smaller"):
+        load_config(PAPER_TOML, ["grid.x1.min=9"])
+
+
+def test_default_box_covers_the_initial_pdf_and_the_attractors():
+    """The paper's case: the initial PDF's +-5 std (x1 in [-2.5, 2.5], x2 in [-1.25, 1.25]),
+    and both period-1 attractors (q in [1.069, 1.489] and [-0.606, 2.309], tests/
+    test_deterministic.py) with the noise's 5-std spread (~0.11 for F2) beyond them."""
+    lo1, hi1, lo2, hi2 = default_xbox(load_config(PAPER_TOML))
+    s1, _ = response_noise_std(load_config(PAPER_TOML))
+    assert lo1 <= -2.5 and hi1 >= 2.309 + 5 * s1 and lo2 <= -1.25 and hi2 >= 1.25
+    # case D's noise is ten times weaker: its box is tighter around the same orbits
+    d = default_xbox(load_config(PAPER_TOML, ["model.case='D'"]))
+    assert d[1] < hi1 and d[1] >= 2.309
+
+
+def test_response_noise_std_is_the_linear_oscillators_stationary_std():
+    """Against the exact moment ODEs (gearpi.exact) of the linear model with constant
+    stiffness k = 1, no harmonic load, after 60 t_p (initial variance decayed by
+    exp(-2 zeta t) = 1e-25): the Lyapunov solution must agree to the ODE tolerance (1e-6)."""
+    for noise in (["noise.preset='F1'"], ["noise.preset='F_alpha2'"],
+                  ["noise.preset='none'", "noise.kind='white'"]):
+        cfg = linear_cfg("model.stiffness.kind='constant'", "model.F_ah=0.0", "time.end=60",
+                         *noise)
+        s1, s2 = response_noise_std(cfg)
+        _, P = gaussian_moments(cfg, [60 * 2 * math.pi / 0.65])
+        assert np.allclose([s1, s2], np.sqrt([P[0, 0, 0], P[0, 1, 1]]), rtol=1e-6), noise
