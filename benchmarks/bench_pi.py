@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+ISSUE_GRID = ("grid.x1={min=-2.5, max=3.5, n=121}", "grid.x2={min=-2.0, max=2.0, n=81}")
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # pi_kernels_before
 
 
@@ -170,7 +171,9 @@ def main() -> None:
     if args.threads:
         numba.set_num_threads(args.threads)
 
-    cfg = load_config(ROOT / "examples" / "paper.toml", [f"pi.spline_order={args.order}"])
+    # issue 4's benchmark grid, 121 x 81 x 31 (the default is now 241 x 161 x 31, for accuracy)
+    cfg = load_config(ROOT / "examples" / "paper.toml", [f"pi.spline_order={args.order}",
+                                                         *ISSUE_GRID])
     tp = 2 * math.pi / cfg.model.Omega_h
     dt = tp / 100
     print(f"machine: {os.cpu_count()} cores, numba threads {numba.get_num_threads()}, "
