@@ -224,7 +224,7 @@ def main() -> None:
     wall = None
     if not args.no_full:
         warm = load_config(ROOT / "examples" / "paper.toml",
-                           ["time.end=0.05", f"pi.spline_order={args.order}"])
+                           ["time.end=0.05", f"pi.spline_order={args.order}", *ISSUE_GRID])
         for w in which:
             full_run(warm, w)
         for w in which:
