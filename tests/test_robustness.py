@@ -534,7 +534,7 @@ BAD = st.sampled_from([
     ("mcs.n_samples", "0"), ("mcs.n_samples", "-5"), ("mcs.n_samples", "'many'"),
     ("time.end", "-1"), ("time.end", "nan"), ("time.end", "inf"),
     ("grid.x1", "{min=1, max=0, n=5}"),
-    ("grid.x1", "{min=0, max=1, n=2}"), ("grid.x1", "{min=0, max=1}"), ("model.case", "'E'"),
+    ("grid.x1", "{min=0, max=1, n=2}"), ("grid.x1", "{min=999}"), ("model.case", "'E'"),
     ("noise.kind", "'pink'"), ("model.bogus", "1"), ("mcs.seed", "-1"), ("pi.dt", "0"),
     ("time.save", "[0.5, 0.1]"), ("model.Omega_h", "0"), ("mcs.chunk_size", "1.5"),
 ])
