@@ -426,6 +426,10 @@ class PIEngine:
         cfg = self.cfg
         sched = Schedule(cfg, self.grid["x1"].nodes)
         x1_now = lambda: self.box[0].nodes  # noqa: E731 - the adaptive box moves the nodes
+
+        def eq21_marginal():  # only eq. (21) steps read the x1 marginal: a pass over p saved
+            return self._native_marginals()[0] if sched.kind == "adaptive" else None
+
         save = np.asarray(cfg.save_times())
         saved_t, saved = [], []
         if np.any(np.isclose(save, 0.0, atol=1e-15)):
@@ -441,7 +445,7 @@ class PIEngine:
         if t_end <= 0.0:  # nothing to evolve: the result is the initial PDF
             bar.close()
             return self._result(saved_t, saved, 0, time.perf_counter() - wall0)
-        pdf_x1 = self._native_marginals()[0]
+        pdf_x1 = eq21_marginal()
         t1 = sched.next_time(t, pdf_x1, x1_now())
         mass = self.red.mass(self.p)
         losses = self.z_step(t, 0.5 * (t1 - t))
@@ -463,11 +467,11 @@ class PIEngine:
                 if t1 >= t_end:
                     t, n_steps = t1, n_steps + 1
                     break
-                pdf_x1 = self._native_marginals()[0]
+                pdf_x1 = eq21_marginal()
                 t2 = sched.next_time(t1, pdf_x1, x1_now())
                 losses = self.z_step(t1, 0.5 * (t2 - t1))
             else:
-                pdf_x1 = self._native_marginals()[0]
+                pdf_x1 = eq21_marginal()
                 t2 = sched.next_time(t1, pdf_x1, x1_now())
                 lz = self.z_step(t + 0.5 * dt, 0.5 * dt + 0.5 * (t2 - t1))
                 self._merge(losses, lz)
