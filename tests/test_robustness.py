@@ -405,7 +405,7 @@ def test_step_guard_accumulates_losses_incrementally():
 
 
 def test_resolution_warnings_fire_with_suggested_values():
-    ok = load_config(PAPER_TOML)  # F2, 121 x 81 x 31, dt = t_p/100: measured accurate
+    ok = load_config(PAPER_TOML)  # F2, the default grid, dt = t_p/100: measured accurate
     assert resolution_warnings(ok) == []
     white = load_config(PAPER_TOML, ["noise.preset='none'", "noise.kind='white'"])
     (msg,) = resolution_warnings(white)
@@ -423,6 +423,12 @@ def test_resolution_warnings_fire_with_suggested_values():
     dt = min(float(m.rsplit("<= ", 1)[1]) for m in msgs)
     assert resolution_warnings(load_config(PAPER_TOML, [f"pi.dt={dt * 0.99}"])) == []
     assert CFL_MAX > 10.5  # the largest ratio measured accurate (BENCHMARKS) passes
+    # case C: the chain's frozen-F_s phase error; t_p/100 measured inaccurate, t_p/400 not
+    (msg,) = [m for m in resolution_warnings(load_config(PAPER_TOML, ["model.case='C'"]))
+              if "case C" in m]
+    assert "suggested pi.dt <= " in msg
+    quiet = load_config(PAPER_TOML, ["model.case='C'", "pi.dt=0.0025"])
+    assert not any("case C" in m for m in resolution_warnings(quiet))
 
 
 # -- compare on files that are not gearpi results ---------------------------------------------

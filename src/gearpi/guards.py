@@ -38,6 +38,13 @@ KERNEL_RATIO_MIN = 1.0
 #: 1.9e-3; beyond 12 the pullback's single backward RK4 step and the first-order face-loss
 #: estimate are outside what has been measured
 CFL_MAX = 12.0
+#: case C's load cos((Omega_h + lambda F_s) t) moves its phase by lambda t dF_s when F_s moves,
+#: and the chain freezes F_s over a step, whose change has std ~sqrt(2 var alpha dt) for a
+#: first-order filter: the chain's phase error per step at the end, lambda t_end
+#: sqrt(2 Q_dt) (Q_dt: the filter's transition variance over dt), above which it was measured
+#: inaccurate (BENCHMARKS, case C, F2, 10 t_p: 2.9 at dt = t_p/100 gives L1 0.058 between the
+#: chain and the reference MCS, 1.5 at t_p/400 gives 0.012, at the sampling noise)
+CASE_C_PHASE_MAX = 1.5
 #: filter axes: the filter output is sampled to +-5 stationary std for the drift bound (the
 #: default filter axis span, gearpi.grid.FILTER_HALF_WIDTH_STD)
 FS_SPAN_STD = 5.0
@@ -175,6 +182,24 @@ def _max_accel(cfg: Config, grid: Grid) -> float:
     return float(np.abs(gear_accel_array(t, x1, x2, fs, cfg.gear().params())).max())
 
 
+def _case_c_phase(cfg: Config, dt: float, dt_key: str) -> list[str]:
+    """Case C: the frozen-F_s phase error of the chain's last step (:data:`CASE_C_PHASE_MAX`)."""
+    flt = cfg.noise_filter()
+    if cfg.model.case != "C" or flt.n_states == 0:
+        return []
+    gp = cfg.gear().params()
+    _, Q = flt.transition(dt)
+    spread = math.sqrt(2.0 * max(Q[flt.out, flt.out], 0.0))  # ~std of F_s(t + dt) - F_s(t)
+    t_end = max(cfg.save_times())
+    phase = gp.lam * t_end * spread
+    if phase <= CASE_C_PHASE_MAX:
+        return []
+    dt_ok = dt * (CASE_C_PHASE_MAX / phase) ** 2 / cfg.time_scale
+    return [f"warning: case C: the load's phase moves by {phase:.2g} rad per step at the end "
+            f"(lambda t F_s, F_s frozen over a step; > {CASE_C_PHASE_MAX:g}, measured "
+            f"inaccurate); suggested {dt_key} <= {dt_ok:.2g}"]
+
+
 def resolution_warnings(cfg: Config, grid: Grid | None = None) -> list[str]:
     """Warnings (one line each, with a suggested value) for a PI step whose noise kernel is
     narrower than a cell of its axis, or whose flow crosses more than ``CFL_MAX`` cells."""
@@ -188,6 +213,7 @@ def resolution_warnings(cfg: Config, grid: Grid | None = None) -> list[str]:
         out.append(f"warning: noise spread per step {sigma:.3g} < node spacing {ax.h:.3g} of "
                    f"{axis} ({dt_key} = {dt / cfg.time_scale:g}): the step's kernel is "
                    f"sub-grid; suggested grid.{axis}.n >= {n}")
+    out += _case_c_phase(cfg, dt, dt_key)
     speeds = {"x1": max(abs(grid["x2"].min), abs(grid["x2"].max)), "x2": _max_accel(cfg, grid)}
     for name, v in speeds.items():
         h = grid[name].h
