@@ -169,8 +169,15 @@ def _pi_args(out: Path, *extra: str) -> list[str]:
 
 
 def test_pi_sigkill_mid_run_then_resume_is_bitwise_identical(tmp_path):
+    """All three runs (reference, killed, resumed) are fresh processes: in the full suite an
+    in-process run after earlier tests differed from a fresh one in the last bits (open, see
+    the issue note), which is not what this test is about."""
+    def fresh(args):
+        return subprocess.run([sys.executable, "-m", "gearpi", *args], capture_output=True,
+                              text=True, timeout=600)
+
     ref = tmp_path / "ref.nc"
-    assert runner.invoke(app, _pi_args(ref)).exit_code == 0
+    assert fresh(_pi_args(ref)).returncode == 0
     ckdir = tmp_path / "ck"
     cmd = [sys.executable, "-m", "gearpi", *_pi_args(tmp_path / "killed.nc", "--checkpoint",
                                                     str(ckdir), "--checkpoint-every", "20")]
@@ -185,8 +192,8 @@ def test_pi_sigkill_mid_run_then_resume_is_bitwise_identical(tmp_path):
     done = load_npz(ckdir / "pi.ckpt.npz")[2]["n_steps"]
     assert 0 < done < PI_STEPS and not (tmp_path / "killed.nc").exists()
     out = tmp_path / "resumed.nc"
-    res = runner.invoke(app, _pi_args(out, "--checkpoint", str(ckdir), "--resume"))
-    assert res.exit_code == 0, res.output
+    res = fresh(_pi_args(out, "--checkpoint", str(ckdir), "--resume"))
+    assert res.returncode == 0, res.stderr
     _same_data(out, ref)  # PDFs, masses and the whole step history
     with xr.open_dataset(out) as ds:  # the run's record: steps, wall time, losses, threads
         assert ds.attrs["n_steps"] == PI_STEPS and ds.attrs["wall_time_s"] > 0
