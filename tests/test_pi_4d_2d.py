@@ -104,7 +104,7 @@ def test_second_order_filter_linear_matches_exact_at_1_5_10_periods():
     1.0e-3, 1.2e-3; x2 2.6e-4, 1.3e-3, 1.8e-3 (on 61 x 41 x 15 x 15 the 10 t_p errors are
     4.7e-3, 4.5e-3: the final std of x1 is 0.19, 2.8 x1 spacings on 81 nodes, 1.9 on 61).
     The filter marginals only <= 0.01 (15 nodes over +-5 std; measured 3.6e-3 .. 5.1e-3, the
-    stationary tail leaking through the faces). ~400 s of a loaded 2-core machine."""
+    stationary tail leaking through the faces). 118 s on the 2-core machine at load ~8."""
     cfg = linear_cfg("noise.preset='F_alpha2'", "time.save=[1.0, 5.0, 10.0]", *LINEAR_4D_GRID)
     ds = solve_pi(cfg, progress=False)
     err = l1_to_exact(ds, cfg, ("x1", "x2", "x3", "x4"))

@@ -33,7 +33,7 @@ grid). It runs per tile of :data:`COLUMN_TILE` (x1, x2) nodes, one thread each: 
 ``c3`` stays in cache through the solve and the ``n3`` small products (BLAS inside numba),
 where one dense product would be a single BLAS call on one thread (the engine holds BLAS to
 one thread during a run, :func:`gearpi.pi.solver.blas_threads`). Measured in BENCHMARKS.md
-(Path integration, 4D speed).
+(Path integration, "4D and 2D": 28.8 vs 55.9 ms a step on 81 x 61 x 25 x 25 at load 1.8).
 
 Why not two 1D conditional steps: ``N(z'; Phi z, Q) = N(z3'; (Phi z)_3, Q33) N(z4'; (Phi z)_4
 + r (z3' - (Phi z)_3), s^2)`` (``r = Q43 / Q33``) does factor, but both factors depend on the
@@ -206,8 +206,8 @@ def band_product(f3, A, lo, src, dst, n3, n4):
 
 class SecondOrderZ:
     """``Z(h)`` of the second-order filter for the engine (:mod:`gearpi.pi.solver`): eq. (2)
-    on the slices ``p[s, i1, i2]``, ``s = i3 n4 + i4``. The kernel cache holds ``G`` of eq.
-    (1) as (n3, n4, n3 n4) arrays keyed by the rounded step length (part of a checkpoint)."""
+    on the slices ``p[s, i1, i2]``, ``s = i3 n4 + i4``. The kernel cache holds ``Gb`` of eq.
+    (2) as (n3, n4, n3 n4) arrays keyed by the rounded step length (part of a checkpoint)."""
 
     faces = ("x3x4",)
 
