@@ -11,7 +11,7 @@ import pytest
 from conftest import PAPER_TOML, linear_cfg
 from gearpi.config import ConfigError, load_config
 from gearpi.exact import gaussian_moments
-from gearpi.grid import DEFAULT_N, default_xbox, resolve_grid, response_noise_std
+from gearpi.grid import DEFAULT_N, default_xbox, default_xnodes, resolve_grid, response_noise_std
 
 
 def test_axis_keys_left_out_take_their_defaults():
@@ -20,7 +20,9 @@ def test_axis_keys_left_out_take_their_defaults():
     assert part["x1"].n == 61 and part["x1"].min == full["x1"].min
     assert part["x1"].max == full["x1"].max
     assert part["x2"].max == 3.0 and part["x2"].min == full["x2"].min
-    assert part["x2"].n == DEFAULT_N["x2"] and part["x3"] == full["x3"]
+    # x2's count is x2's default on the new bounds (wider: more nodes, default_xnodes)
+    assert part["x2"].n == default_xnodes(load_config(PAPER_TOML), (0, 1, part["x2"].min, 3.0))[1]
+    assert part["x3"] == full["x3"]
     with pytest.raises(ConfigError, match=r"grid.x1: min \(9\) must be smaller"):
         load_config(PAPER_TOML, ["grid.x1.min=9"])
 
@@ -48,3 +50,24 @@ def test_response_noise_std_is_the_linear_oscillators_stationary_std():
         s1, s2 = response_noise_std(cfg)
         _, P = gaussian_moments(cfg, [60 * 2 * math.pi / 0.65])
         assert np.allclose([s1, s2], np.sqrt([P[0, 0, 0], P[0, 1, 1]]), rtol=1e-6), noise
+
+
+def test_default_node_counts_resolve_the_noise_driven_std():
+    """At least NODES_PER_NOISE_STD spacings per response_noise_std on each of x1, x2, never
+    below DEFAULT_N, odd, capped by MAX_DEFAULT_N; node counts given in [grid] are kept. F2's
+    std (0.114 in x1) is resolved by 241 x 161; F3's (0.069) is not and gets more nodes."""
+    from gearpi.grid import MAX_DEFAULT_N, NODES_PER_NOISE_STD
+
+    f2 = resolve_grid(load_config(PAPER_TOML))
+    assert f2.shape[:2] == (DEFAULT_N["x1"], DEFAULT_N["x2"])
+    for case in ("A", "B"):
+        cfg = load_config(PAPER_TOML, [f"model.case='{case}'", "noise.preset='F3'"])
+        g, s = resolve_grid(cfg), response_noise_std(cfg)
+        for ax, std, name in zip(g.axes[:2], s, ("x1", "x2"), strict=True):
+            assert DEFAULT_N[name] < ax.n <= MAX_DEFAULT_N[name] and ax.n % 2 == 1
+            assert ax.h <= std / NODES_PER_NOISE_STD  # resolved ...
+            assert (ax.max - ax.min) / (ax.n - 3) > std / NODES_PER_NOISE_STD  # ... minimally
+    d = resolve_grid(load_config(PAPER_TOML, ["model.case='D'"]))  # would need ~2700 nodes
+    assert d.shape[:2] == (MAX_DEFAULT_N["x1"], MAX_DEFAULT_N["x2"])
+    given = resolve_grid(load_config(PAPER_TOML, ["noise.preset='F3'", "grid.x1.n=61"]))
+    assert given["x1"].n == 61 and given["x2"].n > DEFAULT_N["x2"]

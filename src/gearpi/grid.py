@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from functools import lru_cache
@@ -14,6 +15,14 @@ from .config import AxisConfig, Config, ConfigError
 #: 241 x 161 in (x1, x2): the coarsest measured to meet issue 4's L1 <= 0.015 against MCS at
 #: 10 t_p in cases A (F1, F2, F3) and B (121 x 81 misses it for A-F1, A-F3 and B; BENCHMARKS)
 DEFAULT_N = {"x1": 241, "x2": 161, "x3_first": 31, "x3_second": 25, "x4": 25}
+#: default (x1, x2) node counts grow beyond DEFAULT_N until the spacing is at most
+#: 1/NODES_PER_NOISE_STD of :func:`response_noise_std`: B-F3 (std 0.069 in x1) missed the
+#: target with 2.8 spacings per std (241 nodes over 6: L1 0.019) and met it with 4.1 (361:
+#: 0.0116), A-F3 (the same std) passed at 2.8 by the smallest margin (0.0098); BENCHMARKS
+NODES_PER_NOISE_STD = 4.0
+#: the most nodes that rule gives an axis (case D's noise would ask for ~2700: its peaks need
+#: a grid per attractor, not a finer uniform one; the finest measured uniform grid is 361 x 241)
+MAX_DEFAULT_N = {"x1": 361, "x2": 241}
 #: half-width of a default filter axis, in stationary standard deviations
 FILTER_HALF_WIDTH_STD = 5.0
 
@@ -135,6 +144,21 @@ def default_xbox(cfg: Config) -> tuple[float, float, float, float]:
     return _default_xbox(cfg.to_toml())
 
 
+def default_xnodes(cfg: Config, box: tuple[float, float, float, float]) -> tuple[int, int]:
+    """Default node counts of x1 and x2 on ``box`` = (x1_min, x1_max, x2_min, x2_max):
+    :data:`DEFAULT_N`, or more (odd, at most :data:`MAX_DEFAULT_N`) so that the spacing is at
+    most ``std / NODES_PER_NOISE_STD`` of :func:`response_noise_std` (no noise: DEFAULT_N)."""
+    out = []
+    for (lo, hi), s, name in zip((box[:2], box[2:]), response_noise_std(cfg), ("x1", "x2"),
+                                 strict=True):
+        n = DEFAULT_N[name]
+        if s > 0.0:
+            need = math.ceil((hi - lo) * NODES_PER_NOISE_STD / s) + 1
+            n = max(n, min(MAX_DEFAULT_N[name], need + (need + 1) % 2))
+        out.append(n)
+    return out[0], out[1]
+
+
 def _axis(name: str, given: AxisConfig | None, lo: float, hi: float, n: int) -> Axis:
     """An axis from its ``[grid]`` entry, each key left out taking its default."""
     g = given or AxisConfig()
@@ -149,12 +173,14 @@ def _axis(name: str, given: AxisConfig | None, lo: float, hi: float, n: int) -> 
 def resolve_grid(cfg: Config) -> Grid:
     """The grid of ``cfg``: keys given in ``[grid]`` as they are, the others by default: the
     (x1, x2) bounds of :func:`default_xbox`, filter axes +- :data:`FILTER_HALF_WIDTH_STD`
-    stationary std, node counts :data:`DEFAULT_N`."""
+    stationary std, node counts :data:`DEFAULT_N` (x1, x2: :func:`default_xnodes`)."""
     g = cfg.grid
     need = any(a is None or a.min is None or a.max is None for a in (g.x1, g.x2))
     lo1, hi1, lo2, hi2 = default_xbox(cfg) if need else (0.0, 1.0, 0.0, 1.0)
-    axes = [_axis("x1", g.x1, lo1, hi1, DEFAULT_N["x1"]),
-            _axis("x2", g.x2, lo2, hi2, DEFAULT_N["x2"])]
+    x1, x2 = _axis("x1", g.x1, lo1, hi1, 1), _axis("x2", g.x2, lo2, hi2, 1)  # bounds only
+    given = all(a is not None and a.n is not None for a in (g.x1, g.x2))
+    n1, n2 = (1, 1) if given else default_xnodes(cfg, (x1.min, x1.max, x2.min, x2.max))
+    axes = [_axis("x1", g.x1, lo1, hi1, n1), _axis("x2", g.x2, lo2, hi2, n2)]
     flt = cfg.noise_filter()
     if flt.n_states:
         std = np.sqrt(np.diag(flt.stationary_covariance())) * FILTER_HALF_WIDTH_STD
