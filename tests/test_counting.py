@@ -163,21 +163,26 @@ def test_counted_crossing_rates_match_rice():
                                                                    target[1, :-1]),
                           (loss_chunk[:, s, None], target[1, -1:])):
             ok = want > 0.02  # levels with enough crossings for the chunk means
-            se = got.std(axis=0, ddof=1) / np.sqrt(N_CHUNKS)
-            z.append(((got.mean(axis=0) - want) / se)[ok])
+            se = got.std(axis=0, ddof=1)[ok] / np.sqrt(N_CHUNKS)
+            z.append((got.mean(axis=0)[ok] - want[ok]) / se)
             checked += ok.sum()
         # up and down differ by far more than T_MAX standard errors (~1e-3): a swap is caught
         assert np.abs(target[0] - target[1]).max() > 0.02
     z = np.concatenate(z)
     assert checked > 100
     assert np.abs(z).max() < T_MAX, np.abs(z).max()
-    # the result's rates are the merged counts: the mean of the chunk rates (equal chunks)
+    # the result's rates are the merged counts: the mean of the chunk rates (equal chunks),
+    # and its standard errors the batch means' computed here
     from gearpi.mcs.engine import Tally
 
     merged = Tally.zeros(plan)
     merged.merge(0, part)
     out = counted_measures(plan, merged, cfg.gear().t_p)
-    np.testing.assert_allclose(out["upcrossing_rate_counted"][1], per_chunk[:, :, 0].mean(0),
-                               rtol=1e-12)
+    for name, d in (("upcrossing_rate_counted", 0), ("downcrossing_rate_counted", 1)):
+        np.testing.assert_allclose(out[name][1], per_chunk[:, :, d].mean(0), rtol=1e-12)
+        np.testing.assert_allclose(out[f"{name}_stderr"][1], per_chunk[:, :, d].std(
+            0, ddof=1) / np.sqrt(N_CHUNKS), rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(out["contact_loss_rate_counted"][1], loss_chunk.mean(0),
                                rtol=1e-12)
+    np.testing.assert_allclose(out["contact_loss_rate_counted_stderr"][1],
+                               loss_chunk.std(0, ddof=1) / np.sqrt(N_CHUNKS), rtol=1e-9)

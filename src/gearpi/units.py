@@ -86,7 +86,9 @@ def axis_scales(cfg: Config) -> dict[str, tuple[float, str, str]]:
 #: variables of :mod:`gearpi.reliability` and the MCS result measured like x1, or rates
 X1_VALUED = ("x1_quantile", "x1_mean", "x1_std", "x1_rms")
 RATES = ("upcrossing_rate", "downcrossing_rate", "contact_loss_rate",
-         "upcrossing_rate_counted", "downcrossing_rate_counted", "contact_loss_rate_counted")
+         "upcrossing_rate_counted", "downcrossing_rate_counted", "contact_loss_rate_counted",
+         "upcrossing_rate_counted_stderr", "downcrossing_rate_counted_stderr",
+         "contact_loss_rate_counted_stderr")
 #: model-time valued variables (the MCS's counting windows)
 TIME_VALUED = ("crossing_window_start",)
 #: coordinates measured like x1 (levels of the PDF-based and of the counted measures)

@@ -97,6 +97,12 @@ class Tally:
     above_x: np.ndarray  # (n_save, n_extra): samples with x1 > extra level
     cross: np.ndarray  # (n_save, 2, n_lev + 1): up/down crossings, difference over levels
     cross_x: np.ndarray  # (n_save, 2, n_extra): up/down crossings of the extra levels
+    #: sum over the merged chunks of (chunk's crossings)^2 / (chunk's samples), per level
+    #: (n_save, 2, n_lev) and extra level (n_save, 2, n_extra): the batch-means variance of
+    #: the counted rates (:func:`gearpi.mcs.solve.counted_measures`)
+    cross_sq: np.ndarray
+    cross_x_sq: np.ndarray
+    size: np.ndarray  # (n_chunks,) samples per chunk of a part; () total of a merged tally
     next_chunk: int = 0
 
     @classmethod
@@ -114,10 +120,15 @@ class Tally:
             np.zeros(lead + (s, ne), np.int64),
             np.zeros(lead + (s, 2, nl), np.int64),
             np.zeros(lead + (s, 2, ne), np.int64),
+            np.zeros((s, 2, plan.n_lev)),
+            np.zeros((s, 2, ne)),
+            np.zeros(lead, np.int64),
         )
 
     #: the integer count arrays (summed over chunks in any order, exactly)
     COUNTS = ("marg", "joint", "outside", "above", "above_x", "cross", "cross_x")
+    #: the arrays over save times (all but ``size``)
+    PER_SAVE = (*COUNTS, "sums", "sums2", "cross_sq", "cross_x_sq")
 
     def merge(self, first_chunk: int, part: Tally) -> None:
         """Add ``part`` (chunk-leading arrays of chunks ``first_chunk, ...``); must be the next
@@ -127,9 +138,14 @@ class Tally:
                                f"(expected {self.next_chunk})")
         for name in self.COUNTS:
             getattr(self, name)[...] += getattr(part, name).sum(axis=0)
+        n_lev = self.cross_sq.shape[-1]
         for j in range(part.sums.shape[0]):  # sequential, in chunk order
             self.sums += part.sums[j]
             self.sums2 += part.sums2[j]
+            c = np.cumsum(part.cross[j], axis=-1)[..., :n_lev].astype(float)
+            self.cross_sq += c * c / part.size[j]
+            self.cross_x_sq += part.cross_x[j].astype(float) ** 2 / part.size[j]
+        self.size = self.size + part.size.sum()
         self.next_chunk += part.sums.shape[0]
 
 
@@ -151,6 +167,7 @@ def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
     if gens is None:
         gens = [chunk_generator(plan.seed, k) for k in range(first, first + count)]
     sizes = np.array([plan.chunk_len(k) for k in range(first, first + count)], np.int64)
+    part.size[...] = sizes
     if states is None:
         states, offsets = np.empty((0, 4)), np.zeros(count + 1, np.int64)
     else:

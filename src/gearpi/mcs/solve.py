@@ -67,8 +67,7 @@ def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
     return ds
 
 
-_TALLY_FIELDS = ("marg", "joint", "outside", "sums", "sums2", "above", "above_x", "cross",
-                 "cross_x")
+_TALLY_FIELDS = (*Tally.PER_SAVE, "size")
 
 
 def _tally_state(tally: Tally, wall: float) -> tuple[dict, dict]:
@@ -92,7 +91,7 @@ def _resumed_tally(plan: Plan, checkpoint) -> tuple[Tally, float]:
                                 "(written before the counted reliability measures); remove "
                                 "it to start afresh")
     for k in _TALLY_FIELDS:
-        getattr(tally, k)[...] = arrays[k]  # shapes fixed by the plan (same config hash)
+        setattr(tally, k, arrays[k].copy())  # shapes fixed by the plan (same config hash)
     tally.next_chunk = int(meta["next_chunk"])
     return tally, float(meta["wall_time_s"])
 
@@ -226,9 +225,16 @@ COUNTED_ATTRS = {
                                         "t_p * contact_loss_rate_counted", "1"),
     "crossing_window_start": ("start of the window of the counted crossing rates "
                               "(model time)", "1"),
+    "upcrossing_rate_counted_stderr": ("standard error of upcrossing_rate_counted (batch "
+                                       "means over the chunks)", "1"),
+    "downcrossing_rate_counted_stderr": ("standard error of downcrossing_rate_counted (batch "
+                                         "means over the chunks)", "1"),
+    "contact_loss_rate_counted_stderr": ("standard error of contact_loss_rate_counted (batch "
+                                         "means over the chunks)", "1"),
 }
 COUNTED_RATES = ("upcrossing_rate_counted", "downcrossing_rate_counted",
-                 "contact_loss_rate_counted")
+                 "contact_loss_rate_counted", "upcrossing_rate_counted_stderr",
+                 "downcrossing_rate_counted_stderr", "contact_loss_rate_counted_stderr")
 
 
 def counted_measures(plan: Plan, tally: Tally, t_p: float) -> dict:
@@ -241,7 +247,14 @@ def counted_measures(plan: Plan, tally: Tally, t_p: float) -> dict:
     t_0))``. By the ergodic/continuity argument (Rice), ``E[C^+_a] = n int_{t_0}^{t_s}
     nu+(a, t) dt``, so the counted rate estimates the window average of Rice's rate, up to
     the crossings a discrete path misses between two steps (a pair of crossings inside one
-    step; O(dt^2) relative for a C^1 path x1 with x2 = dx1/dt continuous)."""
+    step; O(dt^2) relative for a C^1 path x1 with x2 = dx1/dt continuous).
+
+    Standard errors of the rates (``*_stderr``) by batch means over the ``K`` chunks: with
+    chunk ``k`` holding ``n_k`` paths and ``c_k`` crossings, the per-path variance is
+    ``s^2 = (sum_k c_k^2 / n_k - C^2 / n) / (K - 1)`` and the rate's ``se = s / (sqrt(n) (t_s -
+    t_0))``; NaN with one chunk, and rough with few (its relative error is about
+    ``1 / sqrt(2 (K - 1))``: choose ``[mcs] chunk_size`` for ``K >= 10`` when they matter).
+    The probabilities are binomial: ``se = sqrt(p (1 - p) / n)``."""
     n = plan.n_samples
     finite = n - tally.outside[:, 0, 2]  # NaN in x1 counts nowhere
     suffix = np.cumsum(tally.above[:, ::-1], axis=1)[:, ::-1]
@@ -252,6 +265,13 @@ def counted_measures(plan: Plan, tally: Tally, t_p: float) -> dict:
     per = np.where(length > 0, 1.0 / (n * np.where(length > 0, length, 1.0)), np.nan)
     cross = np.cumsum(tally.cross, axis=-1)[..., : plan.n_lev]
     loss_rate = tally.cross_x[:, 1, 1] * per
+    k = plan.n_chunks
+
+    def stderr(count, sq):  # batch means (docstring), per unit time over the window
+        if k < 2:
+            return np.full(count.shape, np.nan)
+        var = np.maximum(sq - count.astype(float) ** 2 / n, 0.0) / (k - 1)
+        return np.sqrt(var / n) * n * per.reshape(per.shape + (1,) * (count.ndim - 1))
     return {
         "p_contact_loss_counted": (("time",), (finite - n_cont) / n),
         "p_backside_impact_counted": (("time",), n_back / n),
@@ -261,6 +281,12 @@ def counted_measures(plan: Plan, tally: Tally, t_p: float) -> dict:
         "downcrossing_rate_counted": (("time", "level_counted"), cross[:, 1] * per[:, None]),
         "contact_loss_rate_counted": (("time",), loss_rate),
         "contact_loss_per_period_counted": (("time",), loss_rate * t_p),
+        "upcrossing_rate_counted_stderr": (("time", "level_counted"),
+                                           stderr(cross[:, 0], tally.cross_sq[:, 0])),
+        "downcrossing_rate_counted_stderr": (("time", "level_counted"),
+                                             stderr(cross[:, 1], tally.cross_sq[:, 1])),
+        "contact_loss_rate_counted_stderr": (("time",), stderr(tally.cross_x[:, 1, 1],
+                                                               tally.cross_x_sq[:, 1, 1])),
         "crossing_window_start": (("time",), plan.window[:, 0]),
     }
 
