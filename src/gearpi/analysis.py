@@ -92,12 +92,18 @@ def sampling_l1(p_hat, n_samples: int, *coords, n_other: int | None = None,
 def poisson_difference_mad(prob, n_a: int, n_b: int) -> np.ndarray:
     """``E|a/n_a - b/n_b|`` for independent ``a ~ Poisson(n_a p)``, ``b ~ Poisson(n_b p)``,
     for each ``p`` of ``prob`` (exact sum over both laws, truncated where the tails are
-    below 1e-30): one matrix product over all bins."""
-    from scipy.stats import poisson
-
+    below 1e-30): one matrix product over the distinct values of ``prob``."""
     prob = np.asarray(prob, dtype=float).ravel()
     if prob.size == 0:
         return prob
+    # a plug-in histogram has few distinct bin probabilities (count / n): each once
+    prob, back = np.unique(prob, return_inverse=True)
+    return _poisson_difference_mad(prob, n_a, n_b)[back.ravel()]
+
+
+def _poisson_difference_mad(prob, n_a: int, n_b: int) -> np.ndarray:
+    from scipy.stats import poisson
+
     lam = max(n_a, n_b) * prob.max()
     k = np.arange(int(lam + 12.0 * math.sqrt(lam) + 40.0))
     pa = poisson.pmf(k[None, :], n_a * prob[:, None])
