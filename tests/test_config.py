@@ -38,6 +38,17 @@ BAD = [
     ({"time": {"end": 5, "save": [1, 6]}}, ["time", "save times"]),
     ({"time": {"save": [2, 1]}}, ["time", "increase"]),
     ({"time": {"unit": "seconds"}}, ["time.unit", "'periods'"]),
+    ({"time": {"end": "forever"}}, ["time.end", "'forever'", '"stationary"', ">= 0"]),
+    ({"time": {"end": True}}, ["time.end", "True", '"stationary"']),
+    ({"time": {"end": "stationary", "save": [1, 2]}}, ["time.save", "not allowed",
+                                                       "save_phases"]),
+    ({"time": {"end": 5, "tol": 1e-3}}, ["time.tol", "0.001", '"stationary" only', "5.0"]),
+    ({"time": {"max_periods": 50}}, ["time.max_periods", '"stationary" only', "10.0"]),
+    ({"time": {"end": 5, "save_phases": 4}}, ["time.save_phases", '"stationary" only']),
+    ({"time": {"end": "stationary", "tol": 0}}, ["time.tol", "0", "> 0"]),
+    ({"time": {"end": "stationary", "max_periods": 0}}, ["time.max_periods", ">= 1"]),
+    ({"time": {"end": "stationary", "max_periods": 2.5}}, ["time.max_periods", "integer"]),
+    ({"time": {"end": "stationary", "save_phases": 0}}, ["time.save_phases", ">= 1"]),
     ({"grid": {"x1": {"min": 1, "max": 0, "n": 5}}}, ["grid.x1", "min", "max"]),
     ({"grid": {"x1": {"min": 0, "max": 1, "n": 1}}}, ["grid.x1.n", "1", ">= 4"]),
     ({"grid": {"x1": {"min": 10}}}, ["grid.x1", "min (10)", "smaller than max"]),
@@ -68,6 +79,24 @@ def test_defaults_and_paper_file():
     assert cfg.noise.preset == "F2"
     assert cfg.time_scale == pytest.approx(2 * math.pi / 0.65)
     assert cfg.save_times() == pytest.approx([10 * 2 * math.pi / 0.65])
+
+
+def test_stationary_end_defaults_round_trip_and_candidate_saves():
+    """``end = "stationary"`` fills tol, max_periods, save_phases (stored in the result's
+    TOML, read back equal); a numeric end writes none of them (old configs and their hashes
+    unchanged); the candidate saves are every period sample and phase up to the cap."""
+    cfg = load_config(PAPER_TOML, ['time.end="stationary"', "time.save_phases=4"])
+    assert cfg.time.stationary and (cfg.time.tol, cfg.time.max_periods) == (1e-4, 500)
+    assert config_from_dict(tomllib.loads(cfg.to_toml())) == cfg
+    assert "max_periods = 500" in cfg.to_toml()
+    t_p = 2 * math.pi / 0.65
+    save = cfg.save_times()
+    assert len(save) == 4 * 500 + 1
+    assert save[:3] == pytest.approx([0, t_p / 4, t_p / 2]) and save[-1] == pytest.approx(
+        500 * t_p)
+    numeric = load_config(PAPER_TOML)
+    assert not numeric.time.stationary and "tol" not in numeric.to_toml()
+    assert numeric.time.tol is None and numeric.save_times() == pytest.approx([10 * t_p])
 
 
 def test_toml_round_trip_keeps_everything():

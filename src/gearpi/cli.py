@@ -143,6 +143,8 @@ def _checkpointer(cfg, method: str, folder: Path | None, every: str, resume: boo
 def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
     """``solve`` under the checkpoint control, the signal handlers and the guards; prints
     the guards' warnings (also stored in the result's ``warnings`` attribute)."""
+    import warnings
+
     from .api import NotAvailable, solve
     from .checkpoint import CheckpointError, CheckpointRefused, Interrupted
     from .grid import resolve_grid
@@ -154,6 +156,7 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
         loss_messages,
         resolution_warnings,
     )
+    from .stationary import StationaryWarning
 
     grid = resolve_grid(cfg)
     resumed = ck.resume and ck.exists()
@@ -162,7 +165,8 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
         typer.echo(line, err=True)
     ck.guard = StepGuard(grid, t_p=cfg.gear().t_p, allow=allow_loss)
     try:
-        with ck.signals():
+        with ck.signals(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", StationaryWarning)  # printed below, one line
             ds = solve(cfg, method, checkpoint=ck, **options)
         check_finite_result(ds)
         losses = loss_messages(face_losses(ds), grid, allow=allow_loss)
@@ -184,8 +188,16 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
              "GEARPI_TRACEBACK=1 shows the traceback)", 1)
     for line in losses:
         typer.echo(line, err=True)
+    stationary = ds.attrs.get("stationary_message")
+    if stationary is not None:  # [time] end = "stationary": how it ended
+        if ds.attrs.get("stationary_converged"):
+            if options.get("progress", True):
+                typer.echo(stationary)
+        else:
+            typer.echo(stationary, err=True)
     if notes or losses:
-        ds.attrs["warnings"] = "\n".join(notes + losses)
+        ds.attrs["warnings"] = "\n".join(filter(None, [ds.attrs.get("warnings"), *notes,
+                                                       *losses]))
     import numba
 
     ds.attrs.setdefault("numba_threads", numba.get_num_threads())

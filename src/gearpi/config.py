@@ -16,7 +16,14 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
@@ -121,14 +128,73 @@ class InitialConfig(_Section):
     std: tuple[Pos, Pos] = (0.5, 0.25)
 
 
+#: ``[time] end`` value of a run to the periodic steady state
+STATIONARY = "stationary"
+#: defaults filled in with ``end = "stationary"`` (and stored in the result's config): L1
+#: change of the joint (x1, x2) PDF per mesh period under which it counts as stationary; most
+#: periods run (the paper's case A needs ~360, gearpi.stationary); saves in the final period
+STATIONARY_DEFAULTS = {"tol": 1e-4, "max_periods": 500, "save_phases": 1}
+#: keys that only ``end = "stationary"`` uses
+_STATIONARY_KEYS = tuple(STATIONARY_DEFAULTS)
+
+
 class TimeConfig(_Section):
-    end: NonNeg = 10.0
+    """``end``: the final time (a number >= 0, in ``unit``), or ``"stationary"``: run until the
+    joint (x1, x2) PDF sampled once per mesh period changes by less than ``tol`` (L1) from one
+    period to the next (MCS: by less than its sampling noise plus ``tol``), at most
+    ``max_periods`` periods; the result then holds the final mesh period at ``save_phases``
+    equally spaced phases (:mod:`gearpi.stationary`). ``save`` is for a numeric ``end`` only,
+    ``tol``, ``max_periods``, ``save_phases`` for ``"stationary"`` only."""
+
+    end: float | Literal["stationary"] = 10.0
     save: list[NonNeg] | None = None
     unit: Literal["periods", "time"] = "periods"
+    tol: Pos | None = None
+    max_periods: Annotated[int, Field(ge=1, le=100_000)] | None = None
+    save_phases: Annotated[int, Field(ge=1, le=1000)] | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _stationary_defaults(cls, data):
+        """Fill the defaults of the stationary keys when ``end = "stationary"`` (so the stored
+        config names them; with a numeric end they stay None and are not written)."""
+        if isinstance(data, dict) and data.get("end") == STATIONARY:
+            data = {**STATIONARY_DEFAULTS, **data}
+        return data
+
+    @field_validator("end", mode="before")
+    @classmethod
+    def _end(cls, v):
+        if v == STATIONARY:
+            return v
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+            raise ValueError(f'allowed: a number >= 0 (in time.unit), or "{STATIONARY}"')
+        return v
+
+    @field_validator("save")
+    @classmethod
+    def _save_numeric_end(cls, v, info):
+        if v is not None and info.data.get("end") == STATIONARY:
+            raise ValueError(f'not allowed with time.end = "{STATIONARY}", whose result holds '
+                             "the final mesh period; use time.save_phases for phases in it")
+        return v
+
+    @field_validator(*_STATIONARY_KEYS)
+    @classmethod
+    def _stationary_only(cls, v, info):
+        end = info.data.get("end", STATIONARY)
+        if v is not None and end != STATIONARY:
+            raise ValueError(f'applies to time.end = "{STATIONARY}" only (now time.end = '
+                             f"{end!r}); remove it")
+        return v
+
+    @property
+    def stationary(self) -> bool:
+        return self.end == STATIONARY
 
     @model_validator(mode="after")
     def _save(self):
-        if self.save is not None:
+        if self.save is not None and not self.stationary:
             if any(s > self.end for s in self.save):
                 raise ValueError(f"save times must lie in [0, end = {self.end}]")
             if any(b <= a for a, b in pairwise(self.save)):
@@ -366,6 +432,8 @@ class Config(_Section):
     def _resolvable_times(self):
         """Save times (and 0) closer than the schedule's resolution would be merged into one
         instant (:mod:`gearpi.schedule`); refuse them rather than skip a save time."""
+        if self.time.stationary:  # period samples and phases: well apart by construction
+            return
         scale = self.time_scale
         tol = MERGE_RTOL * max(self.time.end * scale, 1.0)
         save = self.time.save if self.time.save is not None else [self.time.end]
@@ -390,7 +458,14 @@ class Config(_Section):
         return 2.0 * math.pi / self.model.Omega_h if self.time.unit == "periods" else 1.0
 
     def save_times(self) -> list[float]:
-        """Save times in model time (``[time] save``, or just ``end``)."""
+        """Save times in model time (``[time] save``, or just ``end``). With ``end =
+        "stationary"``: every instant the run may save, ``j t_p / save_phases`` for ``j = 0 ..
+        max_periods * save_phases`` (the period samples and the phases between them; the
+        engines keep only the final period, :mod:`gearpi.stationary`)."""
+        if self.time.stationary:
+            k = self.time.save_phases
+            t_p = 2.0 * math.pi / self.model.Omega_h
+            return [j * t_p / k for j in range(self.time.max_periods * k + 1)]
         save = self.time.save if self.time.save is not None else [self.time.end]
         return [s * self.time_scale for s in save]
 

@@ -27,6 +27,25 @@ quantiles and moments are conditional on the grid (normalised by the mass).
 
 Units: ``x1, x2`` dimensionless (DESIGN.md section 1); rates per unit of model time
 (``t_p = 2 pi / Omega_h``).
+
+**Counted by MCS** (``*_counted`` variables of an MCS result, made in the numba kernels,
+:func:`gearpi.mcs.solve.counted_measures`): the same quantities from the paths, not from the
+histogram. ``p_regime_counted``, ``p_contact_loss_counted``, ``p_backside_impact_counted``
+and ``exceedance_counted(time, level_counted)`` (levels: the x1 nodes) are fractions of all
+``n_samples`` paths at the save time (inside the grid or not), binomial with standard error
+``sqrt(p (1 - p) / n)``. Crossings are counted along every path at every step (``x_prev <= a
+< x_new``: up; ``x_new <= a < x_prev``: down) over the window ``(t_0, t_s]``,
+``t_0 = crossing_window_start`` the step time nearest to ``t_s - t_p`` (0 if earlier), so
+``upcrossing_rate_counted`` etc. are **time averages over about one mesh period**,
+
+    nu+_counted(a, t_s) = C+_a / (n (t_s - t_0))  ->  1/(t_s - t_0) int_{t_0}^{t_s} nu+(a, t) dt,
+
+not Rice's instantaneous ``nu+(a, t_s)`` above. The period average is what has a limit at a
+periodic steady state (``[time] end = "stationary"``, where the last window is exactly the
+final period); to compare with a PDF-based result, integrate its rates over the window
+(:func:`events_per_period` for the last period, from saves covering it). ``*_stderr``: batch
+means over the chunks. ``contact_loss_per_period_counted = t_p contact_loss_rate_counted``:
+the expected contact-loss events per mesh period, averaged over the window.
 """
 
 from __future__ import annotations

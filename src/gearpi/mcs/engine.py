@@ -249,11 +249,13 @@ def crossing_marks(times: np.ndarray, save_at: np.ndarray, t_w: float
 
 
 def make_plan(cfg: Config, grid: Grid, step_times=None, *, times=None, save=None,
-              dt: float | None = None) -> tuple[Plan, np.ndarray, float]:
+              dt: float | None = None, cache: dict | None = None
+              ) -> tuple[Plan, np.ndarray, float]:
     """The worker plan of ``cfg``, with the step times and nominal dt used.
 
     ``times``/``save``/``dt`` (model time): a piece of a longer run instead of ``cfg``'s
-    schedule and save times (:mod:`gearpi.mcs.stationary`: one mesh period)."""
+    schedule and save times (:mod:`gearpi.mcs.stationary`: one mesh period), with ``cache``
+    the filter transitions kept from piece to piece (:func:`kernels.step_constants`)."""
     if times is None:
         times, dt = step_times_for(cfg, step_times)
     save = cfg.save_times() if save is None else save
@@ -268,7 +270,7 @@ def make_plan(cfg: Config, grid: Grid, step_times=None, *, times=None, save=None
     x1 = grid["x1"]
     scheme = K.SCHEMES.index(cfg.mcs.scheme)
     flt, gp = cfg.noise_filter(), cfg.gear().params()
-    consts = K.step_constants(times, gp, flt, scheme, post=save_at[1:] >= 0)
+    consts = K.step_constants(times, gp, flt, scheme, post=save_at[1:] >= 0, cache=cache)
     init = np.zeros(8)
     init[:2], init[2:4] = cfg.initial.mean, cfg.initial.std
     if flt.n_states:

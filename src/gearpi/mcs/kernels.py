@@ -106,11 +106,14 @@ def _put(row: np.ndarray, col: int, mat: np.ndarray, idx, noise: bool = False) -
     row[col : col + 9] = block.ravel()
 
 
-def step_constants(times, gp, flt, scheme: int, post: np.ndarray) -> np.ndarray:
+def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
+                   cache: dict | None = None) -> np.ndarray:
     """Per-step constants (n_steps, N_CONST) for steps between ``times`` (model time).
 
     ``post[i]``: step ``i`` ends at a save time (rkm: apply the trailing half step there; the
-    next step then starts with a plain half step instead of a merged one).
+    next step then starts with a plain half step instead of a merged one). ``cache``: the
+    factored filter transitions by step length, kept by a caller that builds the constants
+    piece by piece (:mod:`gearpi.mcs.stationary`, one mesh period at a time).
     """
     times = np.asarray(times, dtype=float)
     n = times.size - 1
@@ -123,7 +126,7 @@ def step_constants(times, gp, flt, scheme: int, post: np.ndarray) -> np.ndarray:
         c[:, C_OUT + flt.out] = 1.0
     _stage_constants(times, gp, c)
     idx = list(range(nf)) + ([2] if scheme == SCHEME_REFERENCE else [])
-    cache: dict[float, tuple] = {}
+    cache = {} if cache is None else cache
 
     def trans(h):  # the filter's exact transition, factored; few distinct h in a schedule
         if h not in cache:

@@ -43,7 +43,15 @@ def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
     ``checkpoint``: a :class:`gearpi.checkpoint.Checkpointer` (or None): the merged tally and
     the next chunk are saved through it; a resumed run skips the merged chunks. Chunks are
     merged strictly in chunk order, so a resumed run is bit-identical to an uninterrupted one.
+
+    ``[time] end = "stationary"``: :func:`gearpi.mcs.stationary.solve_mcs_stationary`.
     """
+    if cfg.time.stationary:
+        from .stationary import solve_mcs_stationary
+
+        return solve_mcs_stationary(cfg, progress=progress, workers=workers,
+                                    scheduler=scheduler, step_times=step_times,
+                                    checkpoint=checkpoint)
     wall0 = time.perf_counter()
     grid = resolve_grid(cfg)
     plan, times, dt = make_plan(cfg, grid, step_times)

@@ -1,0 +1,183 @@
+"""MCS to the periodic steady state (``[time] end = "stationary"``; criterion and saves in
+:mod:`gearpi.stationary`).
+
+The ensemble is advanced one mesh period at a time: every period is a *segment* with its own
+plan (the steps of the whole-horizon schedule that fall in it, the period's saves), all chunks
+run it from where the previous segment left them, and the merged histogram of the period
+sample is compared with the previous one. To continue, the samples' states ``(x1, x2, z0,
+z1)`` and the chunks' generators are kept between segments: memory grows with ``n_samples``
+here, 32 bytes per sample (1e6 samples: 32 MB), unlike the one-piece run. The generators
+advance in place (numba draws from the Python object's bit generator; a dask task returns
+its chunks' generators, pickled with their state), so the random stream of chunk ``k`` is
+consumed in a fixed order: block after block within a segment, segment after segment. Hence
+the result is again bit-identical for any number of threads, locally or on dask; it differs
+(within sampling noise) from the one-piece run to the same time, which consumes a block's
+stream over all its steps before the next block.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numba as nb
+import numpy as np
+import xarray as xr
+from tqdm.auto import tqdm
+
+from ..analysis import l1_distance, sampling_l1
+from ..config import Config
+from ..grid import resolve_grid
+from ..stationary import Convergence, _refuse_checkpoint
+from .engine import (
+    BATCH_PER_THREAD,
+    CHUNKS_PER_TASK,
+    Plan,
+    Tally,
+    _save_indices,
+    chunk_generator,
+    make_plan,
+    run_chunks,
+    step_times_for,
+)
+
+
+def _take(tally: Tally, sl: slice) -> Tally:
+    """The saves ``sl`` of a merged tally (views)."""
+    return Tally(**{f: getattr(tally, f)[sl] for f in Tally.PER_SAVE}, size=tally.size)
+
+
+def _concat(a: Tally, b: Tally) -> Tally:
+    return Tally(**{f: np.concatenate([getattr(a, f), getattr(b, f)]) for f in Tally.PER_SAVE},
+                 size=b.size)
+
+
+class _Ensemble:
+    """The samples' states and the chunks' generators between segments, and how a segment
+    is run over all chunks: locally (numba threads) or on dask (``client``)."""
+
+    def __init__(self, plan: Plan, client=None):
+        self.n, self.size = plan.n_samples, plan.chunk_size
+        self.n_chunks = plan.n_chunks
+        self.gens = [chunk_generator(plan.seed, k) for k in range(self.n_chunks)]
+        self.states = np.empty((self.n, 4))
+        self.client = client
+
+    def rows(self, first: int, count: int) -> slice:
+        return slice(first * self.size, min(self.n, (first + count) * self.size))
+
+    def segment(self, plan: Plan, fresh: bool) -> Tally:
+        """Run every chunk through ``plan``'s steps; the merged tally of its saves."""
+        tally = Tally.zeros(plan)
+        if self.client is None:
+            batch = BATCH_PER_THREAD * nb.get_num_threads()
+            for first in range(0, self.n_chunks, batch):
+                count = min(batch, self.n_chunks - first)
+                tally.merge(first, run_chunks(plan, first, count, self.gens[first:first + count],
+                                              self.states[self.rows(first, count)], fresh))
+            return tally
+        shared = self.client.scatter(plan, broadcast=True)
+        futures = []
+        for first in range(0, self.n_chunks, CHUNKS_PER_TASK):
+            count = min(CHUNKS_PER_TASK, self.n_chunks - first)
+            futures.append(self.client.submit(
+                _segment_task, shared, first, count, self.gens[first:first + count],
+                self.states[self.rows(first, count)], fresh, pure=False))
+        for fut in futures:  # in chunk order: the float sums are added in that order
+            first, part, gens, states = fut.result()
+            tally.merge(first, part)
+            self.gens[first:first + len(gens)] = gens
+            self.states[self.rows(first, len(gens))] = states
+        return tally
+
+
+def _segment_task(plan: Plan, first: int, count: int, gens, states, fresh: bool):
+    nb.set_num_threads(1)  # one worker = one core
+    states = np.ascontiguousarray(states)
+    part = run_chunks(plan, first, count, gens, states, fresh)
+    return first, part, gens, states
+
+
+def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | None = None,
+                         scheduler: str | None = None, step_times=None,
+                         checkpoint=None) -> xr.Dataset:
+    """MCS run to the periodic steady state of ``cfg`` (module docstring; options as
+    :func:`gearpi.mcs.solve_mcs`, without ``step_times``; no checkpoints yet: a checkpoint
+    control without a folder still stops the run on SIGINT/SIGTERM between periods)."""
+    from .solve import assemble
+
+    if step_times is not None:
+        raise ValueError('step_times: not with time.end = "stationary" (the schedule is '
+                         "PI's fixed one, period by period)")
+    _refuse_checkpoint(checkpoint)
+    wall0 = time.perf_counter()
+    grid = resolve_grid(cfg)
+    times, dt = step_times_for(cfg)
+    saves = np.asarray(cfg.save_times())  # j t_p / k, j = 0 .. max_periods k
+    at = np.flatnonzero(_save_indices(times, saves) >= 0)  # their step indices, in order
+    k = cfg.time.save_phases
+    conv = Convergence.of(cfg, "mcs")
+    n = cfg.mcs.n_samples
+    x1, x2 = grid["x1"], grid["x2"]
+    cell = n * x1.h * x2.h
+    client = cluster = None
+    if workers is not None or scheduler is not None:
+        from dask.distributed import Client, LocalCluster
+
+        if scheduler is not None:
+            client = Client(scheduler)
+        else:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, host="127.0.0.1",
+                                   processes=True, dashboard_address="127.0.0.1:0")
+            client = Client(cluster)
+    bar = tqdm(total=conv.max_periods, unit="t_p", disable=not progress, desc="mcs stationary")
+    try:
+        ens = None
+        prev = prev_window = None
+        joints: dict[int, np.ndarray] = {}  # period sample -> joint density
+        transitions: dict = {}  # the filter's, by step length, for every period's plan
+        for p in range(1, conv.max_periods + 1):
+            lo, hi = (p - 1) * k, p * k
+            seg_save = saves[lo if p == 1 else lo + 1 : hi + 1]
+            plan, _, _ = make_plan(cfg, grid, times=times[at[lo] : at[hi] + 1],
+                                   save=list(seg_save), dt=dt, cache=transitions)
+            if ens is None:
+                ens = _Ensemble(plan, client)
+            tally = ens.segment(plan, fresh=p == 1)
+            if p == 1:  # the initial state is the period sample 0
+                prev, prev_window = _take(tally, slice(0, 1)), plan.window[:1]
+                joints[0] = prev.joint[0] / cell
+            joints[p] = joint = tally.joint[-1] / cell
+            for old in [q for q in joints if q < p // 2]:
+                del joints[old]  # kept: the period samples floor(p / 2) .. p
+            stop = conv.check(l1_distance(joint, joints[p - 1], x1.nodes, x2.nodes),
+                              tally.marg[-1, 0].sum() / n,  # mass: paths in the grid
+                              sampling_l1(joint, n, x1.nodes, x2.nodes, n_other=n),
+                              l1_distance(joint, joints[p // 2], x1.nodes, x2.nodes))
+            bar.update(1)
+            bar.set_postfix(change=f"{conv.changes[-1]:.3g}", noise=f"{conv.noises[-1]:.3g}",
+                            refresh=False)
+            if checkpoint is not None:
+                checkpoint.after_step(lambda: ({}, {}), 1)  # signals: stop between periods
+            if stop:
+                break
+            prev, prev_window = _take(tally, slice(-1, None)), plan.window[-1:]
+    finally:
+        bar.close()
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    first = tally.sums.shape[0] - 1 if k == 1 else 0
+    final, window = _take(tally, slice(first, None)), plan.window[first:]
+    if k > 1 and p > 1:  # prepend the previous period sample: one whole period
+        final, window = _concat(prev, final), np.concatenate([prev_window, window])
+    plan = plan._replace(window=window, n_save=final.sums.shape[0])
+    t_final = saves[hi + 1 - final.sums.shape[0] : hi + 1]
+    ds = assemble(cfg, grid, plan, final, times[: at[hi] + 1], dt, save_times=t_final)
+    ds.attrs["wall_time_s"] = time.perf_counter() - wall0
+    ds.attrs["numba_threads"] = nb.get_num_threads()
+    ds.attrs["rng"] += "; run period by period, states and generators kept between periods"
+    return conv.annotate(ds)
+
+
+__all__ = ["solve_mcs_stationary"]
