@@ -417,10 +417,13 @@ class PIEngine:
 
     # -- the run -----------------------------------------------------------------------------
     @_single_threaded_blas
-    def run(self, progress: bool = True, checkpoint=None) -> xr.Dataset:
+    def run(self, progress: bool = True, checkpoint=None, on_save=None) -> xr.Dataset:
         """Evolve to the last save time. ``checkpoint``: a :class:`gearpi.checkpoint.
         Checkpointer` (or None): the state after each step is offered to it, and a run it
-        resumes continues bit-identically to an uninterrupted one."""
+        resumes continues bit-identically to an uninterrupted one. ``on_save(saved_t,
+        saved)``: called after each save (not the one at t = 0) with the lists of saved times
+        and :meth:`_snapshot` s, which it may shorten; True ends the run there
+        (:func:`gearpi.stationary.solve_pi_stationary`)."""
         from tqdm.auto import tqdm
 
         cfg = self.cfg
@@ -464,6 +467,8 @@ class PIEngine:
                 mass = self.history["mass"][-1]
                 saved_t.append(t1)
                 saved.append(self._snapshot(mass))
+                if on_save is not None and on_save(saved_t, saved):
+                    t_end = t1
                 if t1 >= t_end:
                     t, n_steps = t1, n_steps + 1
                     break
@@ -617,5 +622,11 @@ def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,
     (DESIGN.md section 4; step history as ``step_*`` variables over ``step``).
 
     ``pullback`` overrides ``[pi] pullback`` (``"backward"`` or ``"newton"``; ``"event"``
-    stepping always uses the event pullback; ``checkpoint``: see :meth:`PIEngine.run`)."""
+    stepping always uses the event pullback; ``checkpoint``: see :meth:`PIEngine.run`).
+    ``[time] end = "stationary"``: :func:`gearpi.stationary.solve_pi_stationary`."""
+    if cfg.time.stationary:
+        from ..stationary import solve_pi_stationary
+
+        return solve_pi_stationary(cfg, progress=progress, pullback=pullback,
+                                   checkpoint=checkpoint)
     return PIEngine(cfg, pullback).run(progress, checkpoint)
