@@ -127,7 +127,7 @@ def _run_dask(plan: Plan, bar, workers: int | None, scheduler: str | None, tally
         client = Client(cluster)
     try:
         n_workers = max(1, len(client.scheduler_info()["workers"]))
-        shared = client.scatter(plan, broadcast=True)
+        [shared] = client.scatter([plan], broadcast=True, hash=False)  # one object, fresh key
         starts = list(range(tally.next_chunk, plan.n_chunks, CHUNKS_PER_TASK))
         pending = iter(starts)
         done = {}

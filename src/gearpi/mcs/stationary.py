@@ -75,7 +75,9 @@ class _Ensemble:
                 tally.merge(first, run_chunks(plan, first, count, self.gens[first:first + count],
                                               self.states[self.rows(first, count)], fresh))
             return tally
-        shared = self.client.scatter(plan, broadcast=True)
+        # one object under a fresh key: a NamedTuple would be scattered field by field, under
+        # content-hash keys that the previous period's release can drop (lost dependencies)
+        [shared] = self.client.scatter([plan], broadcast=True, hash=False)
         futures = []
         for first in range(0, self.n_chunks, CHUNKS_PER_TASK):
             count = min(CHUNKS_PER_TASK, self.n_chunks - first)
