@@ -429,13 +429,21 @@ def test_resolution_warnings_fire_with_suggested_values():
                                                          for m in msgs)
     dt = min(float(m.rsplit("<= ", 1)[1]) for m in msgs)
     assert resolution_warnings(load_config(PAPER_TOML, [f"pi.dt={dt * 0.99}"])) == []
-    assert CFL_MAX > 10.5  # the largest ratio measured accurate (BENCHMARKS) passes
+    assert CFL_MAX > 18.8  # the largest ratio measured accurate (B-F3, BENCHMARKS) passes
     # case C: the chain's frozen-F_s phase error; t_p/100 measured inaccurate, t_p/400 not
     (msg,) = [m for m in resolution_warnings(load_config(PAPER_TOML, ["model.case='C'"]))
               if "case C" in m]
     assert "suggested pi.dt <= " in msg
     quiet = load_config(PAPER_TOML, ["model.case='C'", "pi.dt=0.0025"])
     assert not any("case C" in m for m in resolution_warnings(quiet))
+    # (x1, x2) too coarse for the noise-driven std: F3 (std 0.069 in x1) on 241 nodes (2.8
+    # spacings per std, measured inaccurate in case B); its default grid has >= 4 and is quiet
+    f3 = ["noise.preset='F3'", "model.case='B'"]
+    (msg,) = resolution_warnings(load_config(PAPER_TOML, [*f3, "grid.x1.n=241"]))
+    assert msg.startswith("warning: x1 spacing") and "suggested grid.x1.n >= " in msg
+    n = int(msg.rsplit(">= ", 1)[1])
+    assert resolution_warnings(load_config(PAPER_TOML, [*f3, f"grid.x1.n={n}"])) == []
+    assert resolution_warnings(load_config(PAPER_TOML, f3)) == []
 
 
 # -- compare on files that are not gearpi results ---------------------------------------------

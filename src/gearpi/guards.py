@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from .config import Config
-from .grid import Grid, resolve_grid
+from .grid import NODES_PER_NOISE_STD, Grid, resolve_grid, response_noise_std
 
 #: cumulative probability lost through the faces above which a run warns (issue 8's default):
 #: 1e-3 is below the L1 error PI reaches against the exact solution at 10 t_p on the default
@@ -33,11 +33,13 @@ LOSS_HARD = 1e-2
 #: measured: 2D white noise on 121 x 81, ratio 0.3, L1 5.6e-3 at 10 t_p, 6x the 3D error with
 #: ratio 1.3 on the same (x1, x2) grid, BENCHMARKS "Path integration")
 KERNEL_RATIO_MIN = 1.0
-#: largest CFL-like ratio |drift| dt / h verified accurate against the exact solution: the
-#: dt = 0.02 t_p row of BENCHMARKS' PI accuracy table has 10.5 (x1) and 9.1 (x2) with L1 <=
-#: 1.9e-3; beyond 12 the pullback's single backward RK4 step and the first-order face-loss
-#: estimate are outside what has been measured
-CFL_MAX = 12.0
+#: largest CFL-like ratio |drift| dt / h verified accurate: the dt = 0.02 t_p row of
+#: BENCHMARKS' PI accuracy table has 10.5 (x1) and 9.1 (x2) with L1 <= 1.9e-3 against the exact
+#: solution, and B-F3 on 361 x 241 (x1 in [-2.5, 3.5], x2 in [-2, 2], dt = t_p/100) has 11.6
+#: (x1) and 18.8 (x2) with L1 0.0116 against MCS (the target 0.015 met); beyond that the
+#: pullback's single backward RK4 step and the first-order face-loss estimate are outside what
+#: has been measured
+CFL_MAX = 19.0
 #: case C's load cos((Omega_h + lambda F_s) t) moves its phase by lambda t dF_s when F_s moves,
 #: and the chain freezes F_s over a step, whose change has std ~sqrt(2 var alpha dt) for a
 #: first-order filter: the chain's phase error per step at the end, lambda t_end
@@ -200,9 +202,25 @@ def _case_c_phase(cfg: Config, dt: float, dt_key: str) -> list[str]:
             f"inaccurate); suggested {dt_key} <= {dt_ok:.2g}"]
 
 
+def _response_resolution(cfg: Config, grid: Grid) -> list[str]:
+    """x1, x2 spacings wider than ``1 / NODES_PER_NOISE_STD`` of the noise-driven std
+    (:func:`gearpi.grid.response_noise_std`; the default node counts' rule): measured
+    inaccurate (B-F3 at 2.8 spacings per std, case D at 0.3-0.5; BENCHMARKS)."""
+    out = []
+    for name, s in zip(("x1", "x2"), response_noise_std(cfg), strict=True):
+        ax = grid[name]
+        if s > 0 and ax.h * NODES_PER_NOISE_STD > s:
+            n = math.ceil((ax.max - ax.min) * NODES_PER_NOISE_STD / s) + 1
+            out.append(f"warning: {name} spacing {ax.h:.3g} is {s / ax.h:.2g} of the noise-driven "
+                       f"std {s:.3g} (< {NODES_PER_NOISE_STD:g} spacings, measured inaccurate): "
+                       f"narrow features of the PDF are smeared; suggested grid.{name}.n >= {n}")
+    return out
+
+
 def resolution_warnings(cfg: Config, grid: Grid | None = None) -> list[str]:
     """Warnings (one line each, with a suggested value) for a PI step whose noise kernel is
-    narrower than a cell of its axis, or whose flow crosses more than ``CFL_MAX`` cells."""
+    narrower than a cell of its axis, or whose flow crosses more than ``CFL_MAX`` cells, and for
+    (x1, x2) spacings too coarse for the noise-driven spread."""
     grid = resolve_grid(cfg) if grid is None else grid
     dt, dt_key = _step_dt(cfg)
     out = []
@@ -214,6 +232,7 @@ def resolution_warnings(cfg: Config, grid: Grid | None = None) -> list[str]:
                    f"{axis} ({dt_key} = {dt / cfg.time_scale:g}): the step's kernel is "
                    f"sub-grid; suggested grid.{axis}.n >= {n}")
     out += _case_c_phase(cfg, dt, dt_key)
+    out += _response_resolution(cfg, grid)
     speeds = {"x1": max(abs(grid["x2"].min), abs(grid["x2"].max)), "x2": _max_accel(cfg, grid)}
     for name, v in speeds.items():
         h = grid[name].h
