@@ -118,7 +118,7 @@ def test_clip_and_mass_counts_negatives():
 
 @pytest.mark.parametrize("order", [3, 5])
 def test_two_phase_evaluation_matches_spline_at(order):
-    """The pullback's evaluation path (spline_cells + spline_gather, fastmath, unsigned flat
+    """The pullback's evaluation path (spline_cells + spline_gather, unsigned flat
     indices) against the one-point spline_at, to 1e-14 of the block's absolute sum: random
     points inside, outside (beyond every edge and corner) and exactly on the edges and nodes."""
     from gearpi.pi.spline import _eval_points, eval_points_fast

@@ -29,7 +29,16 @@ bit-for-bit the same as :func:`~gearpi.model.sde.gear_rk4_step` (tested). Each x
 in three loops over its nodes: the pulled-back points, the spline cells and weights (both
 vectorised), then the 6 x 6 gather; one loop per node doing all three compiled to scalar code
 and took 4-5x the time (measured side by side, quintic, case A, one thread: now 10.6 ns a
-node).
+node with fast-math; strict IEEE since, about 10 % slower: 10.0 -> 11.1 ns, S = 25, 81 x 61).
+
+No fast-math in :func:`pullback`: numba compiles a ``parallel=True`` kernel's prange body as
+a library of its own and links a copy into the kernel's module, where LLVM optimises it again;
+the process that compiles the kernel runs the one copy, a process that loads it from the cache
+(below) the other. With value-changing flags (``reassoc``, ``contract``) the copies round
+differently, so a PI run in the process that had just compiled :func:`pullback` (the first
+run after an edit or in a fresh checkout, e.g. the test process) differed in the last bits
+from the same run in every later process (tests/test_numba_cache.py). Strict IEEE code gives
+the same bits from either copy.
 
 numba's on-disk cache (``cache=True``) keys :func:`pullback` on this file only: an edit to
 the kernels it inlines from :mod:`.spline` or :mod:`gearpi.model` is not seen, and the old
@@ -171,7 +180,7 @@ SPLINE_KERNELS_REVISION = 3
 ROWS_PER_TASK = 16
 
 
-@nb.njit(cache=True, parallel=True, fastmath=True)
+@nb.njit(cache=True, parallel=True)
 def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order):
     """``q[s] = p[s](R_s^{-1}(x')) * jac`` at every node ``x'`` of every slice.
 
@@ -188,9 +197,9 @@ def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order)
 
     Per row, three loops: the pulled-back points (backward RK4, vectorised; Newton and event
     modes per node), then :func:`~gearpi.pi.spline.spline_cells` (vectorised) and
-    :func:`~gearpi.pi.spline.spline_gather`. ``fastmath``: results differ from strict IEEE
-    order, and from the one-point :func:`~gearpi.pi.spline.spline_at`, by rounding only
-    (tested).
+    :func:`~gearpi.pi.spline.spline_gather`. Strict IEEE (no ``fastmath``: the module
+    docstring says why); results differ from the one-point
+    :func:`~gearpi.pi.spline.spline_at` by rounding only (tested).
     """
     S, m1, m2 = q.shape
     n1, n2 = coef.shape[1] - PAD, coef.shape[2] - PAD  # the source grid's node counts

@@ -328,10 +328,11 @@ def _eval_points(c, u1, u2, n1, n2, order, out):
 _CHUNK = 256
 
 
-@nb.njit(cache=True, parallel=True, fastmath=True)
+@nb.njit(cache=True, parallel=True)
 def eval_points_fast(c, u1, u2, n1, n2, order, out):
     """:func:`spline_at` at many points through :func:`spline_cells` and
-    :func:`spline_gather` (the pullback's evaluation path), for tests and diagnostics."""
+    :func:`spline_gather` (the pullback's evaluation path), for tests and diagnostics; strict
+    IEEE like :func:`~gearpi.pi.pullback.pullback`."""
     cf = c.reshape(-1)
     w = c.shape[1]
     npts = u1.shape[0]
@@ -375,6 +376,9 @@ def coefficients2d(p: np.ndarray, order: int = 3) -> np.ndarray:
 def _clip_slice(p, w1, w2, rows):
     # branch-free so the row loop vectorises (reassociated sums: rounding only; no nnan, so a
     # NaN still propagates into the mass); 1.9x faster than the branching loop (measured).
+    # Called inside _clip_all's prange, so numba keeps copies of it (see the pullback module
+    # docstring on fast-math): the compiled and the cache-loaded copies were measured to give
+    # the same bits (tests/test_numba_cache.py); strict IEEE costs 5x on this pass.
     # rows[i]: the x2 integral of row i after clipping
     m, g, k = 0.0, 0.0, 0
     for i in range(p.shape[0]):
