@@ -444,6 +444,14 @@ def test_resolution_warnings_fire_with_suggested_values():
     n = int(msg.rsplit(">= ", 1)[1])
     assert resolution_warnings(load_config(PAPER_TOML, [*f3, f"grid.x1.n={n}"])) == []
     assert resolution_warnings(load_config(PAPER_TOML, f3)) == []
+    # case C to the steady state: x3's loading phases realign every 2 pi / (lambda dx3 t_p)
+    # = 39 periods on 31 nodes (measured: never settled); quiet once that exceeds the cap
+    c = ["model.case='C'", "time.end='stationary'", "time.max_periods=150"]
+    (msg,) = [m for m in resolution_warnings(load_config(PAPER_TOML, c)) if "realign" in m]
+    assert "every 39 mesh periods" in msg and "suggested grid.x3.n >= " in msg
+    n = int(msg.split(">= ")[1].split(",")[0])
+    fine = load_config(PAPER_TOML, [*c, f"grid.x3.n={n}"])
+    assert not any("realign" in m for m in resolution_warnings(fine))
 
 
 # -- compare on files that are not gearpi results ---------------------------------------------

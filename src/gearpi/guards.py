@@ -202,6 +202,25 @@ def _case_c_phase(cfg: Config, dt: float, dt_key: str) -> list[str]:
             f"inaccurate); suggested {dt_key} <= {dt_ok:.2g}"]
 
 
+def _case_c_realignment(cfg: Config, grid: Grid) -> list[str]:
+    """Case C run to the steady state: the loading phases ``(Omega_h + lambda x3_i) t`` of the
+    x3 nodes realign every ``2 pi / (lambda dx3 t_p)`` mesh periods, after which PI's PDF
+    cannot settle (README, "Steady state": 31 nodes never met tol = 1e-3 in 150 periods,
+    121 nodes, realigning after 156, met it at period 21)."""
+    if cfg.model.case != "C" or not cfg.time.stationary or "x3" not in grid.names:
+        return []
+    gp = cfg.gear().params()
+    t_p = 2.0 * math.pi / gp.Omega_h
+    period = 2.0 * math.pi / (gp.lam * grid["x3"].h * t_p)
+    if period >= cfg.time.max_periods:
+        return []
+    x3 = grid["x3"]
+    n = math.ceil((x3.max - x3.min) * gp.lam * t_p * cfg.time.max_periods / (2 * math.pi)) + 1
+    return [f"warning: case C: the x3 nodes' loading phases realign every {period:.3g} mesh "
+            f"periods (< time.max_periods = {cfg.time.max_periods}); PI's PDF cannot settle "
+            f"after that; suggested grid.x3.n >= {n}, or a smaller time.max_periods"]
+
+
 def _response_resolution(cfg: Config, grid: Grid) -> list[str]:
     """x1, x2 spacings wider than ``1 / NODES_PER_NOISE_STD`` of the noise-driven std
     (:func:`gearpi.grid.response_noise_std`; the default node counts' rule): measured
@@ -232,7 +251,7 @@ def resolution_warnings(cfg: Config, grid: Grid | None = None) -> list[str]:
                    f"{axis} ({dt_key} = {dt / cfg.time_scale:g}): the step's kernel is "
                    f"sub-grid; suggested grid.{axis}.n >= {n}")
     out += _case_c_phase(cfg, dt, dt_key)
-    out += _response_resolution(cfg, grid)
+    out += _response_resolution(cfg, grid) + _case_c_realignment(cfg, grid)
     speeds = {"x1": max(abs(grid["x2"].min), abs(grid["x2"].max)), "x2": _max_accel(cfg, grid)}
     for name, v in speeds.items():
         h = grid[name].h
