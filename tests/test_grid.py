@@ -71,3 +71,20 @@ def test_default_node_counts_resolve_the_noise_driven_std():
     assert d.shape[:2] == (MAX_DEFAULT_N["x1"], MAX_DEFAULT_N["x2"])
     given = resolve_grid(load_config(PAPER_TOML, ["noise.preset='F3'", "grid.x1.n=61"]))
     assert given["x1"].n == 61 and given["x2"].n > DEFAULT_N["x2"]
+
+
+def test_case_c_default_x3_nodes_resolve_the_loading_phase():
+    """Case C: neighbouring x3 nodes' phases lambda x3 t_end differ by <= 0.8 rad (C-F1 missed
+    the target at 1.6, met it at 0.8; BENCHMARKS), odd, within [31, 121]; other cases and
+    short case C runs keep DEFAULT_N."""
+    from gearpi.grid import CASE_C_PHASE_PER_NODE, MAX_DEFAULT_N3_CASE_C
+
+    assert resolve_grid(load_config(PAPER_TOML))["x3"].n == DEFAULT_N["x3_first"]
+    cfg = load_config(PAPER_TOML, ["model.case='C'"])
+    x3 = resolve_grid(cfg)["x3"]
+    phase = cfg.gear().params().lam * max(cfg.save_times()) * x3.h
+    assert x3.n % 2 == 1 and phase <= CASE_C_PHASE_PER_NODE < phase * (x3.n - 1) / (x3.n - 3)
+    short = load_config(PAPER_TOML, ["model.case='C'", "time.end=3"])
+    assert resolve_grid(short)["x3"].n == DEFAULT_N["x3_first"]
+    steady = load_config(PAPER_TOML, ["model.case='C'", "time.end='stationary'"])
+    assert resolve_grid(steady)["x3"].n == MAX_DEFAULT_N3_CASE_C

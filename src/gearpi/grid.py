@@ -23,6 +23,12 @@ NODES_PER_NOISE_STD = 4.0
 #: the most nodes that rule gives an axis (case D's noise would ask for ~2700: its peaks need
 #: a grid per attractor, not a finer uniform one; the finest measured uniform grid is 361 x 241)
 MAX_DEFAULT_N = {"x1": 361, "x2": 241}
+#: case C: default x3 nodes so that the loading phases (Omega_h + lambda x3) t of neighbouring
+#: nodes differ by at most this at the end (rad): C-F1 at t_p/400 missed the target with 1.6
+#: (31 nodes, L1 0.028) and met it with 0.8 (61 nodes, 0.0091); BENCHMARKS
+CASE_C_PHASE_PER_NODE = 0.8
+#: the most x3 nodes that rule gives (a run to the steady state would ask for thousands)
+MAX_DEFAULT_N3_CASE_C = 121
 #: half-width of a default filter axis, in stationary standard deviations
 FILTER_HALF_WIDTH_STD = 5.0
 
@@ -159,6 +165,18 @@ def default_xnodes(cfg: Config, box: tuple[float, float, float, float]) -> tuple
     return out[0], out[1]
 
 
+def default_x3_nodes(cfg: Config, width: float) -> int:
+    """Default x3 node count of the first-order filter over ``width``: :data:`DEFAULT_N`; in
+    case C more (odd, at most :data:`MAX_DEFAULT_N3_CASE_C`), so that neighbouring nodes'
+    loading phases ``lambda x3 t`` differ by at most :data:`CASE_C_PHASE_PER_NODE` at the end."""
+    n = DEFAULT_N["x3_first"]
+    if cfg.model.case == "C":
+        phase = cfg.gear().params().lam * max(cfg.save_times()) * width
+        need = math.ceil(phase / CASE_C_PHASE_PER_NODE) + 1
+        n = max(n, min(MAX_DEFAULT_N3_CASE_C, need + (need + 1) % 2))
+    return n
+
+
 def _axis(name: str, given: AxisConfig | None, lo: float, hi: float, n: int) -> Axis:
     """An axis from its ``[grid]`` entry, each key left out taking its default."""
     g = given or AxisConfig()
@@ -185,7 +203,7 @@ def resolve_grid(cfg: Config) -> Grid:
     if flt.n_states:
         std = np.sqrt(np.diag(flt.stationary_covariance())) * FILTER_HALF_WIDTH_STD
         if flt.n_states == 1:
-            axes.append(_axis("x3", g.x3, -std[0], std[0], DEFAULT_N["x3_first"]))
+            axes.append(_axis("x3", g.x3, -std[0], std[0], default_x3_nodes(cfg, 2 * std[0])))
         else:
             axes.append(_axis("x3", g.x3, -std[0], std[0], DEFAULT_N["x3_second"]))
             axes.append(_axis("x4", g.x4, -std[1], std[1], DEFAULT_N["x4"]))
