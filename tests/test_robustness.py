@@ -447,7 +447,10 @@ def test_resolution_warnings_fire_with_suggested_values():
     # case C to the steady state: x3's loading phases realign every 2 pi / (lambda dx3 t_p)
     # = 39 periods on 31 nodes (measured: never settled); quiet once that exceeds the cap
     c = ["model.case='C'", "time.end='stationary'", "time.max_periods=150"]
-    (msg,) = [m for m in resolution_warnings(load_config(PAPER_TOML, c)) if "realign" in m]
+    assert not any("realign" in m for m in resolution_warnings(load_config(PAPER_TOML, c)))
+    # (its default x3 has 121 nodes: realigning after 156 periods); on 31 nodes:
+    coarse_x3 = load_config(PAPER_TOML, [*c, "grid.x3.n=31"])
+    (msg,) = [m for m in resolution_warnings(coarse_x3) if "realign" in m]
     assert "every 39 mesh periods" in msg and "suggested grid.x3.n >= " in msg
     n = int(msg.split(">= ")[1].split(",")[0])
     fine = load_config(PAPER_TOML, [*c, f"grid.x3.n={n}"])
