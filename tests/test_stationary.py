@@ -184,8 +184,10 @@ def test_case_c_converges_to_its_stationary_pdf():
     spreads without bound, the alternating load averages out and every path settles in
     drive-side contact under the mean load (x1 ~ 1 + F_m / k_h): the MCS run meets the same
     criterion, and the counted contact fraction at N t_p is 1 to sampling error (measured 1.0
-    with 1e5 paths after 26 periods). PI does not converge here: the phases of its x3 nodes
-    realign every 2 pi / (lambda dx3 t_p) periods (README, "Steady state")."""
+    with 1e5 paths after 26 periods). PI converges only while the phases of its x3 nodes have
+    not realigned (every 2 pi / (lambda dx3 t_p) periods; README, "Steady state"): on 31 nodes
+    it does not, on the 121 of the default for this run it did at period 26 (not tested here:
+    ~70 s)."""
     cfg = load_config(PAPER_TOML, ['model.case="C"', 'time.end="stationary"',
                                    "time.max_periods=100", 'mcs.scheme="rkm"', "pi.dt=0.02",
                                    "mcs.n_samples=10000", "mcs.chunk_size=2500"])
