@@ -224,3 +224,17 @@ def test_cli_reports_the_periods_and_refuses_checkpoints(tmp_path):
     res = runner.invoke(app, [*base, "-o", str(out), "--checkpoint", str(tmp_path / "ck")])
     assert res.exit_code == 2 and "not supported" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_pi_case_c_settles_on_its_default_x3():
+    """PI in case C with the steady-state default x3 (121 nodes: the loading phases realign
+    only after 156 periods) meets tol = 1e-4 well before that (measured: period 26, the change
+    falling ~0.6x per period; 61 x 45 in (x1, x2), dt = t_p/50, ~70 s). On 31 nodes it never
+    does (changes back up to 0.3-0.5 every ~39 periods)."""
+    cfg = load_config(PAPER_TOML, ['model.case="C"', 'time.end="stationary"', "pi.dt=0.02",
+                                   "grid.x1={min=-2.5, max=3.5, n=61}",
+                                   "grid.x2={min=-2.2, max=2.2, n=45}", "time.max_periods=150"])
+    ds = solve(cfg, "pi", progress=False)
+    assert ds.sizes["x3"] == 121
+    assert ds.attrs["stationary_converged"] == 1 and ds.attrs["stationary_periods"] < 60
