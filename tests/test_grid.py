@@ -88,3 +88,13 @@ def test_case_c_default_x3_nodes_resolve_the_loading_phase():
     assert resolve_grid(short)["x3"].n == DEFAULT_N["x3_first"]
     steady = load_config(PAPER_TOML, ["model.case='C'", "time.end='stationary'"])
     assert resolve_grid(steady)["x3"].n == MAX_DEFAULT_N3_CASE_C
+
+
+def test_response_noise_std_without_a_stationary_law_is_zero():
+    """Undamped (zeta = 0): the linear oscillator has no stationary law; the grid sizing then
+    uses no noise-driven spread (and no NaN reaches the box or the node counts)."""
+    cfg = load_config(PAPER_TOML, ["model.zeta=0.0"])
+    assert response_noise_std(cfg) == (0.0, 0.0)
+    g = resolve_grid(cfg)
+    assert g.shape[:2] == (DEFAULT_N["x1"], DEFAULT_N["x2"])
+    assert all(np.isfinite([a.min, a.max]).all() for a in g.axes)

@@ -100,7 +100,8 @@ def response_noise_std(cfg: Config) -> tuple[float, float]:
     ``x1'' + 2 zeta x1' + k_mean x1 = g F_s`` (the mean mesh stiffness; ``g`` the noise's gain on
     the load: ``lambda`` in case A, ``lambda c`` in B, ``A lambda`` in D, and in C
     ``A min(lambda t_end, 1)``: a frequency error moves the phase by ``lambda F_s t``).
-    A Lyapunov equation of the (x1, x2, filter) system; for sizing the grid, not an answer."""
+    A Lyapunov equation of the (x1, x2, filter) system; for sizing the grid, not an answer.
+    ``(0, 0)`` where that linear system has no stationary law (unstable: zeta <= 0, k <= 0)."""
     from scipy.linalg import solve_continuous_lyapunov
 
     from .model.gear import mesh_stiffness_array
@@ -122,8 +123,13 @@ def response_noise_std(cfg: Config) -> tuple[float, float]:
         M[1, 2 + flt.out] = g
         M[2:, 2:] = flt.drift_matrix
         B[2:] = flt.diffusion_vector
+    if np.linalg.eigvals(M).real.max() >= 0.0:
+        return 0.0, 0.0  # not asymptotically stable: no stationary law
     P = solve_continuous_lyapunov(M, -np.outer(B, B))
-    return float(np.sqrt(P[0, 0])), float(np.sqrt(P[1, 1]))
+    var = np.diag(P)[:2]
+    if not (np.all(np.isfinite(var)) and np.all(var >= 0.0)):
+        return 0.0, 0.0  # no stationary law (e.g. zeta <= 0 or a mean stiffness <= 0): none used
+    return float(np.sqrt(var[0])), float(np.sqrt(var[1]))
 
 
 @lru_cache(maxsize=64)
