@@ -126,10 +126,7 @@ def response_noise_std(cfg: Config) -> tuple[float, float]:
     if np.linalg.eigvals(M).real.max() >= 0.0:
         return 0.0, 0.0  # not asymptotically stable: no stationary law
     P = solve_continuous_lyapunov(M, -np.outer(B, B))
-    var = np.diag(P)[:2]
-    if not (np.all(np.isfinite(var)) and np.all(var >= 0.0)):
-        return 0.0, 0.0  # no stationary law (e.g. zeta <= 0 or a mean stiffness <= 0): none used
-    return float(np.sqrt(var[0])), float(np.sqrt(var[1]))
+    return float(np.sqrt(P[0, 0])), float(np.sqrt(P[1, 1]))
 
 
 @lru_cache(maxsize=64)
@@ -156,6 +153,12 @@ def default_xbox(cfg: Config) -> tuple[float, float, float, float]:
     return _default_xbox(cfg.to_toml())
 
 
+def nodes_to_resolve(width: float, spacing: float) -> int:
+    """The fewest odd number of uniform nodes over ``width`` whose spacing is <= ``spacing``."""
+    need = math.ceil(width / spacing) + 1
+    return need + (need + 1) % 2
+
+
 def default_xnodes(cfg: Config, box: tuple[float, float, float, float]) -> tuple[int, int]:
     """Default node counts of x1 and x2 on ``box`` = (x1_min, x1_max, x2_min, x2_max):
     :data:`DEFAULT_N`, or more (odd, at most :data:`MAX_DEFAULT_N`) so that the spacing is at
@@ -165,8 +168,8 @@ def default_xnodes(cfg: Config, box: tuple[float, float, float, float]) -> tuple
                                  strict=True):
         n = DEFAULT_N[name]
         if s > 0.0:
-            need = math.ceil((hi - lo) * NODES_PER_NOISE_STD / s) + 1
-            n = max(n, min(MAX_DEFAULT_N[name], need + (need + 1) % 2))
+            need = nodes_to_resolve(hi - lo, s / NODES_PER_NOISE_STD)
+            n = max(n, min(MAX_DEFAULT_N[name], need))
         out.append(n)
     return out[0], out[1]
 
@@ -177,9 +180,9 @@ def default_x3_nodes(cfg: Config, width: float) -> int:
     loading phases ``lambda x3 t`` differ by at most :data:`CASE_C_PHASE_PER_NODE` at the end."""
     n = DEFAULT_N["x3_first"]
     if cfg.model.case == "C":
-        phase = cfg.gear().params().lam * max(cfg.save_times()) * width
-        need = math.ceil(phase / CASE_C_PHASE_PER_NODE) + 1
-        n = max(n, min(MAX_DEFAULT_N3_CASE_C, need + (need + 1) % 2))
+        phase_per_x3 = cfg.gear().params().lam * max(cfg.save_times())
+        need = nodes_to_resolve(width, CASE_C_PHASE_PER_NODE / phase_per_x3)
+        n = max(n, min(MAX_DEFAULT_N3_CASE_C, need))
     return n
 
 

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from .config import Config
-from .grid import NODES_PER_NOISE_STD, Grid, resolve_grid, response_noise_std
+from .grid import NODES_PER_NOISE_STD, Grid, nodes_to_resolve, resolve_grid, response_noise_std
 
 #: cumulative probability lost through the faces above which a run warns (issue 8's default):
 #: 1e-3 is below the L1 error PI reaches against the exact solution at 10 t_p on the default
@@ -229,7 +229,7 @@ def _response_resolution(cfg: Config, grid: Grid) -> list[str]:
     for name, s in zip(("x1", "x2"), response_noise_std(cfg), strict=True):
         ax = grid[name]
         if s > 0 and ax.h * NODES_PER_NOISE_STD > s:
-            n = math.ceil((ax.max - ax.min) * NODES_PER_NOISE_STD / s) + 1
+            n = nodes_to_resolve(ax.max - ax.min, s / NODES_PER_NOISE_STD)
             out.append(f"warning: {name} spacing {ax.h:.3g} is {s / ax.h:.2g} of the noise-driven "
                        f"std {s:.3g} (< {NODES_PER_NOISE_STD:g} spacings, measured inaccurate): "
                        f"narrow features of the PDF are smeared; suggested grid.{name}.n >= {n}")
