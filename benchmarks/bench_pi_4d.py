@@ -26,7 +26,7 @@ import json
 import os
 from pathlib import Path
 
-from bench_pi_vs_mcs import cached_solve, distances
+from bench_pi_vs_mcs import cached_solve, distance_cells, distances
 
 ROOT = Path(__file__).resolve().parents[1]
 SECOND_ORDER = "F_alpha1,F_alpha2,F_alpha3,F_beta1,F_beta2,F_beta3"
@@ -98,9 +98,8 @@ def main() -> None:
         ok = max(row["l1_x1"], row["l1_x2"]) <= TARGET_L1
         rows.append(row)
         print(f"| {args.case} | {preset} | {' x '.join(map(str, nn))} | {t_pi:.1f} | "
-              f"{c_pi:.1f} | {t_mc:.1f} | {row['l1_x1']:.4f} | {row['l1_x2']:.4f} | "
-              f"{row['l1_bin_x1']:.4f} | {row['l1_bin_x2']:.4f} | {row['noise_x1']:.4f} | "
-              f"{row['noise_x2']:.4f} | {'yes' if ok else '**no**'} |", flush=True)
+              f"{c_pi:.1f} | {t_mc:.1f} | {distance_cells(row)} | "
+              f"{'yes' if ok else '**no**'} |", flush=True)
     print(f"\nload average at end: {os.getloadavg()[0]:.1f}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))

@@ -68,6 +68,15 @@ def cached_mcs(cfg, folder: Path):
     return ds, wall
 
 
+#: the keys of :func:`distances`, in the tables' column order
+DISTANCE_KEYS = ("l1_x1", "l1_x2", "l1_bin_x1", "l1_bin_x2", "noise_x1", "noise_x2")
+
+
+def distance_cells(row: dict) -> str:
+    """The distance columns of a markdown table row: ``a | b | ...`` (4 decimals)."""
+    return " | ".join(f"{row[k]:.4f}" for k in DISTANCE_KEYS)
+
+
 def distances(pi, mc, n_samples: int) -> dict:
     """At the last save time of both results (same grid): ``l1_x1, l1_x2`` (PI's node values
     against the MCS histogram), ``l1_bin_x1, l1_bin_x2`` (PI's bin averages,
@@ -126,9 +135,7 @@ def main() -> None:
                        **distances(pi, mc, args.samples)}
                 rows.append(row)
                 print(f"| {case} | {preset} | {stepping} | {t_pi:.1f} | {t_mc:.1f} | "
-                      f"{row['l1_x1']:.4f} | {row['l1_x2']:.4f} | {row['l1_bin_x1']:.4f} | "
-                      f"{row['l1_bin_x2']:.4f} | {row['noise_x1']:.4f} | "
-                      f"{row['noise_x2']:.4f} |", flush=True)
+                      f"{distance_cells(row)} |", flush=True)
     print(f"load average at end: {os.getloadavg()[0]:.1f}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
