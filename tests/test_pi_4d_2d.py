@@ -135,3 +135,36 @@ def test_first_order_filter_tends_to_white_noise_as_alpha_grows():
                                  ds[x].values) for x in ("x1", "x2")])
     gaps = np.array(gaps)
     assert np.all(gaps[0] > 0.01) and np.all(gaps[1] <= 0.5 * gaps[0]), gaps
+
+
+#: cases B-D in 4D: a coarse grid holding 1 t_p's transient (the default box differs by case)
+CASES_4D_GRID = ("grid.x1={min=-2.5, max=3.5, n=81}", "grid.x2={min=-2.5, max=2.5, n=61}",
+                 "grid.x3.n=15", "grid.x4.n=15")
+#: PI's own error on that grid at 1 t_p, above the sampling L1, as measured (x1 / x2): B 0.010 /
+#: 0.007, C 0.013 / 0.019, D 0.013 / 0.025 (D's near-deterministic peaks); the allowance covers
+#: the largest with a margin of 1.2
+PI_ALLOWANCE_4D = 0.03
+
+
+def test_second_order_filter_cases_b_c_d_match_mcs():
+    """Issue 5 "do all four cases": the 4D engine (F_alpha2) in cases B, C and D against an
+    MCS "reference" run of 1e5 paths at t_p/400, 1 t_p (no exact answer exists). Tolerance:
+    sampling L1 + 4 of its standard deviations + :data:`PI_ALLOWANCE_4D`. Power: PI run with
+    case A's loading misses every case's MCS in x1 by 1.7x the tolerance or more (measured
+    0.085 / 0.18 / 0.20 against a tolerance of ~0.05); in x2 B's miss is too close to its
+    tolerance (0.050) to count, so x1 only."""
+    from gearpi.mcs import solve_mcs
+
+    n = 100_000
+    base = ["noise.preset='F_alpha2'", "time.end=1.0", f"mcs.n_samples={n}",
+            "mcs.scheme='reference'", "mcs.dt=0.0025", "mcs.seed=3", *CASES_4D_GRID]
+    case_a = solve_pi(load_config(PAPER_TOML, ["model.case='A'", *base]), progress=False)
+    for case in "BCD":
+        cfg = load_config(PAPER_TOML, [f"model.case='{case}'", *base])
+        mc, pi = solve_mcs(cfg, progress=False), solve_pi(cfg, progress=False)
+        for ax in ("x1", "x2"):
+            x, m = pi[ax].values, mc[f"pdf_{ax}"].values[-1]
+            tol = sampling_l1(m, n, x) + 4 * sampling_l1_sd(m, n, x) + PI_ALLOWANCE_4D
+            assert l1_distance(pi[f"pdf_{ax}"].values[-1], m, x) <= tol, (case, ax)
+            if ax == "x1":
+                assert l1_distance(case_a[f"pdf_{ax}"].values[-1], m, x) > tol, case
