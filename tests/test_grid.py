@@ -86,6 +86,9 @@ def test_case_c_default_x3_nodes_resolve_the_loading_phase():
     assert x3.n % 2 == 1 and phase <= CASE_C_PHASE_PER_NODE < phase * (x3.n - 1) / (x3.n - 3)
     short = load_config(PAPER_TOML, ["model.case='C'", "time.end=3"])
     assert resolve_grid(short)["x3"].n == DEFAULT_N["x3_first"]
+    for none in (["time.end=0.0", "time.save=[0.0]"], ["model.noise_intensity=0.0"]):
+        cfg = load_config(PAPER_TOML, ["model.case='C'", *none])  # no phase to resolve
+        assert resolve_grid(cfg)["x3"].n == DEFAULT_N["x3_first"], none
     steady = load_config(PAPER_TOML, ["model.case='C'", "time.end='stationary'"])
     assert resolve_grid(steady)["x3"].n == MAX_DEFAULT_N3_CASE_C
 

@@ -179,8 +179,8 @@ def default_x3_nodes(cfg: Config, width: float) -> int:
     case C more (odd, at most :data:`MAX_DEFAULT_N3_CASE_C`), so that neighbouring nodes'
     loading phases ``lambda x3 t`` differ by at most :data:`CASE_C_PHASE_PER_NODE` at the end."""
     n = DEFAULT_N["x3_first"]
-    if cfg.model.case == "C":
-        phase_per_x3 = cfg.gear().params().lam * max(cfg.save_times())
+    phase_per_x3 = cfg.gear().params().lam * max(cfg.save_times()) if cfg.model.case == "C" else 0
+    if phase_per_x3 > 0.0:  # (none at t_end = 0 or without noise)
         need = nodes_to_resolve(width, CASE_C_PHASE_PER_NODE / phase_per_x3)
         n = max(n, min(MAX_DEFAULT_N3_CASE_C, need))
     return n

@@ -211,9 +211,10 @@ def _case_c_realignment(cfg: Config, grid: Grid) -> list[str]:
         return []
     gp = cfg.gear().params()
     t_p = 2.0 * math.pi / gp.Omega_h
-    period = 2.0 * math.pi / (gp.lam * grid["x3"].h * t_p)
-    if period >= cfg.time.max_periods:
+    turns = gp.lam * grid["x3"].h * t_p * cfg.time.max_periods / (2.0 * math.pi)
+    if turns <= 1.0:  # realigned at most once by the cap (or no noise: never)
         return []
+    period = cfg.time.max_periods / turns
     x3 = grid["x3"]
     n = math.ceil((x3.max - x3.min) * gp.lam * t_p * cfg.time.max_periods / (2 * math.pi)) + 1
     return [f"warning: case C: the x3 nodes' loading phases realign every {period:.3g} mesh "
