@@ -1,7 +1,8 @@
 """Issue 5: the 4D system (second-order filter, eqs. 10-12) and the 2D system (white noise):
 the filter-plane kernel's banded form against its dense form, the linear model against its
 exact Gaussian response at 1, 5 and 10 mesh periods, and PI against Monte Carlo where no exact
-answer exists. (The 0.5 t_p 4D check of the linear model is in ``tests/test_pi.py``.)
+answer exists (2D white noise; 4D in cases B, C, D). (The 0.5 t_p 4D check of the linear model
+is in ``tests/test_pi.py``.)
 """
 
 from __future__ import annotations
