@@ -345,17 +345,12 @@ def run_sweep(base: dict, params: Sequence[Param], output: str | Path, *, method
 def _run_dask(todo: list[Point], solver: Solver, workers, scheduler, done) -> None:
     import os
 
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
 
-    cluster = None
-    if scheduler is not None:
-        client = Client(scheduler)
-    else:
-        n = workers or max(1, min(os.cpu_count() or 1, len(todo)))
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, host="127.0.0.1",
-                               processes=True, dashboard_address="127.0.0.1:0")
-        client = Client(cluster)
-    try:
+    from .cluster import dask_client
+
+    n = workers or max(1, min(os.cpu_count() or 1, len(todo)))
+    with dask_client(n, scheduler) as client:
         futures = {client.submit(run_point, solver, pt.cfg, pure=False): pt for pt in todo}
         for fut in as_completed(futures):
             if fut.status == "error":  # the worker died (the task itself never raises)
@@ -363,10 +358,6 @@ def _run_dask(todo: list[Point], solver: Solver, workers, scheduler, done) -> No
                      f"{fut.exception()}".splitlines()[0])
             else:
                 done(futures[fut], *fut.result())
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 # -- stacking ---------------------------------------------------------------------------------

@@ -117,15 +117,11 @@ def _run_local(plan: Plan, bar, tally: Tally, checkpoint=None, save=None) -> Tal
 
 def _run_dask(plan: Plan, bar, workers: int | None, scheduler: str | None, tally: Tally,
               checkpoint=None, save=None) -> Tally:
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
 
-    if scheduler is not None:
-        client, cluster = Client(scheduler), None
-    else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, host="127.0.0.1",
-                               processes=True, dashboard_address="127.0.0.1:0")
-        client = Client(cluster)
-    try:
+    from ..cluster import dask_client
+
+    with dask_client(workers, scheduler) as client:
         n_workers = max(1, len(client.scheduler_info()["workers"]))
         [shared] = client.scatter([plan], broadcast=True, hash=False)  # one object, fresh key
         starts = list(range(tally.next_chunk, plan.n_chunks, CHUNKS_PER_TASK))
@@ -152,10 +148,6 @@ def _run_dask(plan: Plan, bar, workers: int | None, scheduler: str | None, tally
                 if checkpoint is not None and tally.next_chunk < plan.n_chunks:
                     checkpoint.after_step(save, part.sums.shape[0])
         return tally
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def assemble(cfg: Config, grid: Grid, plan: Plan, tally: Tally, times, dt,

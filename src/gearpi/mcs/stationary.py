@@ -18,6 +18,7 @@ stream over all its steps before the next block.
 from __future__ import annotations
 
 import time
+from contextlib import nullcontext
 
 import numba as nb
 import numpy as np
@@ -25,6 +26,7 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from ..analysis import l1_distance, sampling_l1
+from ..cluster import dask_client
 from ..config import Config
 from ..grid import resolve_grid
 from ..stationary import Convergence, _refuse_checkpoint
@@ -121,18 +123,10 @@ def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | N
     n = cfg.mcs.n_samples
     x1, x2 = grid["x1"], grid["x2"]
     cell = n * x1.h * x2.h
-    client = cluster = None
-    if workers is not None or scheduler is not None:
-        from dask.distributed import Client, LocalCluster
-
-        if scheduler is not None:
-            client = Client(scheduler)
-        else:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, host="127.0.0.1",
-                                   processes=True, dashboard_address="127.0.0.1:0")
-            client = Client(cluster)
-    bar = tqdm(total=conv.max_periods, unit="t_p", disable=not progress, desc="mcs stationary")
-    try:
+    distributed = workers is not None or scheduler is not None
+    with (tqdm(total=conv.max_periods, unit="t_p", disable=not progress,
+               desc="mcs stationary") as bar,
+          dask_client(workers, scheduler) if distributed else nullcontext() as client):
         ens = None
         prev = prev_window = None
         joints: dict[int, np.ndarray] = {}  # period sample -> joint density
@@ -163,12 +157,6 @@ def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | N
             if stop:
                 break
             prev, prev_window = _take(tally, slice(-1, None)), plan.window[-1:]
-    finally:
-        bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
     first = tally.sums.shape[0] - 1 if k == 1 else 0
     final, window = _take(tally, slice(first, None)), plan.window[first:]
     if k > 1 and p > 1:  # prepend the previous period sample: one whole period
