@@ -196,7 +196,7 @@ def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | N
     from .analysis import l1_distance
     from .pi.solver import PIEngine
 
-    _refuse_checkpoint(checkpoint)
+    refuse_checkpoint(checkpoint)
     eng = PIEngine(cfg, pullback)
     conv = Convergence.of(cfg, "pi")
     k, t_p = cfg.time.save_phases, cfg.gear().t_p
@@ -215,7 +215,9 @@ def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | N
     return conv.annotate(final_period(ds, k))
 
 
-def _refuse_checkpoint(checkpoint) -> None:
+def refuse_checkpoint(checkpoint) -> None:
+    """:class:`~gearpi.checkpoint.CheckpointRefused` for a checkpoint folder (PI and MCS
+    stationary runs: their convergence history is not part of the saved state)."""
     if checkpoint is not None and getattr(checkpoint, "folder", None) is not None:
         from .checkpoint import CheckpointRefused
 

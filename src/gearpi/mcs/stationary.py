@@ -29,7 +29,7 @@ from ..analysis import l1_distance, sampling_l1
 from ..cluster import dask_client
 from ..config import Config
 from ..grid import resolve_grid
-from ..stationary import Convergence, _refuse_checkpoint
+from ..stationary import Convergence, refuse_checkpoint
 from .engine import (
     BATCH_PER_THREAD,
     CHUNKS_PER_TASK,
@@ -112,7 +112,7 @@ def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | N
     if step_times is not None:
         raise ValueError('step_times: not with time.end = "stationary" (the schedule is '
                          "PI's fixed one, period by period)")
-    _refuse_checkpoint(checkpoint)
+    refuse_checkpoint(checkpoint)
     wall0 = time.perf_counter()
     grid = resolve_grid(cfg)
     times, dt = step_times_for(cfg)
