@@ -492,9 +492,12 @@ def small_valid(draw):
             f"mcs.n_samples={draw(st.integers(1, 2000))}",
             f"mcs.scheme='{draw(st.sampled_from(['rkm', 'reference']))}'",
             f"mcs.chunk_size={draw(st.integers(1, 1000))}", f"mcs.seed={draw(st.integers(0, 99))}"]
-    # save times at least 1e-3 apart (closer ones: see the xfail test below)
+    # save times (and 0) at least 1e-3 apart (closer ones: see the xfail test below); a first
+    # save of end * 3.6e-156 made the base config itself invalid, and the invalid-key test
+    # then saw the time.save error instead of its key's
     end = draw(st.one_of(st.just(0.0), st.floats(0.01, 0.2)))
-    sets += [f"time.end={end}", f"time.save=[{end * draw(st.floats(0.0, 0.9))}, {end}]"
+    first = draw(st.one_of(st.just(0.0), st.floats(0.01, 0.9)))
+    sets += [f"time.end={end}", f"time.save=[{end * first}, {end}]"
              if end > 0 else "time.save=[0.0]"]
     sets += ["pi.dt=0.05", "pi.dt_max=0.05"]  # the step cap (also mcs reference dt / 10)
     for name in ("x1", "x2", "x3", "x4"):
