@@ -146,3 +146,55 @@ def test_save_times_below_the_time_resolution_are_refused():
     with pytest.raises(ConfigError, match="closer than the time resolution"):
         config_from_dict({"time": {"end": 1e-20}})
     assert config_from_dict({"time": {"end": 0.0}}).save_times() == [0.0]
+
+
+# -- case C's PI defaults ---------------------------------------------------------------------
+def test_case_c_steps_follow_the_phase_rule():
+    """``t_p / n`` is the largest multiple-of-100 divisor of the period that keeps the chain's
+    phase error per step within the bound (it fails for ``n - 100``), and grows with the
+    filter's speed and the end time: 10 t_p gives the steps measured accurate against the
+    reference MCS in BENCHMARKS.md (F2: t_p/400)."""
+    from gearpi.model import filter_preset
+    from gearpi.model.sde import (
+        CASE_C_PHASE_MAX,
+        CASE_C_STEP_DIVISOR,
+        case_c_phase_per_step,
+        case_c_steps_per_period,
+    )
+
+    t_p = 2.0 * math.pi / 0.65
+    got = {}
+    for preset in ("F1", "F2", "F3", "F_alpha3", "F_beta1"):
+        flt = filter_preset(preset)
+        for periods in (1.0, 10.0, 37.0):
+            n = case_c_steps_per_period(flt, 0.05, t_p, periods * t_p)
+            assert n % CASE_C_STEP_DIVISOR == 0
+            assert case_c_phase_per_step(flt, 0.05, periods * t_p, t_p / n) <= CASE_C_PHASE_MAX
+            if n > CASE_C_STEP_DIVISOR:
+                coarser = t_p / (n - CASE_C_STEP_DIVISOR)
+                assert case_c_phase_per_step(flt, 0.05, periods * t_p, coarser) > CASE_C_PHASE_MAX
+            got[preset, periods] = n
+    assert got["F1", 10.0] == 100 and got["F2", 10.0] == 400 and got["F3", 10.0] == 2000
+    assert got["F3", 1.0] <= got["F3", 10.0] <= got["F3", 37.0]
+
+
+def test_case_c_gets_its_pi_defaults_where_not_given():
+    """Case C with a filter and a numeric end: ``[pi] dt`` and ``adapt_box`` not given take
+    case C's defaults (and are stored in the result's TOML); given ones are kept; other cases,
+    white noise and ``end = "stationary"`` keep the general defaults."""
+    c3 = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'"])
+    assert c3.pi.dt == pytest.approx(1 / 2000) and c3.pi.adapt_box is True
+    again = config_from_dict(tomllib.loads(c3.to_toml()))
+    assert again == c3
+    kept = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'", "pi.dt=0.01",
+                                    "pi.adapt_box=false"])
+    assert kept.pi.dt == 0.01 and kept.pi.adapt_box is False
+    in_time = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F2'", "time.unit='time'",
+                                       f"time.end={10 * 2 * math.pi / 0.65}"])
+    assert in_time.pi.dt == pytest.approx(2 * math.pi / 0.65 / 400)
+    short = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'", "time.end=1"])
+    assert short.pi.dt == 0.01 and short.pi.adapt_box is True
+    for other in (["model.case='A'", "noise.preset='F3'"], ["model.case='D'"],
+                  ["model.case='C'", "time.end='stationary'"]):
+        cfg = load_config(PAPER_TOML, other)
+        assert cfg.pi.dt == Config().pi.dt and cfg.pi.adapt_box is False, other

@@ -28,6 +28,7 @@ from pydantic import (
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
 from .model.presets import FILTER_PRESETS
+from .model.sde import case_c_steps_per_period
 
 #: relative tolerance under which two instants of a schedule are taken as one
 MERGE_RTOL = 1e-12
@@ -252,7 +253,8 @@ class PIConfig(_Section):
 class MCSConfig(_Section):
     n_samples: Annotated[int, Field(ge=1)] = 100_000
     scheme: Literal["rkm", "reference"] = "reference"
-    dt: Pos | None = None  # None: PI's schedule for "rkm", PI dt / 10 for "reference"
+    # None: PI's schedule for "rkm", PI dt / 10 (at least t_p / 4000) for "reference"
+    dt: Pos | None = None
     seed: Annotated[int, Field(ge=0)] = 0
     chunk_size: Annotated[int, Field(ge=1)] = 65_536
 
@@ -393,6 +395,42 @@ def _fill_stiffness(raw, eps: float) -> dict:
     return st
 
 
+def _case_c_defaults(data: dict) -> dict:
+    """Case C with a filter and a numeric ``[time] end``: ``[pi] dt`` and ``adapt_box``, where
+    not given, get case C's measured defaults (a new dict; invalid sections are left to the
+    field validation).
+
+    - ``dt = t_p / n``, ``n`` from :func:`~gearpi.model.sde.case_c_steps_per_period`: the load's
+      phase ``lambda t F_s`` moves by at most ``CASE_C_PHASE_MAX`` per step at the end time
+      (t_p/100 for F1, t_p/400 for F2, t_p/2000 for F3 at 10 t_p);
+    - ``adapt_box = true``: as ``lambda t`` grows the phase noise washes the harmonic load out
+      and the response contracts onto the no-impact equilibrium, far narrower than the
+      default grid resolves (C-F3 at 10 t_p, dt = t_p/800: L1 against its own chain 0.27 on
+      the fixed 241 x 161 box, 0.0098 with the adaptive one; BENCHMARKS.md).
+    """
+    pi = _explicit(data.get("pi", {}))
+    if "dt" in pi and "adapt_box" in pi:
+        return data
+    try:
+        model = ModelConfig.model_validate(_explicit(data.get("model", {})))
+        noise = NoiseConfig.model_validate(_explicit(data.get("noise", {})))
+        time = TimeConfig.model_validate(_explicit(data.get("time", {})))
+    except ValidationError:
+        return data  # reported with its key by the field validation
+    flt = noise.build()
+    if model.case != "C" or flt.n_states == 0 or time.stationary:
+        return data
+    t_p = 2.0 * math.pi / model.Omega_h
+    scale = t_p if time.unit == "periods" else 1.0
+    save = time.save if time.save is not None else [time.end]
+    t_end = max([time.end, *save]) * scale
+    gp = model.build().params()
+    n = case_c_steps_per_period(flt, gp.lam, t_p, t_end)
+    pi.setdefault("dt", t_p / n / scale)
+    pi.setdefault("adapt_box", True)
+    return {**data, "pi": pi}
+
+
 class Config(_Section):
     """The whole run configuration (every section optional; defaults are the paper's case A
     with preset-free first-order noise ``alpha = 1``)."""
@@ -408,16 +446,20 @@ class Config(_Section):
 
     @model_validator(mode="before")
     @classmethod
-    def _from_physical(cls, data):
-        """``[physical]`` given: its derived values fill ``[model]`` and ``[noise]``."""
-        raw = data.get("physical") if isinstance(data, dict) else None
-        if raw is None:
+    def _derived_defaults(cls, data):
+        """``[physical]`` given: its derived values fill ``[model]`` and ``[noise]``; then
+        case C's own PI defaults (:func:`_case_c_defaults`)."""
+        if not isinstance(data, dict):
             return data
-        try:
-            phys = raw if isinstance(raw, PhysicalConfig) else PhysicalConfig.model_validate(raw)
-        except ValidationError:
-            return data  # reported with its key by the field validation
-        return _fill_from_physical(data, phys)
+        raw = data.get("physical")
+        if raw is not None:
+            try:
+                phys = (raw if isinstance(raw, PhysicalConfig)
+                        else PhysicalConfig.model_validate(raw))
+            except ValidationError:
+                return data  # reported with its key by the field validation
+            data = _fill_from_physical(data, phys)
+        return _case_c_defaults(data)
 
     @model_validator(mode="after")
     def _compatible(self):

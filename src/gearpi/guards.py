@@ -18,6 +18,7 @@ import numpy as np
 
 from .config import Config
 from .grid import NODES_PER_NOISE_STD, Grid, nodes_to_resolve, resolve_grid, response_noise_std
+from .model.sde import CASE_C_PHASE_MAX, case_c_phase_per_step, case_c_steps_per_period
 
 #: cumulative probability lost through the faces above which a run warns (issue 8's default):
 #: 1e-3 is below the L1 error PI reaches against the exact solution at 10 t_p on the default
@@ -40,13 +41,6 @@ KERNEL_RATIO_MIN = 1.0
 #: pullback's single backward RK4 step and the first-order face-loss estimate are outside what
 #: has been measured
 CFL_MAX = 19.0
-#: case C's load cos((Omega_h + lambda F_s) t) moves its phase by lambda t dF_s when F_s moves,
-#: and the chain freezes F_s over a step, whose change has std ~sqrt(2 var alpha dt) for a
-#: first-order filter: the chain's phase error per step at the end, lambda t_end
-#: sqrt(2 Q_dt) (Q_dt: the filter's transition variance over dt), above which it was measured
-#: inaccurate (BENCHMARKS, case C, F2, 10 t_p: 2.9 at dt = t_p/100 gives L1 0.058 between the
-#: chain and the reference MCS, 1.5 at t_p/400 gives 0.012, at the sampling noise)
-CASE_C_PHASE_MAX = 1.5
 #: filter axes: the filter output is sampled to +-5 stationary std for the drift bound (the
 #: default filter axis span, gearpi.grid.FILTER_HALF_WIDTH_STD)
 FS_SPAN_STD = 5.0
@@ -190,16 +184,15 @@ def _case_c_phase(cfg: Config, dt: float, dt_key: str) -> list[str]:
     if cfg.model.case != "C" or flt.n_states == 0:
         return []
     gp = cfg.gear().params()
-    _, Q = flt.transition(dt)
-    spread = math.sqrt(2.0 * max(Q[flt.out, flt.out], 0.0))  # ~std of F_s(t + dt) - F_s(t)
     t_end = max(cfg.save_times())
-    phase = gp.lam * t_end * spread
+    phase = case_c_phase_per_step(flt, gp.lam, t_end, dt)
     if phase <= CASE_C_PHASE_MAX:
         return []
-    dt_ok = dt * (CASE_C_PHASE_MAX / phase) ** 2 / cfg.time_scale
+    t_p = 2.0 * math.pi / gp.Omega_h
+    dt_ok = t_p / case_c_steps_per_period(flt, gp.lam, t_p, t_end) / cfg.time_scale
     return [f"warning: case C: the load's phase moves by {phase:.2g} rad per step at the end "
             f"(lambda t F_s, F_s frozen over a step; > {CASE_C_PHASE_MAX:g}, measured "
-            f"inaccurate); suggested {dt_key} <= {dt_ok:.2g}"]
+            f"inaccurate); suggested {dt_key} = {dt_ok:.3g} (case C's default step)"]
 
 
 def _case_c_realignment(cfg: Config, grid: Grid) -> list[str]:
