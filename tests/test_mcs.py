@@ -363,3 +363,16 @@ def test_memory_does_not_grow_with_n_samples():
     # 1e8 samples of the paper's 3D case with 10 save times: well under 1 GiB
     cfg = cfg_of("mcs.n_samples=100000000", "time.save=[1,2,3,4,5,6,7,8,9,10]")
     assert memory_estimate(make_plan(cfg, resolve_grid(cfg))[0], 2) < 2**30
+
+
+def test_reference_sub_step_default_is_pi_dt_over_10_down_to_t_p_over_4000():
+    """The reference scheme's default sub-step: PI dt / 10, but no finer than t_p / 4000 (case
+    C's default PI step for F3 at 10 t_p is t_p/2000); ``[mcs] dt`` overrides both."""
+    from gearpi.mcs.engine import REFERENCE_MAX_STEPS, step_times_for
+
+    t_p = 2 * math.pi / 0.65
+    for sets, want in (([], t_p / 1000), (["model.case='C'", "noise.preset='F3'"],
+                                          t_p / REFERENCE_MAX_STEPS),
+                       (["model.case='C'", "noise.preset='F3'", "mcs.dt=0.0001"], t_p / 10000)):
+        _, dt = step_times_for(load_config(PAPER_TOML, sets))
+        assert dt == pytest.approx(want), sets

@@ -37,6 +37,10 @@ CHUNKS_PER_TASK = 2
 TIME_RTOL = 1e-9
 #: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
 REFERENCE_REFINEMENT = 10
+#: ... but no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
+#: otherwise make it t_p/20000): the hardest case measured, C-F3 at 10 t_p, is converged at
+#: t_p/1000 to within the sampling noise (L1 0.013 from t_p/2500, noise of the pair 0.011)
+REFERENCE_MAX_STEPS = 4000
 #: the counted crossing rate at a save time t_s averages over (t_s - t_w, t_s], t_w this many
 #: mesh periods: the period average, which has a limit at a periodic steady state (Rice's
 #: instantaneous rate does not; PI's equivalent is ``reliability.events_per_period``)
@@ -193,13 +197,18 @@ def step_times_for(cfg: Config, step_times=None) -> tuple[np.ndarray, float]:
     """Model step times of ``cfg``'s scheme, and the nominal dt (model time).
 
     rkm: ``step_times`` if given (e.g. a PI run's step history), else ``[mcs] dt`` if set,
-    else PI's fixed schedule (``[pi] dt``). reference: ``[mcs] dt``, default PI dt / 10.
+    else PI's fixed schedule (``[pi] dt``). reference: ``[mcs] dt``, default PI dt / 10 but at
+    least ``t_p /`` :data:`REFERENCE_MAX_STEPS`.
     """
     scale = cfg.time_scale
     if cfg.mcs.scheme == "reference":
         if step_times is not None:
             raise ValueError("step_times: apply to mcs.scheme = 'rkm' only, not 'reference'")
-        dt = (cfg.mcs.dt if cfg.mcs.dt is not None else cfg.pi.dt / REFERENCE_REFINEMENT) * scale
+        if cfg.mcs.dt is not None:
+            dt = cfg.mcs.dt * scale
+        else:
+            t_p = 2.0 * math.pi / cfg.model.Omega_h
+            dt = max(cfg.pi.dt * scale / REFERENCE_REFINEMENT, t_p / REFERENCE_MAX_STEPS)
         return fixed_schedule(cfg, dt), dt
     if step_times is None:
         dt = (cfg.mcs.dt if cfg.mcs.dt is not None else cfg.pi.dt) * scale
