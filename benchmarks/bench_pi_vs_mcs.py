@@ -78,18 +78,29 @@ def distance_cells(row: dict) -> str:
 
 
 def distances(pi, mc, n_samples: int) -> dict:
-    """At the last save time of both results (same grid): ``l1_x1, l1_x2`` (PI's node values
+    """At the last save time of both results: ``l1_x1, l1_x2`` (PI's node values
     against the MCS histogram), ``l1_bin_x1, l1_bin_x2`` (PI's bin averages,
     :func:`bin_average`) and ``noise_x1, noise_x2`` (the L1 of the MCS sampling noise alone,
-    ``gearpi.analysis.sampling_l1``)."""
+    ``gearpi.analysis.sampling_l1``). A PI grid other than the MCS bins' is first averaged onto
+    those bins (:func:`gearpi.pi.box.bin_average_matrix`); PDFs that are bin averages already
+    (another grid, or an adaptive box) are not averaged again for ``l1_bin``."""
     from gearpi.analysis import l1_distance, sampling_l1
+    from gearpi.grid import Axis
+    from gearpi.pi.box import bin_average_matrix
 
     row = {}
     for ax in ("x1", "x2"):
-        x = pi[ax].values
+        x = mc[ax].values
         p, m = pi[f"pdf_{ax}"].values[-1], mc[f"pdf_{ax}"].values[-1]
+        xs = pi[ax].values
+        same = xs.shape == x.shape and np.allclose(xs, x)
+        if not same:  # a PI grid of its own (--pi-set): its bin averages on the MCS bins
+            src, dst = Axis(ax, xs[0], xs[-1], xs.size), Axis(ax, x[0], x[-1], x.size)
+            p = bin_average_matrix(src, dst) @ p
+        # an adaptive box saves bin averages already (gearpi.pi.box): not averaged twice
+        binned = not same or f"native_pdf_{ax}" in pi
         row[f"l1_{ax}"] = l1_distance(p, m, x)
-        row[f"l1_bin_{ax}"] = l1_distance(bin_average(p), m, x)
+        row[f"l1_bin_{ax}"] = l1_distance(p if binned else bin_average(p), m, x)
         row[f"noise_{ax}"] = sampling_l1(m, n_samples, x)
     return row
 
