@@ -402,7 +402,8 @@ def _case_c_defaults(data: dict) -> dict:
 
     - ``dt = t_p / n``, ``n`` from :func:`~gearpi.model.sde.case_c_steps_per_period`: the load's
       phase ``lambda t F_s`` moves by at most ``CASE_C_PHASE_MAX`` per step at the end time
-      (t_p/100 for F1, t_p/400 for F2, t_p/2000 for F3 at 10 t_p);
+      (t_p/100 for F1, t_p/400 for F2 at 10 t_p), at most t_p/800 (F3: finer steps measured
+      worse, :data:`~gearpi.model.sde.CASE_C_MAX_STEPS`);
     - ``adapt_box = true``: as ``lambda t`` grows the phase noise washes the harmonic load out
       and the response contracts onto the no-impact equilibrium, far narrower than the
       default grid resolves (C-F3 at 10 t_p, dt = t_p/800: L1 against its own chain 0.27 on
