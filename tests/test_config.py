@@ -151,13 +151,11 @@ def test_save_times_below_the_time_resolution_are_refused():
 # -- case C's PI defaults ---------------------------------------------------------------------
 def test_case_c_steps_follow_the_phase_rule():
     """``t_p / n`` is the largest multiple-of-100 divisor of the period that keeps the chain's
-    phase error per step within the bound (it fails for ``n - 100``), up to the cap of
-    t_p/800, and grows with the filter's speed and the end time: 10 t_p gives the steps
-    measured most accurate against the reference MCS in BENCHMARKS.md (F2: t_p/400; F3: the
-    cap, t_p/800, where the bound asks for t_p/2000)."""
+    phase error per step within the bound (it fails for ``n - 100``), and grows with the
+    filter's speed and the end time: 10 t_p gives the steps measured accurate against the
+    reference MCS in BENCHMARKS.md (F2: t_p/400, F3: t_p/2000)."""
     from gearpi.model import filter_preset
     from gearpi.model.sde import (
-        CASE_C_MAX_STEPS,
         CASE_C_PHASE_MAX,
         CASE_C_STEP_DIVISOR,
         case_c_phase_per_step,
@@ -170,16 +168,14 @@ def test_case_c_steps_follow_the_phase_rule():
         flt = filter_preset(preset)
         for periods in (1.0, 10.0, 37.0):
             n = case_c_steps_per_period(flt, 0.05, t_p, periods * t_p)
-            assert n % CASE_C_STEP_DIVISOR == 0 and n <= CASE_C_MAX_STEPS
-            phase = case_c_phase_per_step(flt, 0.05, periods * t_p, t_p / n)
-            assert phase <= CASE_C_PHASE_MAX or n == CASE_C_MAX_STEPS
-            if CASE_C_STEP_DIVISOR < n < CASE_C_MAX_STEPS:
+            assert n % CASE_C_STEP_DIVISOR == 0
+            assert case_c_phase_per_step(flt, 0.05, periods * t_p, t_p / n) <= CASE_C_PHASE_MAX
+            if n > CASE_C_STEP_DIVISOR:
                 coarser = t_p / (n - CASE_C_STEP_DIVISOR)
                 assert case_c_phase_per_step(flt, 0.05, periods * t_p, coarser) > CASE_C_PHASE_MAX
             got[preset, periods] = n
-    assert got["F1", 10.0] == 100 and got["F2", 10.0] == 400 and got["F3", 10.0] == 800
-    assert got["F3", 1.0] < got["F3", 10.0] == got["F3", 37.0]
-    assert case_c_phase_per_step(filter_preset("F3"), 0.05, 10 * t_p, t_p / 800) > 2.0
+    assert got["F1", 10.0] == 100 and got["F2", 10.0] == 400 and got["F3", 10.0] == 2000
+    assert got["F3", 1.0] < got["F3", 10.0] < got["F3", 37.0]
 
 
 def test_case_c_gets_its_pi_defaults_where_not_given():
@@ -187,12 +183,13 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
     case C's defaults (and are stored in the result's TOML); given ones are kept; other cases,
     white noise and ``end = "stationary"`` keep the general defaults."""
     c3 = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'"])
-    assert c3.pi.dt == pytest.approx(1 / 800) and c3.pi.adapt_box is True
+    assert c3.pi.dt == pytest.approx(1 / 2000) and c3.pi.adapt_box is True
+    assert c3.pi.box_tail == 1e-6
     again = config_from_dict(tomllib.loads(c3.to_toml()))
     assert again == c3
     kept = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'", "pi.dt=0.01",
-                                    "pi.adapt_box=false"])
-    assert kept.pi.dt == 0.01 and kept.pi.adapt_box is False
+                                    "pi.adapt_box=false", "pi.box_tail=1e-9"])
+    assert kept.pi.dt == 0.01 and kept.pi.adapt_box is False and kept.pi.box_tail == 1e-9
     in_time = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F2'", "time.unit='time'",
                                        f"time.end={10 * 2 * math.pi / 0.65}"])
     assert in_time.pi.dt == pytest.approx(2 * math.pi / 0.65 / 400)
@@ -202,3 +199,4 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
                   ["model.case='C'", "time.end='stationary'"]):
         cfg = load_config(PAPER_TOML, other)
         assert cfg.pi.dt == Config().pi.dt and cfg.pi.adapt_box is False, other
+        assert cfg.pi.box_tail == Config().pi.box_tail, other

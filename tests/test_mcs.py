@@ -367,7 +367,7 @@ def test_memory_does_not_grow_with_n_samples():
 
 def test_reference_sub_step_default_is_pi_dt_over_10_down_to_t_p_over_4000():
     """The reference scheme's default sub-step: PI dt / 10, but no finer than t_p / 4000 (case
-    C's default PI step for F3 at 10 t_p is t_p/800); ``[mcs] dt`` overrides both."""
+    C's default PI step for F3 at 10 t_p is t_p/2000); ``[mcs] dt`` overrides both."""
     from gearpi.mcs.engine import REFERENCE_MAX_STEPS, step_times_for
 
     t_p = 2 * math.pi / 0.65

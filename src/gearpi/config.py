@@ -395,22 +395,30 @@ def _fill_stiffness(raw, eps: float) -> dict:
     return st
 
 
+#: case C's own ``[pi]`` defaults besides ``dt`` (:func:`_case_c_defaults`)
+CASE_C_PI_DEFAULTS = {"adapt_box": True, "box_tail": 1e-6}
+
+
 def _case_c_defaults(data: dict) -> dict:
-    """Case C with a filter and a numeric ``[time] end``: ``[pi] dt`` and ``adapt_box``, where
-    not given, get case C's measured defaults (a new dict; invalid sections are left to the
-    field validation).
+    """Case C with a filter and a numeric ``[time] end``: ``[pi] dt``, ``adapt_box`` and
+    ``box_tail``, where not given, get case C's measured defaults (a new dict; invalid
+    sections are left to the field validation).
 
     - ``dt = t_p / n``, ``n`` from :func:`~gearpi.model.sde.case_c_steps_per_period`: the load's
       phase ``lambda t F_s`` moves by at most ``CASE_C_PHASE_MAX`` per step at the end time
-      (t_p/100 for F1, t_p/400 for F2 at 10 t_p), at most t_p/800 (F3: finer steps measured
-      worse, :data:`~gearpi.model.sde.CASE_C_MAX_STEPS`);
+      (t_p/100 for F1, t_p/400 for F2, t_p/2000 for F3 at 10 t_p);
     - ``adapt_box = true``: as ``lambda t`` grows the phase noise washes the harmonic load out
       and the response contracts onto the no-impact equilibrium, far narrower than the
       default grid resolves (C-F3 at 10 t_p, dt = t_p/800: L1 against its own chain 0.27 on
-      the fixed 241 x 161 box, 0.0098 with the adaptive one; BENCHMARKS.md).
+      the fixed 241 x 161 box, 0.0098 with the adaptive one; BENCHMARKS.md);
+    - ``box_tail = 1e-6``: the positive remainder of the clipped spline ringing spreads about a
+      node per step, and over the 20000 steps of C-F3 at t_p/2000 it filled the 1e-9 tails of
+      the whole domain, so the box never shrank (L1 0.44 against the reference MCS); with 1e-6
+      it follows the PDF (0.0064, at the sampling noise; the run's mass at the end is 5e-5
+      lower than with 1e-9).
     """
     pi = _explicit(data.get("pi", {}))
-    if "dt" in pi and "adapt_box" in pi:
+    if all(k in pi for k in ("dt", *CASE_C_PI_DEFAULTS)):
         return data
     try:
         model = ModelConfig.model_validate(_explicit(data.get("model", {})))
@@ -428,7 +436,8 @@ def _case_c_defaults(data: dict) -> dict:
     gp = model.build().params()
     n = case_c_steps_per_period(flt, gp.lam, t_p, t_end)
     pi.setdefault("dt", t_p / n / scale)
-    pi.setdefault("adapt_box", True)
+    for key, value in CASE_C_PI_DEFAULTS.items():
+        pi.setdefault(key, value)
     return {**data, "pi": pi}
 
 

@@ -179,9 +179,7 @@ def _max_accel(cfg: Config, grid: Grid) -> float:
 
 
 def _case_c_phase(cfg: Config, dt: float, dt_key: str) -> list[str]:
-    """Case C: the frozen-F_s phase error of the chain's last step (:data:`CASE_C_PHASE_MAX`),
-    for steps coarser than case C's default (which is capped: the phase error of a default
-    step may exceed the bound, :data:`~gearpi.model.sde.CASE_C_MAX_STEPS`)."""
+    """Case C: the frozen-F_s phase error of the chain's last step (:data:`CASE_C_PHASE_MAX`)."""
     flt = cfg.noise_filter()
     if cfg.model.case != "C" or flt.n_states == 0:
         return []
@@ -189,9 +187,9 @@ def _case_c_phase(cfg: Config, dt: float, dt_key: str) -> list[str]:
     t_end = max(cfg.save_times())
     phase = case_c_phase_per_step(flt, gp.lam, t_end, dt)
     t_p = 2.0 * math.pi / gp.Omega_h
-    dt_default = t_p / case_c_steps_per_period(flt, gp.lam, t_p, t_end)
-    if phase <= CASE_C_PHASE_MAX or dt <= dt_default * (1.0 + 1e-9):
+    if phase <= CASE_C_PHASE_MAX:
         return []
+    dt_default = t_p / case_c_steps_per_period(flt, gp.lam, t_p, t_end)
     return [f"warning: case C: the load's phase moves by {phase:.2g} rad per step at the end "
             f"(lambda t F_s, F_s frozen over a step; > {CASE_C_PHASE_MAX:g}, measured "
             f"inaccurate); suggested {dt_key} = {dt_default / cfg.time_scale:.3g} (case C's "

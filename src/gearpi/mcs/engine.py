@@ -38,7 +38,7 @@ TIME_RTOL = 1e-9
 #: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
 REFERENCE_REFINEMENT = 10
 #: ... but no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
-#: otherwise make it t_p/8000): the hardest case measured, C-F3 at 10 t_p, is converged at
+#: otherwise make it t_p/20000): the hardest case measured, C-F3 at 10 t_p, is converged at
 #: t_p/1000 to within the sampling noise (L1 0.013 from t_p/2500, noise of the pair 0.011)
 REFERENCE_MAX_STEPS = 4000
 #: the counted crossing rate at a save time t_s averages over (t_s - t_w, t_s], t_w this many

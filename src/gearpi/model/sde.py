@@ -93,19 +93,13 @@ def case_c_phase_per_step(flt, lam: float, t: float, dt: float) -> float:
 #: case C's default step is ``t_p / n`` with ``n`` a multiple of this (the general default is
 #: ``t_p / 100``)
 CASE_C_STEP_DIVISOR = 100
-#: ... and at most this many steps a period. Finer steps make PI worse, not better (C-F3 at
-#: 10 t_p with the adaptive box against the converged reference: L1 0.0175 at t_p/800, 0.44 at
-#: t_p/2000): over more steps the positive remainder of the clipped spline ringing fills the
-#: domain before the box can shrink, and the contracting PDF is then under-resolved
-#: (BENCHMARKS.md, session 4)
-CASE_C_MAX_STEPS = 800
 
 
 def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float) -> int:
     """The smallest multiple ``n`` of :data:`CASE_C_STEP_DIVISOR` whose step ``t_p / n`` keeps
     :func:`case_c_phase_per_step` at ``t_end`` within :data:`CASE_C_PHASE_MAX` (bisection: the
-    phase grows with the step), capped at :data:`CASE_C_MAX_STEPS`. ``Q_dt <= g^2 dt`` (``g``
-    the noise's gain on F_s) gives an upper bound to start from."""
+    phase grows with the step). ``Q_dt <= g^2 dt`` (``g`` the noise's gain on F_s) gives an
+    upper bound to start from."""
     def ok(n):
         return case_c_phase_per_step(flt, lam, t_end, t_p / n) <= CASE_C_PHASE_MAX
 
@@ -118,4 +112,4 @@ def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float) -> int:
     while hi - lo > 1:  # ok(hi), not ok(lo)
         mid = (lo + hi) // 2
         lo, hi = (lo, mid) if ok(mid * CASE_C_STEP_DIVISOR) else (mid, hi)
-    return min(hi * CASE_C_STEP_DIVISOR, CASE_C_MAX_STEPS)
+    return hi * CASE_C_STEP_DIVISOR
