@@ -21,7 +21,6 @@ rebuilt without recomputing.
 from __future__ import annotations
 
 import argparse
-import math
 from itertools import combinations
 from pathlib import Path
 
@@ -33,6 +32,8 @@ HIST_GRID = ("grid.x1={min=-2.5,max=3.5,n=241}", "grid.x2={min=-2.0,max=2.0,n=16
 GROWTH_GRID = ("grid.x1={min=-2.69,max=3.48,n=241}", "grid.x2={min=-2.32,max=2.15,n=161}",
                "grid.x3={min=-5,max=5,n=31}")
 SAVES = (2, 4, 5, 6, 7, 8, 9, 10)
+#: the box tail these studies were measured with (session 2's default; case C's is now 1e-6)
+BOX_TAIL = "pi.box_tail=1e-9"
 
 
 def load(*overrides: str):
@@ -52,7 +53,7 @@ def steps(args) -> None:
     from gearpi.analysis import sampling_l1
 
     base = ["model.case='C'", f"noise.preset='{args.preset}'", *HIST_GRID, "pi.dt=0.01",
-            "pi.adapt_box=false", f"mcs.n_samples={args.samples}"]
+            "pi.adapt_box=false", BOX_TAIL, f"mcs.n_samples={args.samples}"]
     runs = {}
     for dt in args.ref_dt.split(","):
         cfg = load(*base, "mcs.scheme='reference'", "mcs.seed=5", f"mcs.dt={dt}")
@@ -74,10 +75,11 @@ def growth(args) -> None:
 
     save = "[" + ",".join(str(s) for s in SAVES) + "]"
     base = ["model.case='C'", f"noise.preset='{args.preset}'", "time.end=10",
-            f"time.save={save}", f"pi.dt={args.dt}", *GROWTH_GRID]
-    chain = cached_solve(load(*base, f"mcs.n_samples={args.samples}", "mcs.scheme='rkm'",
-                              "mcs.seed=7", "pi.adapt_box=false"), args.cache)[0]
-    t_p = 2.0 * math.pi / 0.65
+            f"time.save={save}", f"pi.dt={args.dt}", BOX_TAIL, *GROWTH_GRID]
+    chain_cfg = load(*base, f"mcs.n_samples={args.samples}", "mcs.scheme='rkm'", "mcs.seed=7",
+                     "pi.adapt_box=false")
+    chain = cached_solve(chain_cfg, args.cache)[0]
+    t_p = chain_cfg.time_scale  # [time] unit = "periods": one mesh period
     print(f"case C, {args.preset}, dt = t_p/{round(1 / args.dt)}, PI on 241 x 161 x 31 "
           f"against MCS rkm ({args.samples} paths)\n")
     print("| box | t / t_p | L1 x1 | L1 x2 | L1 x3 | MCS noise x1 | PI clipped mass in the "

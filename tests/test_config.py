@@ -179,9 +179,9 @@ def test_case_c_steps_follow_the_phase_rule():
 
 
 def test_case_c_gets_its_pi_defaults_where_not_given():
-    """Case C with a filter and a numeric end: ``[pi] dt`` and ``adapt_box`` not given take
-    case C's defaults (and are stored in the result's TOML); given ones are kept; other cases,
-    white noise and ``end = "stationary"`` keep the general defaults."""
+    """Case C with a filter and a numeric end: ``[pi] dt``, ``adapt_box`` and ``box_tail`` not
+    given take case C's defaults (and are stored in the result's TOML); given ones are kept;
+    other cases, white noise and ``end = "stationary"`` keep the general defaults."""
     c3 = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'"])
     assert c3.pi.dt == pytest.approx(1 / 2000) and c3.pi.adapt_box is True
     assert c3.pi.box_tail == 1e-6
