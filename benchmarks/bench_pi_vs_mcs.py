@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_pi_vs_mcs.py [--cases ABCD] [--presets F1,F2,F3]
         [--samples 1000000] [--steppings fixed] [--mcs-dt 0.0025] [--json out.json]
-        [--set KEY=VALUE ...] [--pi-set KEY=VALUE ...] [--cache DIR]
+        [--set KEY=VALUE ...] [--pi-set KEY=VALUE ...] [--mcs-set KEY=VALUE ...] [--cache DIR]
 
 For each (case, preset, stepping): the PI run on the default grid of ``examples/paper.toml``,
 an MCS "reference" run of ``--samples`` paths on the same grid (histogram bins centred on the
@@ -118,6 +118,9 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], help="extra config overrides")
     ap.add_argument("--pi-set", action="append", default=[],
                     help="overrides for the PI run only (the MCS result stays cached)")
+    ap.add_argument("--mcs-set", action="append", default=[],
+                    help="overrides for the MCS run only (e.g. histogram bins coarser than "
+                         "PI's grid; PI's PDFs are averaged onto them)")
     ap.add_argument("--cache", type=Path, default=ROOT / "out" / "bench-cache",
                     help="folder of MCS results by config hash (reused when the config matches)")
     ap.add_argument("--json", type=Path, default=None)
@@ -133,7 +136,7 @@ def main() -> None:
                     f"mcs.n_samples={args.samples}", "mcs.scheme='reference'", *args.set]
             if args.mcs_dt is not None:
                 base.append(f"mcs.dt={args.mcs_dt}")
-            cfg = load_config(ROOT / "examples" / "paper.toml", base)
+            cfg = load_config(ROOT / "examples" / "paper.toml", [*base, *args.mcs_set])
             mc, t_mc = cached_mcs(cfg, args.cache)
             for stepping in args.steppings.split(","):
                 cfg_pi = load_config(ROOT / "examples" / "paper.toml",
