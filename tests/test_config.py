@@ -195,8 +195,23 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
     assert in_time.pi.dt == pytest.approx(2 * math.pi / 0.65 / 400)
     short = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'", "time.end=1"])
     assert short.pi.dt == 0.01 and short.pi.adapt_box is True
-    for other in (["model.case='A'", "noise.preset='F3'"], ["model.case='D'"],
-                  ["model.case='C'", "time.end='stationary'"]):
+    for other in (["model.case='A'", "noise.preset='F3'"], ["model.case='B'"],
+                  ["model.case='C'", "time.end='stationary'"],
+                  ["model.case='D'", "time.end='stationary'"]):
         cfg = load_config(PAPER_TOML, other)
         assert cfg.pi.dt == Config().pi.dt and cfg.pi.adapt_box is False, other
         assert cfg.pi.box_tail == Config().pi.box_tail, other
+
+
+def test_case_d_gets_the_adaptive_box_where_not_given():
+    """Case D with a filter and a numeric end: ``adapt_box = true`` and ``box_tail = 1e-6``
+    where not given (its PDF runs along thin filaments the fixed grid smears: BENCHMARKS), the
+    general step; given values are kept."""
+    for preset in ("F1", "F2", "F3"):
+        d = load_config(PAPER_TOML, ["model.case='D'", f"noise.preset='{preset}'"])
+        assert d.pi.adapt_box is True and d.pi.box_tail == 1e-6 and d.pi.dt == Config().pi.dt
+        assert config_from_dict(tomllib.loads(d.to_toml())) == d
+    kept = load_config(PAPER_TOML, ["model.case='D'", "pi.adapt_box=false", "pi.box_tail=1e-9"])
+    assert kept.pi.adapt_box is False and kept.pi.box_tail == 1e-9
+    one = load_config(PAPER_TOML, ["model.case='D'", "pi.box_tail=1e-8"])
+    assert one.pi.adapt_box is True and one.pi.box_tail == 1e-8

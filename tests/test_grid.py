@@ -11,7 +11,14 @@ import pytest
 from conftest import PAPER_TOML, linear_cfg
 from gearpi.config import ConfigError, load_config
 from gearpi.exact import gaussian_moments
-from gearpi.grid import DEFAULT_N, default_xbox, default_xnodes, resolve_grid, response_noise_std
+from gearpi.grid import (
+    DEFAULT_N,
+    default_xbox,
+    default_xnodes,
+    nodes_to_resolve,
+    resolve_grid,
+    response_noise_std,
+)
 
 
 def test_axis_keys_left_out_take_their_defaults():
@@ -52,6 +59,27 @@ def test_response_noise_std_is_the_linear_oscillators_stationary_std():
         assert np.allclose([s1, s2], np.sqrt([P[0, 0, 0], P[0, 1, 1]]), rtol=1e-6), noise
 
 
+def test_conditional_shift_per_x3_is_the_gaussian_regression_of_the_response():
+    """Against the exact moment ODEs of the linear model (constant stiffness, 60 t_p, as
+    above): the regression slope of x1 and x2 on x3 over their conditional std, the larger of
+    the two; independent of the noise's gain (lambda), and 0 for white noise (no x3)."""
+    from gearpi.grid import conditional_shift_per_x3
+
+    for preset in ("F1", "F3"):
+        cfg = linear_cfg("model.stiffness.kind='constant'", "model.F_ah=0.0", "time.end=60",
+                         f"noise.preset='{preset}'")
+        _, P = gaussian_moments(cfg, [60 * 2 * math.pi / 0.65])
+        P = P[0]
+        want = max(abs(P[i, 2]) / P[2, 2] / math.sqrt(P[i, i] - P[i, 2] ** 2 / P[2, 2])
+                   for i in (0, 1))
+        assert conditional_shift_per_x3(cfg) == pytest.approx(want, rel=1e-5), preset
+        weak = linear_cfg("model.stiffness.kind='constant'", "model.F_ah=0.0", "time.end=60",
+                          f"noise.preset='{preset}'", "model.noise_intensity=0.001")
+        assert conditional_shift_per_x3(weak) == pytest.approx(want, rel=1e-9)
+    white = load_config(PAPER_TOML, ["noise.preset='none'", "noise.kind='white'"])
+    assert conditional_shift_per_x3(white) == 0.0
+
+
 def test_default_node_counts_resolve_the_noise_driven_std():
     """At least NODES_PER_NOISE_STD spacings per response_noise_std on each of x1, x2, never
     below DEFAULT_N, odd, capped by MAX_DEFAULT_N; node counts given in [grid] are kept. F2's
@@ -67,10 +95,53 @@ def test_default_node_counts_resolve_the_noise_driven_std():
             assert DEFAULT_N[name] < ax.n <= MAX_DEFAULT_N[name] and ax.n % 2 == 1
             assert ax.h <= std / NODES_PER_NOISE_STD  # resolved ...
             assert (ax.max - ax.min) / (ax.n - 3) > std / NODES_PER_NOISE_STD  # ... minimally
-    d = resolve_grid(load_config(PAPER_TOML, ["model.case='D'"]))  # would need ~2700 nodes
+    fixed = load_config(PAPER_TOML, ["model.case='D'", "pi.adapt_box=false"])
+    d = resolve_grid(fixed)  # would need ~1900 x 1200 nodes: capped on a fixed grid
     assert d.shape[:2] == (MAX_DEFAULT_N["x1"], MAX_DEFAULT_N["x2"])
     given = resolve_grid(load_config(PAPER_TOML, ["noise.preset='F3'", "grid.x1.n=61"]))
     assert given["x1"].n == 61 and given["x2"].n > DEFAULT_N["x2"]
+
+
+def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
+    """Case D (adaptive box by default): x3 the fewest odd count, >= MIN_N3_CASE_D, whose
+    neighbouring slices' responses differ by <= CASE_D_SHIFT_PER_NODE conditional std and
+    whose spacing is within one step's noise std; x1, x2 at BOX_NODES_PER_NOISE_STD spacings
+    per noise-driven std, both scaled down by one factor where the grid would exceed
+    MAX_DEFAULT_NODES_BOX nodes (F1: 53 x3 nodes; F3: std 0.0069 asks for 1921 x 1155)."""
+    from gearpi.grid import (
+        BOX_NODES_PER_NOISE_STD,
+        CASE_D_SHIFT_PER_NODE,
+        MAX_DEFAULT_N,
+        MAX_DEFAULT_NODES_BOX,
+        MIN_N3_CASE_D,
+        conditional_shift_per_x3,
+        longest_pi_step,
+    )
+
+    for preset in ("F1", "F2", "F3"):
+        cfg = load_config(PAPER_TOML, ["model.case='D'", f"noise.preset='{preset}'"])
+        g = resolve_grid(cfg)
+        x3, shift = g["x3"], conditional_shift_per_x3(cfg)
+        step_std = math.sqrt(cfg.noise_filter().transition(longest_pi_step(cfg)[0])[1][0, 0])
+        assert x3.n % 2 == 1 and x3.n >= MIN_N3_CASE_D
+        assert shift * x3.h <= CASE_D_SHIFT_PER_NODE and x3.h <= step_std
+        coarser = (x3.max - x3.min) / (x3.n - 3)  # the next odd count down breaks one of them
+        assert x3.n == MIN_N3_CASE_D or (shift * coarser > CASE_D_SHIFT_PER_NODE
+                                         or coarser > step_std)
+        assert math.prod(g.shape) <= MAX_DEFAULT_NODES_BOX
+        want = [nodes_to_resolve(a.max - a.min, s / BOX_NODES_PER_NOISE_STD)
+                for a, s in zip(g.axes[:2], response_noise_std(cfg), strict=True)]
+        got = g.shape[:2]
+        for a, n, w in zip(g.axes[:2], got, want, strict=True):
+            assert MAX_DEFAULT_N[a.name] < n <= w and n % 2 == 1
+        if math.prod(want) * x3.n <= MAX_DEFAULT_NODES_BOX:
+            assert list(got) == want, preset
+        else:  # scaled by one factor: the ratios agree to the rounding to odd counts
+            r = [n / w for n, w in zip(got, want, strict=True)]
+            assert r[0] == pytest.approx(r[1], abs=3 / min(got))
+            assert math.prod(got) * x3.n > 0.97 * MAX_DEFAULT_NODES_BOX  # ... and use it
+    f2 = load_config(PAPER_TOML, ["model.case='D'", "grid.x3.n=11"])  # a given x3 count
+    assert resolve_grid(f2).shape == (1169, 737, 11)
 
 
 def test_case_c_default_x3_nodes_resolve_the_loading_phase():

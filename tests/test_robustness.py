@@ -423,13 +423,13 @@ def test_resolution_warnings_fire_with_suggested_values():
     # the suggestion silences it (the finer x2 then crosses more cells per step: the CFL
     # warning may take over - the two ask opposite things of h, a trade-off reported as such)
     assert not any("noise spread" in m for m in resolution_warnings(wider))
-    coarse = load_config(PAPER_TOML, ["pi.dt=0.05"])
+    coarse = load_config(PAPER_TOML, ["pi.dt=0.2"])
     msgs = resolution_warnings(coarse)
     assert any("cells of x1" in m for m in msgs) and all("suggested pi.dt <= " in m
                                                          for m in msgs)
     dt = min(float(m.rsplit("<= ", 1)[1]) for m in msgs)
     assert resolution_warnings(load_config(PAPER_TOML, [f"pi.dt={dt * 0.99}"])) == []
-    assert CFL_MAX > 18.8  # the largest ratio measured accurate (B-F3, BENCHMARKS) passes
+    assert CFL_MAX > 72.23  # the largest ratio measured accurate (D-F3, BENCHMARKS) passes
     # case C: the chain's frozen-F_s phase error; F2: t_p/100 measured inaccurate, t_p/400
     # (case C's default step at 10 t_p) not
     c_coarse = load_config(PAPER_TOML, ["model.case='C'", "pi.dt=0.01"])
@@ -446,6 +446,16 @@ def test_resolution_warnings_fire_with_suggested_values():
     n = int(msg.rsplit(">= ", 1)[1])
     assert resolution_warnings(load_config(PAPER_TOML, [*f3, f"grid.x1.n={n}"])) == []
     assert resolution_warnings(load_config(PAPER_TOML, f3)) == []
+    # case D (adaptive box by default): fewer nodes than its box rule asks (D-F2 on 721 x 481,
+    # measured inaccurate) warns with the rule's counts; its default grid is quiet
+    d = ["model.case='D'"]
+    coarse_d = load_config(PAPER_TOML, [*d, "grid.x1.n=721", "grid.x2.n=481"])
+    msgs = [m for m in resolution_warnings(coarse_d) if "adaptive box" in m]
+    assert len(msgs) == 2 and msgs[0].endswith("suggested grid.x1.n >= 1169")
+    assert msgs[1].endswith("suggested grid.x2.n >= 737")
+    for preset in ("F1", "F2", "F3"):  # each measured to meet the target at its defaults
+        quiet_d = resolution_warnings(load_config(PAPER_TOML, [*d, f"noise.preset='{preset}'"]))
+        assert quiet_d == [], quiet_d
     # case C to the steady state: x3's loading phases realign every 2 pi / (lambda dx3 t_p)
     # = 39 periods on 31 nodes (measured: never settled); quiet once that exceeds the cap
     c = ["model.case='C'", "time.end='stationary'", "time.max_periods=150"]

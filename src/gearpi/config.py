@@ -395,30 +395,35 @@ def _fill_stiffness(raw, eps: float) -> dict:
     return st
 
 
-#: case C's own ``[pi]`` defaults besides ``dt`` (:func:`_case_c_defaults`)
-CASE_C_PI_DEFAULTS = {"adapt_box": True, "box_tail": 1e-6}
+#: the ``[pi]`` defaults of the phase-noise cases C and D besides case C's ``dt``
+#: (:func:`_phase_case_defaults`)
+PHASE_CASE_PI_DEFAULTS = {"adapt_box": True, "box_tail": 1e-6}
 
 
-def _case_c_defaults(data: dict) -> dict:
-    """Case C with a filter and a numeric ``[time] end``: ``[pi] dt``, ``adapt_box`` and
-    ``box_tail``, where not given, get case C's measured defaults (a new dict; invalid
-    sections are left to the field validation).
+def _phase_case_defaults(data: dict) -> dict:
+    """Cases C and D with a filter and a numeric ``[time] end``: ``[pi] adapt_box`` and
+    ``box_tail`` (and in case C ``dt``), where not given, get the defaults measured for them (a
+    new dict; invalid sections are left to the field validation).
 
-    - ``dt = t_p / n``, ``n`` from :func:`~gearpi.model.sde.case_c_steps_per_period`: the load's
-      phase ``lambda t F_s`` moves by at most ``CASE_C_PHASE_MAX`` per step at the end time
-      (t_p/100 for F1, t_p/400 for F2, t_p/2000 for F3 at 10 t_p);
-    - ``adapt_box = true``: as ``lambda t`` grows the phase noise washes the harmonic load out
-      and the response contracts onto the no-impact equilibrium, far narrower than the
-      default grid resolves (C-F3 at 10 t_p, dt = t_p/800: L1 against its own chain 0.27 on
-      the fixed 241 x 161 box, 0.0098 with the adaptive one; BENCHMARKS.md);
+    - case C, ``dt = t_p / n``, ``n`` from :func:`~gearpi.model.sde.case_c_steps_per_period`:
+      the load's phase ``lambda t F_s`` moves by at most ``CASE_C_PHASE_MAX`` per step at the
+      end time (t_p/100 for F1, t_p/400 for F2, t_p/2000 for F3 at 10 t_p);
+    - ``adapt_box = true``. Case C: as ``lambda t`` grows the phase noise washes the harmonic
+      load out and the response contracts onto the no-impact equilibrium, far narrower than
+      the default grid resolves (C-F3 at 10 t_p, dt = t_p/800: L1 against its own chain 0.27
+      on the fixed 241 x 161 box, 0.0098 with the adaptive one). Case D: the phase noise is
+      weak (``F_ah lambda F_s``), the PDF runs along thin filaments onto two near-singular
+      attractors; with the box the error falls steeply with the node count (D-F2: 0.16, 0.039,
+      0.0115, 0.0072 on 361, 541, 721, 1081 x1 nodes; on the fixed box 0.25 and 0.16 on 361 and
+      541). BENCHMARKS.md;
     - ``box_tail = 1e-6``: the positive remainder of the clipped spline ringing spreads about a
       node per step, and over the 20000 steps of C-F3 at t_p/2000 it filled the 1e-9 tails of
       the whole domain, so the box never shrank (L1 0.44 against the reference MCS); with 1e-6
       it follows the PDF (0.0064, at the sampling noise; the run's mass at the end is 5e-5
-      lower than with 1e-9).
+      lower than with 1e-9). D-F2 on 361 x 241: 0.152 with 1e-6, 0.185 with 1e-9.
     """
     pi = _explicit(data.get("pi", {}))
-    if all(k in pi for k in ("dt", *CASE_C_PI_DEFAULTS)):
+    if all(k in pi for k in ("dt", *PHASE_CASE_PI_DEFAULTS)):
         return data
     try:
         model = ModelConfig.model_validate(_explicit(data.get("model", {})))
@@ -427,16 +432,17 @@ def _case_c_defaults(data: dict) -> dict:
     except ValidationError:
         return data  # reported with its key by the field validation
     flt = noise.build()
-    if model.case != "C" or flt.n_states == 0 or time.stationary:
+    if model.case not in ("C", "D") or flt.n_states == 0 or time.stationary:
         return data
-    t_p = 2.0 * math.pi / model.Omega_h
-    scale = t_p if time.unit == "periods" else 1.0
-    save = time.save if time.save is not None else [time.end]
-    t_end = max([time.end, *save]) * scale
-    gp = model.build().params()
-    n = case_c_steps_per_period(flt, gp.lam, t_p, t_end)
-    pi.setdefault("dt", t_p / n / scale)
-    for key, value in CASE_C_PI_DEFAULTS.items():
+    if model.case == "C":
+        t_p = 2.0 * math.pi / model.Omega_h
+        scale = t_p if time.unit == "periods" else 1.0
+        save = time.save if time.save is not None else [time.end]
+        t_end = max([time.end, *save]) * scale
+        gp = model.build().params()
+        n = case_c_steps_per_period(flt, gp.lam, t_p, t_end)
+        pi.setdefault("dt", t_p / n / scale)
+    for key, value in PHASE_CASE_PI_DEFAULTS.items():
         pi.setdefault(key, value)
     return {**data, "pi": pi}
 
@@ -458,7 +464,7 @@ class Config(_Section):
     @classmethod
     def _derived_defaults(cls, data):
         """``[physical]`` given: its derived values fill ``[model]`` and ``[noise]``; then
-        case C's own PI defaults (:func:`_case_c_defaults`)."""
+        the PI defaults of cases C and D (:func:`_phase_case_defaults`)."""
         if not isinstance(data, dict):
             return data
         raw = data.get("physical")
@@ -469,7 +475,7 @@ class Config(_Section):
             except ValidationError:
                 return data  # reported with its key by the field validation
             data = _fill_from_physical(data, phys)
-        return _case_c_defaults(data)
+        return _phase_case_defaults(data)
 
     @model_validator(mode="after")
     def _compatible(self):

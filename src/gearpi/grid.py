@@ -20,15 +20,34 @@ DEFAULT_N = {"x1": 241, "x2": 161, "x3_first": 31, "x3_second": 25, "x4": 25}
 #: target with 2.8 spacings per std (241 nodes over 6: L1 0.019) and met it with 4.1 (361:
 #: 0.0116), A-F3 (the same std) passed at 2.8 by the smallest margin (0.0098); BENCHMARKS
 NODES_PER_NOISE_STD = 4.0
-#: the most nodes that rule gives an axis (case D's noise would ask for ~2700: its peaks need
-#: a grid per attractor, not a finer uniform one; the finest measured uniform grid is 361 x 241)
+#: the most nodes that rule gives an axis on a fixed grid (case D's noise would ask for
+#: 1900-3100: on the fixed grid its error falls slowly, 0.25 -> 0.16 from 361 to 541 x1 nodes)
 MAX_DEFAULT_N = {"x1": 361, "x2": 241}
+#: with the adaptive box (``[pi] adapt_box``) the spacing shrinks with the PDF's support, so
+#: fewer domain spacings per noise-driven std suffice: D-F2 (the box then about 0.6 x 0.5 of
+#: the domain) missed the target with 1.55 (721 x 481: L1 0.0115 / 0.0179) and met it with
+#: 2.3 (1081 x 721: 0.0072 / 0.0101); BENCHMARKS
+BOX_NODES_PER_NOISE_STD = 2.5
+#: the most nodes the box rule gives an axis
+MAX_DEFAULT_N_BOX = {"x1": 2001, "x2": 1201}
+#: the most nodes (x1, x2 and filter axes together) the box rule gives a grid: above it both
+#: counts are scaled down by the same factor (25e6 nodes: 200 MB a copy of the density, ~8 min
+#: for 10 t_p at t_p/100 on 2 cores)
+MAX_DEFAULT_NODES_BOX = 25_000_000
 #: case C: default x3 nodes so that the loading phases (Omega_h + lambda x3) t of neighbouring
 #: nodes differ by at most this at the end (rad): C-F1 at t_p/400 missed the target with 1.6
 #: (31 nodes, L1 0.028) and met it with 0.8 (61 nodes, 0.0091); BENCHMARKS
 CASE_C_PHASE_PER_NODE = 0.8
 #: the most x3 nodes that rule gives (a run to the steady state would ask for thousands)
 MAX_DEFAULT_N3_CASE_C = 121
+#: case D with the adaptive box, whose (x1, x2) grid is 4-20x the others': default x3 nodes
+#: so that neighbouring slices' responses differ by at most this many conditional std
+#: (:func:`conditional_shift_per_x3`): D-F1 on 721 x 481 missed the target with 0.68 (11
+#: nodes, L1 0.0227) and met it with 0.23 (31, 0.0105); D-F2: 0.0115 with 0.22 (11), 0.0107
+#: with 0.075 (31) at 2.7x the time; BENCHMARKS
+CASE_D_SHIFT_PER_NODE = 0.23
+#: the fewest default x3 nodes in case D (the fewest measured: 11, +-5 std at 1 std spacing)
+MIN_N3_CASE_D = 11
 #: half-width of a default filter axis, in stationary standard deviations
 FILTER_HALF_WIDTH_STD = 5.0
 
@@ -95,13 +114,13 @@ NOISE_MARGIN_STD = 5.0
 INITIAL_HALF_WIDTH_STD = 5.0
 
 
-def response_noise_std(cfg: Config) -> tuple[float, float]:
-    """Stationary std of ``(x1, x2)`` that the noise alone drives in the linear oscillator
-    ``x1'' + 2 zeta x1' + k_mean x1 = g F_s`` (the mean mesh stiffness; ``g`` the noise's gain on
-    the load: ``lambda`` in case A, ``lambda c`` in B, ``A lambda`` in D, and in C
-    ``A min(lambda t_end, 1)``: a frequency error moves the phase by ``lambda F_s t``).
-    A Lyapunov equation of the (x1, x2, filter) system; for sizing the grid, not an answer.
-    ``(0, 0)`` where that linear system has no stationary law (unstable: zeta <= 0, k <= 0)."""
+def response_covariance(cfg: Config) -> np.ndarray | None:
+    """Stationary covariance (2 + n, 2 + n) of ``(x1, x2, filter states)`` that the noise alone
+    drives in the linear oscillator ``x1'' + 2 zeta x1' + k_mean x1 = g F_s`` (the mean mesh
+    stiffness; ``g`` the noise's gain on the load: ``lambda`` in case A, ``lambda c`` in B,
+    ``A lambda`` in D, and in C ``A min(lambda t_end, 1)``: a frequency error moves the phase by
+    ``lambda F_s t``). A Lyapunov equation; for sizing the grid, not an answer. None where that
+    linear system has no stationary law (unstable: zeta <= 0, k <= 0)."""
     from scipy.linalg import solve_continuous_lyapunov
 
     from .model.gear import mesh_stiffness_array
@@ -124,9 +143,34 @@ def response_noise_std(cfg: Config) -> tuple[float, float]:
         M[2:, 2:] = flt.drift_matrix
         B[2:] = flt.diffusion_vector
     if np.linalg.eigvals(M).real.max() >= 0.0:
-        return 0.0, 0.0  # not asymptotically stable: no stationary law
-    P = solve_continuous_lyapunov(M, -np.outer(B, B))
+        return None  # not asymptotically stable: no stationary law
+    return solve_continuous_lyapunov(M, -np.outer(B, B))
+
+
+def response_noise_std(cfg: Config) -> tuple[float, float]:
+    """Stationary std of ``(x1, x2)`` of :func:`response_covariance`; ``(0, 0)`` where it has
+    no stationary law."""
+    P = response_covariance(cfg)
+    if P is None:
+        return 0.0, 0.0
     return float(np.sqrt(P[0, 0])), float(np.sqrt(P[1, 1]))
+
+
+def conditional_shift_per_x3(cfg: Config) -> float:
+    """How far the (x1, x2) response moves per unit of the first-order filter state x3, in its
+    own conditional std (:func:`response_covariance`, Gaussian conditioning): the largest over
+    x1, x2 of ``|P_i3| / P_33 / sqrt(P_ii - P_i3^2 / P_33)``. Independent of the noise's gain, so
+    a property of the filter and the oscillator: 0.68 for F1, 0.22 for F2, 0.14 for F3 with the
+    paper's parameters. 0 without a first-order filter or a stationary law."""
+    P = response_covariance(cfg)
+    if P is None or cfg.noise_filter().n_states != 1 or P[2, 2] <= 0.0:
+        return 0.0
+    out = 0.0
+    for i in (0, 1):
+        cond = P[i, i] - P[i, 2] ** 2 / P[2, 2]
+        if cond > 0.0:
+            out = max(out, abs(P[i, 2]) / P[2, 2] / math.sqrt(cond))
+    return out
 
 
 @lru_cache(maxsize=64)
@@ -159,25 +203,59 @@ def nodes_to_resolve(width: float, spacing: float) -> int:
     return need + (need + 1) % 2
 
 
-def default_xnodes(cfg: Config, box: tuple[float, float, float, float]) -> tuple[int, int]:
+def default_xnodes(cfg: Config, box: tuple[float, float, float, float],
+                   n_filter: int = 1) -> tuple[int, int]:
     """Default node counts of x1 and x2 on ``box`` = (x1_min, x1_max, x2_min, x2_max):
     :data:`DEFAULT_N`, or more (odd, at most :data:`MAX_DEFAULT_N`) so that the spacing is at
-    most ``std / NODES_PER_NOISE_STD`` of :func:`response_noise_std` (no noise: DEFAULT_N)."""
-    out = []
-    for (lo, hi), s, name in zip((box[:2], box[2:]), response_noise_std(cfg), ("x1", "x2"),
-                                 strict=True):
+    most ``std / NODES_PER_NOISE_STD`` of :func:`response_noise_std` (no noise: DEFAULT_N);
+    with the adaptive box also at least ``std / BOX_NODES_PER_NOISE_STD`` (at most
+    :data:`MAX_DEFAULT_N_BOX`, and both scaled down together where ``n1 n2 n_filter`` would
+    exceed :data:`MAX_DEFAULT_NODES_BOX`; ``n_filter``: the filter axes' node count), which
+    only case D's narrow noise-driven spread reaches."""
+    widths = (box[1] - box[0], box[3] - box[2])
+    names, stds = ("x1", "x2"), response_noise_std(cfg)
+    fixed, boxed = [], []
+    for w, s, name in zip(widths, stds, names, strict=True):
         n = DEFAULT_N[name]
         if s > 0.0:
-            need = nodes_to_resolve(hi - lo, s / NODES_PER_NOISE_STD)
-            n = max(n, min(MAX_DEFAULT_N[name], need))
-        out.append(n)
+            n = max(n, min(MAX_DEFAULT_N[name], nodes_to_resolve(w, s / NODES_PER_NOISE_STD)))
+        fixed.append(n)
+        need = nodes_to_resolve(w, s / BOX_NODES_PER_NOISE_STD) if s > 0.0 else 0
+        boxed.append(min(MAX_DEFAULT_N_BOX[name], need))
+    if not cfg.pi.adapt_box:
+        return fixed[0], fixed[1]
+    scale = min(1.0, math.sqrt(MAX_DEFAULT_NODES_BOX / max(n_filter * boxed[0] * boxed[1], 1)))
+    out = []
+    for n, nb in zip(fixed, boxed, strict=True):
+        m = int(nb * scale)
+        out.append(max(n, m - 1 + m % 2))  # odd, rounded down
     return out[0], out[1]
+
+
+def longest_pi_step(cfg: Config) -> tuple[float, str]:
+    """The longest PI step (model time) and the ``[pi]`` key that sets it."""
+    if cfg.pi.stepping == "adaptive":
+        return cfg.pi.dt_max * cfg.time_scale, "pi.dt_max"
+    return cfg.pi.dt * cfg.time_scale, "pi.dt"
 
 
 def default_x3_nodes(cfg: Config, width: float) -> int:
     """Default x3 node count of the first-order filter over ``width``: :data:`DEFAULT_N`; in
     case C more (odd, at most :data:`MAX_DEFAULT_N3_CASE_C`), so that neighbouring nodes'
-    loading phases ``lambda x3 t`` differ by at most :data:`CASE_C_PHASE_PER_NODE` at the end."""
+    loading phases ``lambda x3 t`` differ by at most :data:`CASE_C_PHASE_PER_NODE` at the end;
+    in case D with the adaptive box the fewest (odd, at least :data:`MIN_N3_CASE_D`) whose
+    neighbouring slices' responses differ by at most :data:`CASE_D_SHIFT_PER_NODE`
+    conditional std (:func:`conditional_shift_per_x3`) and whose spacing is at most one PI
+    step's noise std (:func:`longest_pi_step`)."""
+    if cfg.model.case == "D" and cfg.pi.adapt_box:
+        shift = conditional_shift_per_x3(cfg)
+        need = nodes_to_resolve(width, CASE_D_SHIFT_PER_NODE / shift) if shift > 0 else 0
+        # and a spacing within one step's noise std (the kernel guard of gearpi.guards: on 11
+        # nodes, 2.4 of F2's step std, the x3 marginal was 0.011 off in L1, 4e-4 on 31)
+        _, Q = cfg.noise_filter().transition(longest_pi_step(cfg)[0])
+        if Q[0, 0] > 0.0:
+            need = max(need, nodes_to_resolve(width, math.sqrt(Q[0, 0])))
+        return max(MIN_N3_CASE_D, need)
     n = DEFAULT_N["x3_first"]
     phase_per_x3 = cfg.gear().params().lam * max(cfg.save_times()) if cfg.model.case == "C" else 0
     if phase_per_x3 > 0.0:  # (none at t_end = 0 or without noise)
@@ -205,15 +283,16 @@ def resolve_grid(cfg: Config) -> Grid:
     need = any(a is None or a.min is None or a.max is None for a in (g.x1, g.x2))
     lo1, hi1, lo2, hi2 = default_xbox(cfg) if need else (0.0, 1.0, 0.0, 1.0)
     x1, x2 = _axis("x1", g.x1, lo1, hi1, 1), _axis("x2", g.x2, lo2, hi2, 1)  # bounds only
-    given = all(a is not None and a.n is not None for a in (g.x1, g.x2))
-    n1, n2 = (1, 1) if given else default_xnodes(cfg, (x1.min, x1.max, x2.min, x2.max))
-    axes = [_axis("x1", g.x1, lo1, hi1, n1), _axis("x2", g.x2, lo2, hi2, n2)]
     flt = cfg.noise_filter()
+    filt = []
     if flt.n_states:
         std = np.sqrt(np.diag(flt.stationary_covariance())) * FILTER_HALF_WIDTH_STD
         if flt.n_states == 1:
-            axes.append(_axis("x3", g.x3, -std[0], std[0], default_x3_nodes(cfg, 2 * std[0])))
+            filt.append(_axis("x3", g.x3, -std[0], std[0], default_x3_nodes(cfg, 2 * std[0])))
         else:
-            axes.append(_axis("x3", g.x3, -std[0], std[0], DEFAULT_N["x3_second"]))
-            axes.append(_axis("x4", g.x4, -std[1], std[1], DEFAULT_N["x4"]))
-    return Grid(tuple(axes))
+            filt.append(_axis("x3", g.x3, -std[0], std[0], DEFAULT_N["x3_second"]))
+            filt.append(_axis("x4", g.x4, -std[1], std[1], DEFAULT_N["x4"]))
+    given = all(a is not None and a.n is not None for a in (g.x1, g.x2))
+    n_filter = math.prod(a.n for a in filt)
+    n1, n2 = (1, 1) if given else default_xnodes(cfg, (x1.min, x1.max, x2.min, x2.max), n_filter)
+    return Grid((_axis("x1", g.x1, lo1, hi1, n1), _axis("x2", g.x2, lo2, hi2, n2), *filt))

@@ -17,7 +17,17 @@ import math
 import numpy as np
 
 from .config import Config
-from .grid import NODES_PER_NOISE_STD, Grid, nodes_to_resolve, resolve_grid, response_noise_std
+from .grid import (
+    BOX_NODES_PER_NOISE_STD,
+    MAX_DEFAULT_NODES_BOX,
+    NODES_PER_NOISE_STD,
+    Grid,
+    default_xnodes,
+    longest_pi_step,
+    nodes_to_resolve,
+    resolve_grid,
+    response_noise_std,
+)
 from .model.sde import CASE_C_PHASE_MAX, case_c_phase_per_step, case_c_steps_per_period
 
 #: cumulative probability lost through the faces above which a run warns (issue 8's default):
@@ -36,11 +46,12 @@ LOSS_HARD = 1e-2
 KERNEL_RATIO_MIN = 1.0
 #: largest CFL-like ratio |drift| dt / h verified accurate: the dt = 0.02 t_p row of
 #: BENCHMARKS' PI accuracy table has 10.5 (x1) and 9.1 (x2) with L1 <= 1.9e-3 against the exact
-#: solution, and B-F3 on 361 x 241 (x1 in [-2.5, 3.5], x2 in [-2, 2], dt = t_p/100) has 11.6
-#: (x1) and 18.8 (x2) with L1 0.0116 against MCS (the target 0.015 met); beyond that the
-#: pullback's single backward RK4 step and the first-order face-loss estimate are outside what
-#: has been measured
-CFL_MAX = 19.0
+#: solution, B-F3 on 361 x 241 (x1 in [-2.5, 3.5], x2 in [-2, 2], dt = t_p/100) has 11.6
+#: (x1) and 18.8 (x2) with L1 0.0116 against MCS, and D-F3 on its default 1663 x 1001 x 15
+#: (adaptive box, dt = t_p/100) 50.4 (x1) and 72.24 (x2) with L1 0.0108 / 0.0146 (the target
+#: 0.015 met); beyond that the pullback's single backward RK4 step and the first-order
+#: face-loss estimate are outside what has been measured
+CFL_MAX = 72.24
 #: filter axes: the filter output is sampled to +-5 stationary std for the drift bound (the
 #: default filter axis span, gearpi.grid.FILTER_HALF_WIDTH_STD)
 FS_SPAN_STD = 5.0
@@ -144,13 +155,6 @@ def check_finite_result(ds) -> None:
 
 
 # -- resolution of the kernel and the flow (PI) -----------------------------------------------
-def _step_dt(cfg: Config) -> tuple[float, str]:
-    """The longest PI step (model time) and the key that sets it."""
-    if cfg.pi.stepping == "adaptive":
-        return cfg.pi.dt_max * cfg.time_scale, "pi.dt_max"
-    return cfg.pi.dt * cfg.time_scale, "pi.dt"
-
-
 def noise_spread(cfg: Config, dt: float) -> tuple[str, float]:
     """(axis the noise enters, std of one step's noise increment along it)."""
     flt = cfg.noise_filter()
@@ -219,7 +223,11 @@ def _case_c_realignment(cfg: Config, grid: Grid) -> list[str]:
 def _response_resolution(cfg: Config, grid: Grid) -> list[str]:
     """x1, x2 spacings wider than ``1 / NODES_PER_NOISE_STD`` of the noise-driven std
     (:func:`gearpi.grid.response_noise_std`; the default node counts' rule): measured
-    inaccurate (B-F3 at 2.8 spacings per std, case D at 0.3-0.5; BENCHMARKS)."""
+    inaccurate (B-F3 at 2.8 spacings per std, case D at 0.3-0.5). With the adaptive box: fewer
+    nodes than that rule's default (:func:`gearpi.grid.default_xnodes`; D-F2 on 721 x 481, 0.66
+    of its default, missed the target)."""
+    if cfg.pi.adapt_box:
+        return _box_resolution(cfg, grid)
     out = []
     for name, s in zip(("x1", "x2"), response_noise_std(cfg), strict=True):
         ax = grid[name]
@@ -231,12 +239,24 @@ def _response_resolution(cfg: Config, grid: Grid) -> list[str]:
     return out
 
 
+def _box_resolution(cfg: Config, grid: Grid) -> list[str]:
+    """The adaptive box's part of :func:`_response_resolution`."""
+    a1, a2 = grid["x1"], grid["x2"]
+    n_filter = math.prod(a.n for a in grid.axes[2:])
+    want = default_xnodes(cfg, (a1.min, a1.max, a2.min, a2.max), n_filter)
+    return [f"warning: {ax.name} has {ax.n} nodes, fewer than the {n} of the default rule with "
+            f"the adaptive box ({BOX_NODES_PER_NOISE_STD:g} spacings per noise-driven std, at "
+            f"most {MAX_DEFAULT_NODES_BOX:.3g} nodes; measured inaccurate below): narrow "
+            f"features of the PDF are smeared; suggested grid.{ax.name}.n >= {n}"
+            for ax, n in zip((a1, a2), want, strict=True) if ax.n < n]
+
+
 def resolution_warnings(cfg: Config, grid: Grid | None = None) -> list[str]:
     """Warnings (one line each, with a suggested value) for a PI step whose noise kernel is
     narrower than a cell of its axis, or whose flow crosses more than ``CFL_MAX`` cells, and for
     (x1, x2) spacings too coarse for the noise-driven spread."""
     grid = resolve_grid(cfg) if grid is None else grid
-    dt, dt_key = _step_dt(cfg)
+    dt, dt_key = longest_pi_step(cfg)
     out = []
     axis, sigma = noise_spread(cfg, dt)
     ax = grid[axis]
