@@ -112,6 +112,7 @@ def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
         BOX_NODES_PER_NOISE_STD,
         CASE_D_SHIFT_PER_NODE,
         MAX_DEFAULT_N,
+        MAX_DEFAULT_N3,
         MAX_DEFAULT_NODES_BOX,
         MIN_N3_CASE_D,
         conditional_shift_per_x3,
@@ -142,13 +143,15 @@ def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
             assert math.prod(got) * x3.n > 0.97 * MAX_DEFAULT_NODES_BOX  # ... and use it
     f2 = load_config(PAPER_TOML, ["model.case='D'", "grid.x3.n=11"])  # a given x3 count
     assert resolve_grid(f2).shape == (1169, 737, 11)
+    tiny = load_config(PAPER_TOML, ["model.case='D'", "pi.dt=1e-5"])  # would ask for 721
+    assert resolve_grid(tiny)["x3"].n == MAX_DEFAULT_N3
 
 
 def test_case_c_default_x3_nodes_resolve_the_loading_phase():
     """Case C: neighbouring x3 nodes' phases lambda x3 t_end differ by <= 0.8 rad (C-F1 missed
     the target at 1.6, met it at 0.8; BENCHMARKS), odd, within [31, 121]; other cases and
     short case C runs keep DEFAULT_N."""
-    from gearpi.grid import CASE_C_PHASE_PER_NODE, MAX_DEFAULT_N3_CASE_C
+    from gearpi.grid import CASE_C_PHASE_PER_NODE, MAX_DEFAULT_N3
 
     assert resolve_grid(load_config(PAPER_TOML))["x3"].n == DEFAULT_N["x3_first"]
     cfg = load_config(PAPER_TOML, ["model.case='C'"])
@@ -161,7 +164,7 @@ def test_case_c_default_x3_nodes_resolve_the_loading_phase():
         cfg = load_config(PAPER_TOML, ["model.case='C'", *none])  # no phase to resolve
         assert resolve_grid(cfg)["x3"].n == DEFAULT_N["x3_first"], none
     steady = load_config(PAPER_TOML, ["model.case='C'", "time.end='stationary'"])
-    assert resolve_grid(steady)["x3"].n == MAX_DEFAULT_N3_CASE_C
+    assert resolve_grid(steady)["x3"].n == MAX_DEFAULT_N3
 
 
 def test_response_noise_std_without_a_stationary_law_is_zero():

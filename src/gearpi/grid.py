@@ -38,8 +38,9 @@ MAX_DEFAULT_NODES_BOX = 25_000_000
 #: nodes differ by at most this at the end (rad): C-F1 at t_p/400 missed the target with 1.6
 #: (31 nodes, L1 0.028) and met it with 0.8 (61 nodes, 0.0091); BENCHMARKS
 CASE_C_PHASE_PER_NODE = 0.8
-#: the most x3 nodes that rule gives (a run to the steady state would ask for thousands)
-MAX_DEFAULT_N3_CASE_C = 121
+#: the most x3 nodes the case C and D rules give (a case C run to the steady state would ask
+#: for thousands, a case D run at a tiny step hundreds)
+MAX_DEFAULT_N3 = 121
 #: case D with the adaptive box, whose (x1, x2) grid is 4-20x the others': default x3 nodes
 #: so that neighbouring slices' responses differ by at most this many conditional std
 #: (:func:`conditional_shift_per_x3`): D-F1 on 721 x 481 missed the target with 0.68 (11
@@ -241,9 +242,10 @@ def longest_pi_step(cfg: Config) -> tuple[float, str]:
 
 def default_x3_nodes(cfg: Config, width: float) -> int:
     """Default x3 node count of the first-order filter over ``width``: :data:`DEFAULT_N`; in
-    case C more (odd, at most :data:`MAX_DEFAULT_N3_CASE_C`), so that neighbouring nodes'
+    case C more (odd, at most :data:`MAX_DEFAULT_N3`), so that neighbouring nodes'
     loading phases ``lambda x3 t`` differ by at most :data:`CASE_C_PHASE_PER_NODE` at the end;
-    in case D with the adaptive box the fewest (odd, at least :data:`MIN_N3_CASE_D`) whose
+    in case D with the adaptive box the fewest (odd, within :data:`MIN_N3_CASE_D` ..
+    :data:`MAX_DEFAULT_N3`) whose
     neighbouring slices' responses differ by at most :data:`CASE_D_SHIFT_PER_NODE`
     conditional std (:func:`conditional_shift_per_x3`) and whose spacing is at most one PI
     step's noise std (:func:`longest_pi_step`)."""
@@ -255,12 +257,12 @@ def default_x3_nodes(cfg: Config, width: float) -> int:
         _, Q = cfg.noise_filter().transition(longest_pi_step(cfg)[0])
         if Q[0, 0] > 0.0:
             need = max(need, nodes_to_resolve(width, math.sqrt(Q[0, 0])))
-        return max(MIN_N3_CASE_D, need)
+        return min(MAX_DEFAULT_N3, max(MIN_N3_CASE_D, need))
     n = DEFAULT_N["x3_first"]
     phase_per_x3 = cfg.gear().params().lam * max(cfg.save_times()) if cfg.model.case == "C" else 0
     if phase_per_x3 > 0.0:  # (none at t_end = 0 or without noise)
         need = nodes_to_resolve(width, CASE_C_PHASE_PER_NODE / phase_per_x3)
-        n = max(n, min(MAX_DEFAULT_N3_CASE_C, need))
+        n = max(n, min(MAX_DEFAULT_N3, need))
     return n
 
 
