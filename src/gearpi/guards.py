@@ -224,8 +224,8 @@ def _response_resolution(cfg: Config, grid: Grid) -> list[str]:
     """x1, x2 spacings wider than ``1 / NODES_PER_NOISE_STD`` of the noise-driven std
     (:func:`gearpi.grid.response_noise_std`; the default node counts' rule): measured
     inaccurate (B-F3 at 2.8 spacings per std, case D at 0.3-0.5). With the adaptive box: fewer
-    nodes than that rule's default (:func:`gearpi.grid.default_xnodes`; D-F2 on 721 x 481, 0.66
-    of its default, missed the target)."""
+    nodes than that rule's default (:func:`gearpi.grid.default_xnodes`; D-F2 on 721 x 481,
+    0.62 x 0.65 of its default, missed the target)."""
     if cfg.pi.adapt_box:
         return _box_resolution(cfg, grid)
     out = []
