@@ -25,7 +25,7 @@ from bench_pi_vs_mcs import ROOT, cached_solve
 
 RUNS = ("F2:361x241x11,F2:361x241x15,F2:541x361x11,F2:721x481x11,F2:1081x721x11,"
         "F2:721x481x31,F1:721x481x11,F1:1081x721x11,F1:721x481x31,F3:1081x721x11,"
-        "F3:1081x721x31")
+        "F3:1081x721x31,F3:1663x1001x15,F3:1921x1155x15")
 #: the reference's config: the 361 x 241 fixed grid of the preset (old [pi] keys keep its hash)
 REFERENCE = ("mcs.n_samples=1000000", "mcs.scheme='reference'", "mcs.dt=0.0025",
              "pi.adapt_box=false", "pi.box_tail=1e-9")
