@@ -435,12 +435,12 @@ def _phase_case_defaults(data: dict) -> dict:
     if model.case not in ("C", "D") or flt.n_states == 0 or time.stationary:
         return data
     if model.case == "C":
-        t_p = 2.0 * math.pi / model.Omega_h
+        gear = model.build()
+        t_p = gear.t_p
         scale = t_p if time.unit == "periods" else 1.0
         save = time.save if time.save is not None else [time.end]
         t_end = max([time.end, *save]) * scale
-        gp = model.build().params()
-        n = case_c_steps_per_period(flt, gp.lam, t_p, t_end)
+        n = case_c_steps_per_period(flt, gear.params().lam, t_p, t_end)
         pi.setdefault("dt", t_p / n / scale)
     for key, value in PHASE_CASE_PI_DEFAULTS.items():
         pi.setdefault(key, value)

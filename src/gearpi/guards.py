@@ -192,7 +192,7 @@ def _case_c_phase(cfg: Config, dt: float, dt_key: str) -> list[str]:
     phase = case_c_phase_per_step(flt, gp.lam, t_end, dt)
     if phase <= CASE_C_PHASE_MAX:
         return []
-    t_p = 2.0 * math.pi / gp.Omega_h
+    t_p = cfg.gear().t_p
     dt_default = t_p / case_c_steps_per_period(flt, gp.lam, t_p, t_end)
     return [f"warning: case C: the load's phase moves by {phase:.2g} rad per step at the end "
             f"(lambda t F_s, F_s frozen over a step; > {CASE_C_PHASE_MAX:g}, measured "

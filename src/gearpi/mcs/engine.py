@@ -207,8 +207,8 @@ def step_times_for(cfg: Config, step_times=None) -> tuple[np.ndarray, float]:
         if cfg.mcs.dt is not None:
             dt = cfg.mcs.dt * scale
         else:
-            t_p = 2.0 * math.pi / cfg.model.Omega_h
-            dt = max(cfg.pi.dt * scale / REFERENCE_REFINEMENT, t_p / REFERENCE_MAX_STEPS)
+            dt = max(cfg.pi.dt * scale / REFERENCE_REFINEMENT,
+                     cfg.gear().t_p / REFERENCE_MAX_STEPS)
         return fixed_schedule(cfg, dt), dt
     if step_times is None:
         dt = (cfg.mcs.dt if cfg.mcs.dt is not None else cfg.pi.dt) * scale
