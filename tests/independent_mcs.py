@@ -24,6 +24,10 @@ inside its thread and runs whole, so the result is independent of the thread cou
 
 from __future__ import annotations
 
+# numba's legacy np.random API: a per-thread generator seeded inside each chunk, which is what
+# makes the oracle independent of the thread count (a Generator object per chunk would work as
+# well; this keeps the oracle free of gearpi's chunk machinery)
+# ruff: noqa: NPY002
 import math
 
 import numba as nb
@@ -131,7 +135,8 @@ def simulate(case: str, n_paths: int, n_per_period: int, save_periods, *, alpha:
     """Run the oracle.
 
     ``save_periods``: whole mesh periods (ints); ``gamma``: default ``sqrt(2 alpha)`` (unit
-    variance); ``backlash=False``: ``f(q) = q``, the linear model; ``x1``, ``x2``: ``(first node, last node, n)`` of the histogram, bins of width
+    variance); ``backlash=False``: ``f(q) = q``, the linear model; ``x1``, ``x2``: ``(first
+    node, last node, n)`` of the histogram, bins of width
     ``h = (last - first) / (n - 1)`` centred on the nodes (gearpi's MCS convention, so a result
     on the same ``[grid]`` axis compares bin for bin). Returns a dict: ``x1``, ``x2`` (the
     nodes), ``pdf_x1`` (n_save, n1), ``pdf_x2`` (n_save, n2) (counts over ``n_paths h``: a path

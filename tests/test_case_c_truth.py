@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
-from conftest import PAPER_TOML
-from independent_mcs import l1, l1_noise, simulate
 
+from conftest import PAPER_TOML
 from gearpi.config import load_config
 from gearpi.mcs import solve_mcs
+from independent_mcs import l1, l1_noise, simulate
 
 X1 = (-2.475, 3.475, 120)
 X2 = (-2.975, 2.975, 120)
