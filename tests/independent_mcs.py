@@ -16,7 +16,7 @@ path's filter is sampled EXACTLY (Ornstein-Uhlenbeck transitions) at every RK4 s
 ``h = t_p / n`` (``n`` even, so the steps meet the stiffness switches at ``t_p / 2``; each step
 uses the stiffness of its midpoint). As ``h -> 0`` it converges to the SDE's solution given
 the exact noise path; it is checked in its own step by running two steps
-(tests/test_case_c_truth.py, benchmarks/bench_case_c.py ``oracle``).
+(tests/test_independent_oracle.py, benchmarks/bench_case_c.py ``oracle``).
 
 Randomness: chunk ``j`` of ``CHUNK`` paths seeds numba's generator with ``seed * 100003 + j``
 inside its thread and runs whole, so the result is independent of the thread count.

@@ -1,4 +1,5 @@
-"""Case C (noise in the mesh frequency, eq. 5) against an independent Monte Carlo oracle.
+"""Cases C and D (noise in the mesh frequency and the phase, eqs. 5-6) against an independent
+Monte Carlo oracle.
 
 The oracle (:mod:`independent_mcs`, in this folder) shares nothing with gearpi but the
 equations: it samples the filter exactly at every RK4 stage time, along steps that meet the
@@ -36,9 +37,9 @@ L1_FACTOR = 1.4
 Z_MAX = 4.5
 
 
-def _gearpi(scheme: str, end: int, n: int, step: str) -> object:
+def _gearpi(case: str, scheme: str, end: int, n: int, step: str) -> object:
     cfg = load_config(PAPER_TOML, [
-        "model.case='C'", "noise.preset='F2'", f"time.end={end}", f"time.save=[1,{end}]",
+        f"model.case='{case}'", "noise.preset='F2'", f"time.end={end}", f"time.save=[1,{end}]",
         f"grid.x1={{min={X1[0]},max={X1[1]},n={X1[2]}}}",
         f"grid.x2={{min={X2[0]},max={X2[1]},n={X2[2]}}}",
         f"mcs.n_samples={n}", f"mcs.scheme='{scheme}'", "mcs.seed=23", step])
@@ -64,15 +65,23 @@ N_FAST = 40_000
 
 @pytest.fixture(scope="module")
 def oracle_3_periods():
-    return simulate("C", N_FAST, 500, [1, 3], alpha=1.0, seed=5, x1=X1, x2=X2)
+    """The oracle's C-F2 and D-F2 runs to 3 t_p at t_p/500, made once for the module."""
+    runs = {}
+
+    def get(case):
+        if case not in runs:
+            runs[case] = simulate(case, N_FAST, 500, [1, 3], alpha=1.0, seed=5, x1=X1, x2=X2)
+        return runs[case]
+    return get
 
 
-@pytest.mark.parametrize("scheme, step", [("reference", "mcs.dt=0.002"),
-                                          ("rkm", "pi.dt=0.0025")])
-def test_case_c_mcs_matches_independent_oracle_at_3_periods(scheme, step, oracle_3_periods):
-    """3 t_p, 4e4 paths each (pair noise in x1 ~0.03): gearpi's schemes at t_p/500 (reference)
-    and t_p/400 (rkm) against the oracle at t_p/500."""
-    _check(_gearpi(scheme, 3, N_FAST, step), oracle_3_periods, N_FAST, N_FAST)
+@pytest.mark.parametrize("case, scheme, step", [("C", "reference", "mcs.dt=0.002"),
+                                                ("C", "rkm", "pi.dt=0.0025"),
+                                                ("D", "reference", "mcs.dt=0.002")])
+def test_mcs_matches_independent_oracle_at_3_periods(case, scheme, step, oracle_3_periods):
+    """3 t_p, F2, 4e4 paths each (pair noise in x1 ~0.03): gearpi's schemes at t_p/500
+    (reference) and t_p/400 (rkm) against the oracle at t_p/500."""
+    _check(_gearpi(case, scheme, 3, N_FAST, step), oracle_3_periods(case), N_FAST, N_FAST)
 
 
 def test_oracle_converges_in_its_own_step():
@@ -114,4 +123,4 @@ def test_case_c_mcs_matches_independent_oracle_at_10_periods(scheme, step):
     """10 t_p, the case issue 20 was about: 2e5 paths each (pair noise in x1 ~0.009)."""
     n = 200_000
     orc = simulate("C", n, 1000, [1, 10], alpha=1.0, seed=9, x1=X1, x2=X2)
-    _check(_gearpi(scheme, 10, n, step), orc, n, n)
+    _check(_gearpi("C", scheme, 10, n, step), orc, n, n)
