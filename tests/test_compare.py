@@ -144,6 +144,10 @@ def test_compare_refuses_different_grids(tmp_path):
     res = CliRunner().invoke(app, ["compare", str(a), str(b)])
     assert res.exit_code == 2
     assert "grids differ on x1" in res.output and len(res.output.strip().splitlines()) == 1
+    # the message names the override that puts B on A's cells, and it does
+    override = res.output.split("--set '")[1].split("'")[0]
+    c = _run_mcs(tmp_path, "c", override)
+    assert CliRunner().invoke(app, ["compare", str(a), str(c)]).exit_code == 0
 
 
 def test_sampling_l1_between_two_sparse_2d_histograms():

@@ -129,13 +129,21 @@ def _common_times(a: xr.Dataset, b: xr.Dataset) -> list[tuple[int, int]]:
     return pairs
 
 
+def _axis_set(name: str, nodes) -> str:
+    """The ``--set`` override that puts an axis on these ``nodes`` (``[grid]`` key)."""
+    return f"grid.{name}={{min={float(nodes[0])!r},max={float(nodes[-1])!r},n={len(nodes)}}}"
+
+
 def _check_coords(a: xr.Dataset, b: xr.Dataset, names) -> None:
     for name in names:
         ca, cb = a[name].values, b[name].values
         if ca.shape != cb.shape or not np.allclose(ca, cb, rtol=COORD_RTOL, atol=COORD_RTOL):
+            # re-binning onto other cells is not offered: where the PDF has structure as
+            # narrow as a cell (case C's 10 t_p marginal) it alone moves L1 by ~0.03
+            # (BENCHMARKS.md, "Case C against an independent oracle")
             raise ResultError(f"compare: grids differ on {name} (A: {ca.size} nodes in "
                               f"[{ca[0]:g}, {ca[-1]:g}], B: {cb.size} in [{cb[0]:g}, {cb[-1]:g}]); "
-                              "run both on the same [grid]")
+                              f"run B on A's cells: --set '{_axis_set(name, ca)}'")
 
 
 def compare_rows(a: xr.Dataset, b: xr.Dataset) -> list[dict]:
