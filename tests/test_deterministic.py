@@ -198,7 +198,7 @@ def test_floquet_determinant_is_liouville(paper_basins):
 
 
 def test_paper_initial_pdf_is_96_percent_single_sided(paper_basins):
-    """The paper: "mostly the single-sided impact solution"; DESIGN.md: ~96 %. The 61 x 41
+    """The paper: "mostly the single-sided impact solution"; docs/model.md: ~96 %. The 61 x 41
     grid's error against 241 x 161 is measured 7e-4, less than the half-percent the paper's
     "96 %" carries, so +-0.005 around 0.96 is the paper's precision, not a grid allowance.
     The reported bound (mass of the boundary cells, 0.025 here) must cover the fine-grid
@@ -234,7 +234,7 @@ def test_basin_labels_agree_with_a_long_fine_integration(paper_basins):
 
 
 def test_transmission_error_convention_has_only_the_no_impact_attractor():
-    """c = Omega_h^2 (DESIGN.md section 1): one attractor, no impact, on a wide grid
+    """c = Omega_h^2 (docs/model.md): one attractor, no impact, on a wide grid
     (q in [-4, 4], dq/dt in [-2, 2])."""
     cfg = load_config(PAPER_TOML, ['model.excitation="transmission_error"'])
     rep = basin_report(cfg, 21, 15, span=8.0)

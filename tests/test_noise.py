@@ -33,7 +33,7 @@ def test_lyapunov_covariance(flt):
     np.testing.assert_allclose(A @ P + P @ A.T + np.outer(b, b), 0.0, atol=1e-12)
     assert P[flt.out, flt.out] == pytest.approx(flt.variance, rel=1e-12)
     if flt.kind == "second_order":
-        # closed forms of DESIGN.md section 2: Var G = alpha gamma^2/(2 beta), Cov(G, F) = 0
+        # closed forms of docs/model.md, "Noise": Var G = alpha gamma^2/(2 beta), Cov(G, F) = 0
         assert P[0, 0] == pytest.approx(flt.alpha * flt.gamma**2 / (2 * flt.beta), rel=1e-12)
         assert abs(P[0, 1]) < 1e-12
 

@@ -1,7 +1,7 @@
 """Distances between response PDFs, and the part of a distance that sampling noise explains.
 
-All integrals use the trapezoid weights of the grid (the contract's rule, DESIGN.md section 4):
-``w_i = h`` inside, ``h/2`` at the two end nodes.
+All integrals use the trapezoid weights of the grid (the rule of the result contract,
+``docs/results.md``): ``w_i = h`` inside, ``h/2`` at the two end nodes.
 
 Sampling noise of an MCS histogram (:func:`sampling_l1`). A bin ``i`` of width ``h`` holds
 ``n_i ~ Binomial(N, pi_i)`` samples and the histogram density is ``p_hat_i = n_i / (N h)``.
@@ -141,6 +141,10 @@ def _check_coords(a: xr.Dataset, b: xr.Dataset, names) -> None:
 def compare_rows(a: xr.Dataset, b: xr.Dataset) -> list[dict]:
     """One row per (time, marginal) common to ``a`` and ``b``: L1, Hellinger and, where a
     side is MCS, the L1 expected from its sampling noise (``noise_l1``, NaN otherwise)."""
+    from .units import mesh_period, to_dimensionless
+
+    if a.attrs.get("units_system") != b.attrs.get("units_system"):  # compare in model units
+        a, b = to_dimensionless(a), to_dimensionless(b)
     names = [v for v in _pdf_names(a) if v in b]
     _check_coords(a, b, sorted({d for v in names for d in a[v].dims if d != "time"}))
     mcs = {k: ds.attrs.get("method") == "mcs" for k, ds in (("a", a), ("b", b))}
@@ -151,7 +155,7 @@ def compare_rows(a: xr.Dataset, b: xr.Dataset) -> list[dict]:
             coords = [a[d].values for d in a[v].dims if d != "time"]
             rows.append({
                 "time": float(a.time.values[i]),
-                "period": float(a.time.values[i] / a.attrs["t_p"]) if "t_p" in a.attrs
+                "period": float(a.time.values[i] / mesh_period(a)) if "t_p" in a.attrs
                 else math.nan,
                 "pdf": v.removeprefix("pdf_"),
                 "l1": l1_distance(pa, pb, *coords),
@@ -182,7 +186,10 @@ def compare_results(a: xr.Dataset, b: xr.Dataset) -> str:
             + f"   B: {b.attrs.get('method', '?')}"
             + (f" ({b.attrs['scheme']}, n={b.attrs['n_samples']})" if "n_samples" in b.attrs
                else ""))
-    lines = [head, "", "| t / t_p | time | pdf | L1 | Hellinger | L1 from sampling noise |",
+    unit = a.time.attrs.get("units", "1") if a.attrs.get("units_system") == \
+        b.attrs.get("units_system") else "1"
+    time = f"time [{unit}]" if unit != "1" else "time"
+    lines = [head, "", f"| t / t_p | {time} | pdf | L1 | Hellinger | L1 from sampling noise |",
              "|---:|---:|---|---:|---:|---:|"]
     for r in rows:
         noise = "-" if math.isnan(r["noise_l1"]) else f"{r['noise_l1']:.4f}"

@@ -16,7 +16,7 @@ class NotAvailable(RuntimeError):
 def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability: bool = True,
           **options) -> xr.Dataset:
     """Evolve the response PDF of ``cfg`` with ``method`` (``"pi"`` or ``"mcs"``) and return
-    the result Dataset of the DESIGN.md contract. ``options`` go to the engine (MCS:
+    the result Dataset of the contract in docs/results.md. ``options`` go to the engine (MCS:
     ``workers``, ``scheduler``). ``reliability``: add the measures of
     :func:`gearpi.reliability.add_reliability` (from the PDFs; an MCS result also holds the
     same measures counted from its paths, ``*_counted``). ``[time] end = "stationary"`` runs

@@ -1,4 +1,7 @@
-"""The ``gearpi`` command line (typer). Errors in input end in one line on stderr, exit 2."""
+"""The ``gearpi`` command line (typer). Errors in input end in one line on stderr, exit 2.
+
+Help texts are rich markup: a literal ``[`` is written ``\\[`` (``\\[physical]``), or rich
+takes ``[physical]`` for a style tag and drops it."""
 
 from __future__ import annotations
 
@@ -20,7 +23,8 @@ app = typer.Typer(
     "Monte Carlo (MCS) and the deterministic dynamics.",
 )
 
-ConfigArg = Annotated[Path, typer.Argument(help="TOML configuration file (see README).")]
+ConfigArg = Annotated[Path, typer.Argument(
+    help="TOML configuration file (its keys: the configuration reference of the docs).")]
 SetOpt = Annotated[
     list[str] | None,
     typer.Option("--set", help="Override a config key: section.key=value (repeatable)."),
@@ -35,10 +39,24 @@ def fail(message: str, code: int = 2):
 
 
 def _config(path: Path, overrides):
+    """The config, or one line and exit 2; a plausibility warning (SI input that looks like a
+    unit mistake) is one line ``warning: ...`` on stderr."""
+    import warnings
+
+    from .model.physical import PlausibilityWarning
+
     try:
-        return load_config(path, overrides or ())
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", PlausibilityWarning)
+            cfg = load_config(path, overrides or ())
     except ConfigError as err:
         fail(str(err))
+    for w in caught:
+        if issubclass(w.category, PlausibilityWarning):
+            typer.echo(f"warning: {w.message}", err=True)
+        else:
+            warnings.warn(w.message, w.category, stacklevel=2)
+    return cfg
 
 
 def _version(value: bool):
@@ -72,7 +90,7 @@ def run(
     quiet: QuietOpt = False,
     units: Annotated[str, typer.Option(
         help="Units of the written result: model (dimensionless, the default) or physical "
-        "(um, mm/s, ms, N m; needs a [physical] section, docs/physical.md).")] = "model",
+        "(µm, mm/s, ms, N m; needs a \\[physical] section, docs/physical.md).")] = "model",
     checkpoint: Annotated[Path | None, typer.Option(
         help="Folder for checkpoints (written atomically; removed once the result is "
         "written). SIGINT/SIGTERM write a final one and exit 130/143.")] = None,
@@ -266,10 +284,20 @@ def basins(
         typer.echo(f"wrote {f}")
 
 
-@app.command()
+def _input_units() -> str:
+    from .model.physical import INPUT_UNITS
+
+    return "; ".join(f"{k} {u}" for k, u in INPUT_UNITS.items() if u not in ("1", "-"))
+
+
+@app.command(help="The equivalent mass, scales and dimensionless numbers derived from the "
+             "\\[physical] gear data (paper Appendix, eqs. A5-A11; docs/physical.md).\n\n"
+             f"Input in SI units: {_input_units()}; damping_ratio and stiffness_variation "
+             "dimensionless. Values that look like a unit mistake (a diameter in mm, say) give "
+             "a one-line warning.")
 def physical(config: ConfigArg, set_: SetOpt = None):
-    """The equivalent mass, scales and dimensionless numbers derived from the [physical] gear
-    data (paper Appendix, eqs. A5-A11; docs/physical.md)."""
+    """The derived values of a ``[physical]`` gear (the help text is built from
+    ``gearpi.model.physical.INPUT_UNITS``)."""
     from .model.physical import describe
 
     cfg = _config(config, set_)
@@ -322,11 +350,13 @@ def sweep(
 def plot(
     result: Annotated[Path, typer.Argument(help="A gearpi result file.")],
     output: Annotated[Path, typer.Option("--output", "-o", help="PNG file to write.")],
-    units: Annotated[str, typer.Option(help="model (dimensionless) or physical.")] = "model",
+    units: Annotated[str, typer.Option(
+        help="model (dimensionless) or physical (µm, mm/s, ms, N m; needs a \\[physical] "
+        "section), whatever the units of the file.")] = "model",
     index: Annotated[int, typer.Option(help="Save-time index (-1: the last).")] = -1,
 ):
     """Plot a result: the marginal PDF of every state and the joint PDF of (x1, x2) at one save
-    time, in model units or in physical units (needs a [physical] config)."""
+    time, in model units or in physical units (needs a \\[physical] config)."""
     from .io import read_result
     from .plot import fig_result, save
     from .units import UnitsError

@@ -1,4 +1,4 @@
-"""Run configuration: a TOML file validated by pydantic (DESIGN.md section 4).
+"""Run configuration: a TOML file validated by pydantic (the docs' configuration reference).
 
 Unknown keys, wrong types, NaN/inf and out-of-range values are errors. :func:`load_config`
 raises :class:`ConfigError`, whose message is ONE line naming the key, the value and what is
@@ -13,9 +13,11 @@ from __future__ import annotations
 import math
 import tomllib
 from itertools import pairwise
+from numbers import Real
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -38,8 +40,25 @@ class ConfigError(ValueError):
     """Invalid configuration; ``str(err)`` is one line for the user."""
 
 
+def _holds_bool(value) -> bool:
+    """``value`` is a boolean (Python's or numpy's), or a list holding one."""
+    if isinstance(value, list | tuple):
+        return any(_holds_bool(v) for v in value)
+    return isinstance(value, bool | np.bool_)
+
+
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_for_numbers(cls, value, info):
+        """pydantic's lax mode reads ``true`` as 1: refuse a boolean where no bool is allowed
+        (numpy numbers are accepted as numbers)."""
+        if _holds_bool(value) and "bool" not in str(cls.model_fields[info.field_name]
+                                                    .annotation):
+            raise ValueError("a boolean is not allowed here; give a number")
+        return value
 
 
 Pos = Annotated[float, Field(gt=0)]
@@ -168,9 +187,10 @@ class TimeConfig(_Section):
     def _end(cls, v):
         if v == STATIONARY:
             return v
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+        if isinstance(v, bool | np.bool_) or not isinstance(v, Real) or not math.isfinite(v) \
+                or v < 0:
             raise ValueError(f'allowed: a number >= 0 (in time.unit), or "{STATIONARY}"')
-        return v
+        return float(v)
 
     @field_validator("save")
     @classmethod
@@ -485,6 +505,13 @@ class Config(_Section):
                 "inside the cosine of cases C and D is undefined; use case A or B, or a filter"
             )
         self._resolvable_times()
+        if self.physical is not None:  # valid SI input that looks like a unit mistake
+            import warnings
+
+            from .model.physical import PlausibilityWarning
+
+            for message in self.physical.build().plausibility():
+                warnings.warn(message, PlausibilityWarning, stacklevel=2)
         return self
 
     def _resolvable_times(self):

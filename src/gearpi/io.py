@@ -1,4 +1,4 @@
-"""Result files: the NetCDF contract of DESIGN.md section 4, written atomically.
+"""Result files: the NetCDF contract of ``docs/results.md``, written atomically.
 
 Coordinates ``time`` (model time), ``x1``, ``x2`` (``x3``, ``x4``); variables ``pdf_x1(time,
 x1)`` ... ``pdf_x1_x2(time, x1, x2)``, ``mass(time)``; attributes ``method``, ``config`` (the
@@ -71,6 +71,7 @@ def make_result(
         case=cfg.model.case,
         noise=cfg.noise.preset if cfg.noise.preset not in (None, "none") else cfg.noise.kind,
         t_p=2.0 * np.pi / cfg.model.Omega_h,
+        t_p_units="1",  # the mesh period in the units of time (ms in physical units)
         threads=os.cpu_count() or 1,
         machine=platform.machine(),
         python=platform.python_version(),

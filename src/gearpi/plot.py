@@ -133,9 +133,11 @@ def axis_label(name: str, n_filter: int = 1) -> str:
 
 def _at(ds, var: str, period: float):
     """``ds[var]`` at the save time nearest ``period`` mesh periods (values, time in t_p)."""
-    t = ds.time.values
-    i = int(abs(t / ds.attrs["t_p"] - period).argmin())
-    return ds[var].values[i], float(t[i] / ds.attrs["t_p"])
+    from .units import mesh_period
+
+    t, t_p = ds.time.values, mesh_period(ds)
+    i = int(abs(t / t_p - period).argmin())
+    return ds[var].values[i], float(t[i] / t_p)
 
 
 def filter_energy(flt, omega_max: float = math.inf) -> float:
@@ -303,19 +305,40 @@ def fig02(result):
 
 
 def fig_result(ds, index: int = -1, units: str = "model"):
-    """One result file at save ``index``: the marginal PDF of every state and the joint PDF of
-    (x1, x2), in model units or, ``units = "physical"``, in micrometres, mm/s, N m and ms
-    (:func:`gearpi.units.to_physical`: PDFs divided by the Jacobian, so each still integrates
-    to 1). Returns ``(fig, axes)``."""
-    from .units import axis_label as physical_label
-    from .units import to_physical
+    """One result at one save time: the marginal PDF of every state and the joint PDF of
+    (x1, x2).
 
-    periods = float(ds.time.values[index] / ds.attrs["t_p"])
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result, in model or in physical units (a file written with ``--units physical``).
+    index : int
+        Save-time index (``-1``: the last).
+    units : {"model", "physical"}
+        Units of the figure, whatever the units of ``ds``: ``"model"`` (dimensionless) or
+        ``"physical"``, micrometres, mm/s, N m and ms (:func:`gearpi.units.to_physical`: PDFs
+        divided by the Jacobian, so each still integrates to 1; needs ``[physical]``).
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+    axes : numpy.ndarray of Axes, shape (1, n_states + 1)
+        One marginal per state, then the joint PDF with its colour bar.
+
+    Raises
+    ------
+    gearpi.units.UnitsError
+        ``units = "physical"`` for a result without a ``[physical]`` section.
+    """
+    from .units import axis_label as physical_label
+    from .units import mesh_period, pretty_unit, to_dimensionless, to_physical
+
+    physical = units == "physical"
+    ds = to_physical(ds) if physical else to_dimensionless(ds)
+    periods = float(ds.time.values[index] / mesh_period(ds))
     title = f"{ds.attrs['method'].upper()}, case {ds.attrs.get('case', '?')}, " \
             f"t = {periods:.4g} $t_p$"
-    physical = units == "physical"
     if physical:
-        ds = to_physical(ds)
         title += f" = {float(ds.time.values[index]):.4g} ms"
     names = [n for n in ("x1", "x2", "x3", "x4") if f"pdf_{n}" in ds]
     n_filter = sum(n in ("x3", "x4") for n in names)
@@ -329,14 +352,15 @@ def fig_result(ds, index: int = -1, units: str = "model"):
     for ax, n in zip(axes[0], names, strict=False):
         ax.plot(ds[n].values, ds[f"pdf_{n}"].values[index], **style)
         ax.set_xlabel(label(n))
-        ax.set_ylabel(f"$p$ [{ds[f'pdf_{n}'].attrs.get('units', '1')}]" if physical else
-                      f"$p(x_{n[1]})$")
+        ax.set_ylabel(f"$p$ [{pretty_unit(ds[f'pdf_{n}'].attrs.get('units', '1'))}]"
+                      if physical else f"$p(x_{n[1]})$")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
     ax = axes[0, -1]
     mesh = ax.pcolormesh(ds["x1"].values, ds["x2"].values, ds["pdf_x1_x2"].values[index].T,
                          shading="auto", cmap="viridis")
-    fig.colorbar(mesh, ax=ax, label="$p(x_1, x_2)$")
+    unit = pretty_unit(ds["pdf_x1_x2"].attrs.get("units", "1")) if physical else ""
+    fig.colorbar(mesh, ax=ax, label="$p(x_1, x_2)$" + (f" [{unit}]" if unit else ""))
     ax.set_xlabel(label("x1"))
     ax.set_ylabel(label("x2"))
     fig.suptitle(title)

@@ -1,6 +1,6 @@
 """Reliability measures from a response PDF (issue 7): regimes, exceedance, crossing rates.
 
-All functions work on the result Datasets of DESIGN.md section 4 (or on their arrays) and are
+All functions work on the result Datasets of docs/results.md (or on their arrays) and are
 vectorised over time and levels. ``x1 = q`` is the transmission error in units of half the
 backlash, so the three contact regimes of the backlash law, eq. (2), are
 
@@ -25,7 +25,7 @@ The default rule follows ``ds.attrs["method"]`` (``"mcs"`` -> histogram). Probab
 absolute (mass that left the grid is in none of them, so the regimes sum to the mass);
 quantiles and moments are conditional on the grid (normalised by the mass).
 
-Units: ``x1, x2`` dimensionless (DESIGN.md section 1); rates per unit of model time
+Units: ``x1, x2`` dimensionless (docs/model.md); rates per unit of model time
 (``t_p = 2 pi / Omega_h``).
 
 **Counted by MCS** (``*_counted`` variables of an MCS result, made in the numba kernels,

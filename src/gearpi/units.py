@@ -1,6 +1,6 @@
 """Results in physical units (analysis layer; the scales of the paper's Appendix, A11).
 
-A result Dataset (DESIGN.md section 4) is dimensionless. :func:`to_physical` rescales it with
+A result Dataset (``docs/results.md``) is dimensionless. :func:`to_physical` rescales it with
 the ``[physical]`` section of the configuration stored in it (``attrs["config"]``):
 
 =========  ==========================================  ============  =====================
@@ -22,14 +22,21 @@ events per period are unchanged, the ``level`` axis and ``x1_mean/std/rms/quanti
 the crossing rates from per unit model time to per second (times ``omega_n``; the MCS's
 counted ones too, with ``level_counted`` in um and ``crossing_window_start`` in ms); the MCS's
 ``state_mean``, ``state_mean_stderr`` and ``state_cov`` are scaled per state. The other
-variables (``mass``, ...) are left as they are. CF ``units`` attributes are set;
-:func:`axis_label` gives plot labels. Compute reliability measures on the dimensionless
-result (the backlash boundaries ``x1 = +-1`` are ``q_bar = +-b``), then convert.
+PI's adaptive-box variables follow their axis: ``native_x1/x2`` and ``box_x*_min/max``,
+``step_box_x*_min/max`` in um and mm/s, the densities ``native_pdf_x1/x2`` over the axis
+factor, ``step_t`` and ``step_dt`` in ms, and the attribute ``t_p`` (the mesh period) in ms
+like ``time`` (its unit in ``t_p_units``; :func:`mesh_period`). The other variables
+(``mass``, probabilities, losses, ...) are left as they are and marked ``units = "1"`` with a
+``units_note`` saying so. CF ``units`` attributes are set; :func:`axis_label` gives plot
+labels and :func:`pretty_unit` the printed form of a CF unit (``um-1`` -> ``µm⁻¹``).
+Compute reliability measures on the dimensionless result (the backlash boundaries
+``x1 = +-1`` are ``q_bar = +-b``), then convert.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 
 import numpy as np
@@ -91,6 +98,13 @@ RATES = ("upcrossing_rate", "downcrossing_rate", "contact_loss_rate",
          "contact_loss_rate_counted_stderr")
 #: model-time valued variables (the MCS's counting windows)
 TIME_VALUED = ("crossing_window_start",)
+#: model-time valued variables of PI's step history (rescaled like ``time``)
+STEP_TIME_VALUED = ("step_t", "step_dt")
+#: PI's adaptive-box variables measured like a state axis, or densities over one
+_BOX_VALUED = re.compile(r"^(?:native_|box_|step_box_)(x[1-4])(?:_min|_max)?$")
+_BOX_DENSITY = re.compile(r"^native_pdf_(x[1-4])$")
+#: note on the variables :func:`to_physical` leaves as they are
+UNCHANGED_NOTE = "model units (dimensionless): the same number in both unit systems"
 #: coordinates measured like x1 (levels of the PDF-based and of the counted measures)
 LEVEL_COORDS = ("level", "level_counted")
 STATE_VALUED = ("state_mean", "state_mean_stderr", "state_cov")
@@ -105,8 +119,12 @@ def _value_factor(var: xr.DataArray, name: str, f: dict[str, float]):
         return f["x1"]
     if name in RATES:  # per unit model time -> per second
         return 1e3 / f["time"]
-    if name in TIME_VALUED:
+    if name in TIME_VALUED or name in STEP_TIME_VALUED:
         return f["time"]
+    if m := _BOX_VALUED.match(name):
+        return f.get(m[1], 1.0)
+    if m := _BOX_DENSITY.match(name):
+        return 1.0 / f.get(m[1], 1.0)
     if name in STATE_VALUED:  # per element of the state/state2 axes
         fac = np.ones([1] * var.ndim)
         for k, d in enumerate(var.dims):
@@ -151,11 +169,19 @@ def _set_units(out: xr.Dataset, scales: dict) -> None:
             out[name].attrs.update(units="s-1", description="crossings per second")
         elif name in STATE_VALUED:
             out[name].attrs["description"] = "each state in the units of its coordinate"
-        elif name in TIME_VALUED:
+        elif name in TIME_VALUED or name in STEP_TIME_VALUED:
             out[name].attrs["units"] = "ms"
+        elif m := _BOX_VALUED.match(name):
+            out[name].attrs["units"] = scales[m[1]][1] if m[1] in scales else "1"
+        elif m := _BOX_DENSITY.match(name):
+            out[name].attrs["units"] = _UNITS[scales[m[1]][1]][0] if m[1] in scales else "1"
     for level in LEVEL_COORDS:
         if level in out.coords:
             out[level].attrs.update(units="um", long_name="level of q")
+    for name in [*out.coords, *out.data_vars]:  # what is left as it is, marked so
+        var = out[name]
+        if var.dtype.kind in "fiu" and "units" not in var.attrs and name not in STATE_VALUED:
+            var.attrs.update(units="1", units_note=UNCHANGED_NOTE)
 
 
 def to_physical(ds: xr.Dataset) -> xr.Dataset:
@@ -173,6 +199,8 @@ def to_physical(ds: xr.Dataset) -> xr.Dataset:
     _set_units(out, scales)
     out.attrs.update({k: v for k, v in derived_attrs(cfg.physical.build()).items()
                       if k not in out.attrs}, units_system="physical")
+    if "t_p" in out.attrs:  # the mesh period in the units of time
+        out.attrs.update(t_p=mesh_period(ds) * scales["time"][0], t_p_units="ms")
     return out
 
 
@@ -183,26 +211,84 @@ def to_dimensionless(ds: xr.Dataset) -> xr.Dataset:
         return ds
     f = {k.removeprefix("units_factor_"): v for k, v in ds.attrs.items()
          if k.startswith("units_factor_")}
+    t_p = mesh_period(ds)
     out = _rescale(ds, f, inverse=True)
     for n in [*f, *LEVEL_COORDS]:
         if n in out.coords:
             out[n].attrs["units"] = "1"
-    for name in out.data_vars:
-        if str(name).startswith("pdf_") or str(name) in (*X1_VALUED, *RATES, *TIME_VALUED):
-            out[name].attrs["units"] = "1"
-        if str(name) in RATES:
-            out[name].attrs["description"] = "crossings per unit model time"
+    for name in [*out.coords, *out.data_vars]:
+        var, name = out[name], str(name)
+        if name.startswith("pdf_") or _value_factor(var, name, f) is not None:
+            var.attrs["units"] = "1"
+        if name in RATES:
+            var.attrs["description"] = "crossings per unit model time"
+        if var.attrs.get("units_note") == UNCHANGED_NOTE:
+            del var.attrs["units_note"]
     for k in [k for k in out.attrs if k.startswith("units_")]:
         del out.attrs[k]
+    if "t_p" in out.attrs:
+        out.attrs.update(t_p=t_p / f["time"], t_p_units="1")
     return out
+
+
+def mesh_period(ds: xr.Dataset) -> float:
+    """The mesh period ``t_p = 2 pi / Omega_h`` in the units of ``ds.time``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result (model or physical units).
+
+    Returns
+    -------
+    float
+        ``t_p`` in model time, or in ms for a result in physical units, so that
+        ``ds.time / mesh_period(ds)`` counts mesh periods in both. A physical-unit file
+        written before ``t_p_units`` existed held ``t_p`` in model time: it is rescaled by
+        ``units_factor_time``.
+    """
+    t_p = float(ds.attrs["t_p"])
+    if ds.attrs.get("units_system") == "physical" and "t_p_units" not in ds.attrs:
+        t_p *= float(ds.attrs.get("units_factor_time", 1.0))
+    return t_p
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def pretty_unit(unit: str) -> str:
+    """The printed form of a CF / UDUNITS unit string, for plot labels and tables.
+
+    Parameters
+    ----------
+    unit : str
+        Space-separated factors with integer exponents, e.g. ``"um-1 s mm-1"``.
+
+    Returns
+    -------
+    str
+        ``"µm⁻¹ s mm⁻¹"``: ``um`` as ``µm``, exponents as superscripts; ``""`` for the
+        dimensionless ``"1"``. Known compound units keep their usual form (``"mm s-1"`` ->
+        ``"mm/s"``).
+    """
+    if unit in _UNITS:
+        return _UNITS[unit][1]
+    out = []
+    for factor in unit.split():
+        m = re.fullmatch(r"([A-Za-z]+)(-?\d+)?", factor)
+        if m is None:
+            out.append(factor)
+            continue
+        base = "µm" if m[1] == "um" else m[1]
+        out.append(base + (m[2].translate(_SUPERSCRIPT) if m[2] and m[2] != "1" else ""))
+    return " ".join(out)
 
 
 def axis_label(ds: xr.Dataset, name: str) -> str:
     """A plot label for coordinate ``name`` of ``ds``: ``"long name [unit]"`` (``µm``, ``mm/s``,
     ``ms``, ``N m``), or the bare name for a dimensionless result."""
     attrs = ds[name].attrs
-    unit = attrs.get("units", "1")
-    pretty = _UNITS.get(unit, (None, unit))[1]
+    pretty = pretty_unit(attrs.get("units", "1"))
     if ds.attrs.get("units_system") != "physical":
         return {"time": "t", "x1": "x1 = q", "x2": "x2 = dq/dt"}.get(name, name)
     return f"{attrs.get('long_name', name)} [{pretty}]" if pretty else attrs.get("long_name", name)

@@ -26,7 +26,7 @@ from .engine import (
 
 def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
               scheduler: str | None = None, step_times=None, checkpoint=None) -> xr.Dataset:
-    """Monte Carlo estimate of the response PDF of ``cfg`` (DESIGN.md section 4 contract).
+    """Monte Carlo estimate of the response PDF of ``cfg`` (the contract of docs/results.md).
 
     ``[mcs] n_samples`` paths of scheme ``[mcs] scheme`` ("rkm": the chain PI approximates,
     on PI's schedule or on ``step_times`` (model time, e.g. a PI run's steps); "reference":

@@ -262,7 +262,7 @@ class GearModel:
 
     @property
     def c(self) -> float:
-        """Excitation factor (DESIGN.md section 1): 1 or ``Omega_h**2``."""
+        """Excitation factor (docs/model.md): 1 or ``Omega_h**2``."""
         return 1.0 if self.excitation == "force" else self.Omega_h**2
 
     def params(self) -> GearParams:

@@ -16,7 +16,7 @@ forces over ``b k_hm``.
 
 EXCITATION CONVENTION. The static transmission error is ``e(t_bar) = e_a cos(Omega_bar_h
 t_bar)``, so (A8) gives the force ``m_c1 e_a Omega_bar_h^2 cos(...)``, i.e. the dimensionless
-loading amplitude ``A = (e_a / b) Omega_h^2``. Both conventions of DESIGN.md section 1 describe
+loading amplitude ``A = (e_a / b) Omega_h^2``. Both conventions of ``docs/model.md`` describe
 this same force ``A = F_ah c``; they differ only in what is called ``F_ah``:
 
 - ``"force"`` (``c = 1``, eq. 1; also the Appendix's own definition ``F_ah = F_bar_ah /
@@ -44,7 +44,10 @@ Only loading case A (noise in the mean torque, eq. 3) has a torque noise; cases 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from .gear import EXCITATIONS
 from .noise import NoiseFilter
@@ -53,11 +56,36 @@ from .noise import NoiseFilter
 TORQUE_NOISE_KINDS = ("white", "first_order", "second_order")
 
 
+class PlausibilityWarning(UserWarning):
+    """SI input that is valid but implausible for a gear pair, most likely a unit mistake
+    (:meth:`GearPhysical.plausibility`)."""
+
+
+def _is_number(value) -> bool:
+    """A real number, Python's or numpy's (``np.float32``, ``np.int64``), not a boolean."""
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+            and math.isfinite(value))
+
+
 def _check(name: str, value, *, positive: bool = True) -> None:
-    ok = isinstance(value, int | float) and math.isfinite(value)
+    ok = _is_number(value)
     if not ok or (positive and value <= 0) or (not positive and value < 0):
         allowed = "a finite number > 0" if positive else "a finite number >= 0"
         raise ValueError(f"{name} = {value!r}: must be {allowed}")
+
+
+#: the SI unit of every input (the keys of ``[physical]``)
+INPUT_UNITS = {
+    "I_g1": "kg m^2", "I_g2": "kg m^2", "d_g1": "m", "d_g2": "m", "k_hm": "N/m", "b": "m",
+    "T_g1m": "N m", "e_a": "m", "speed_rpm": "rev/min", "z_g1": "teeth", "c_h": "N s/m",
+    "damping_ratio": "1", "stiffness_variation": "1", "noise_kind": "-",
+    "noise_torque_rms": "N m", "noise_torque_psd": "(N m)^2/Hz", "noise_bandwidth": "Hz",
+    "noise_centre": "Hz",
+}
+
+#: bounds outside which :meth:`GearPhysical.plausibility` warns (SI)
+PLAUSIBLE = {"diameter_m": 10.0, "length_m": 1e-2, "stiffness_N_m": 1e6,
+             "inertia_kg_m2": 1e4, "Omega_h": (1e-2, 1e2)}
 
 
 @dataclass(frozen=True)
@@ -96,6 +124,7 @@ class TorqueNoise:
         for name in ("rms", "psd", "bandwidth", "centre"):
             if getattr(self, name) is not None:
                 _check(f"noise {name}", getattr(self, name))
+                object.__setattr__(self, name, float(getattr(self, name)))
 
     @classmethod
     def white(cls, psd: float) -> TorqueNoise:
@@ -224,9 +253,10 @@ class GearPhysical:
         for name in ("I_g1", "I_g2", "d_g1", "d_g2", "k_hm", "b", "speed_rpm"):
             _check(name, getattr(self, name))
         _check("e_a", self.e_a, positive=False)
-        if not (isinstance(self.T_g1m, int | float) and math.isfinite(self.T_g1m)):
+        if not _is_number(self.T_g1m):
             raise ValueError(f"T_g1m = {self.T_g1m!r}: must be a finite number")
-        if not isinstance(self.z_g1, int) or self.z_g1 < 1:
+        if (not isinstance(self.z_g1, numbers.Integral) or isinstance(self.z_g1, bool)
+                or self.z_g1 < 1):
             raise ValueError(f"z_g1 = {self.z_g1!r}: must be an integer >= 1")
         if (self.c_h is None) == (self.damping_ratio is None):
             raise ValueError("give exactly one of c_h (N s/m) and damping_ratio")
@@ -237,6 +267,52 @@ class GearPhysical:
             _check("stiffness_variation", eps, positive=False)
             if eps >= 1:
                 raise ValueError(f"stiffness_variation = {eps!r}: must lie in [0, 1)")
+        for name in ("I_g1", "I_g2", "d_g1", "d_g2", "k_hm", "b", "T_g1m", "e_a", "speed_rpm",
+                     "c_h", "damping_ratio", "stiffness_variation"):  # numpy scalars: floats
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, float(getattr(self, name)))
+        object.__setattr__(self, "z_g1", int(self.z_g1))
+
+    def plausibility(self) -> list[str]:
+        """Messages for valid but implausible SI values, each naming the likely unit mistake
+        (empty for a plausible gear pair).
+
+        Returns
+        -------
+        list of str
+            One line per finding: a base diameter above 10 m (given in mm?), a half backlash
+            or transmission error above 10 mm (given in um or mm?), a mesh stiffness below
+            1e6 N/m (given in N/um or N/mm?), an inertia above 1e4 kg m^2, or a mesh to
+            natural frequency ratio ``Omega_h`` outside [1e-2, 1e2].
+        """
+        out = []
+        for name in ("d_g1", "d_g2"):
+            d = getattr(self, name)
+            if d > PLAUSIBLE["diameter_m"]:
+                out.append(f"physical.{name} = {d:g} m: a base-circle diameter above "
+                           f"{PLAUSIBLE['diameter_m']:g} m; given in mm? (in m: {d / 1e3:g})")
+        for name, what in (("b", "half backlash"), ("e_a", "transmission error amplitude")):
+            v = getattr(self, name)
+            if v > PLAUSIBLE["length_m"]:
+                out.append(f"physical.{name} = {v:g} m: a {what} above "
+                           f"{PLAUSIBLE['length_m'] * 1e3:g} mm; given in um or mm? "
+                           f"(in m: {v / 1e6:g} or {v / 1e3:g})")
+        if self.k_hm < PLAUSIBLE["stiffness_N_m"]:
+            out.append(f"physical.k_hm = {self.k_hm:g} N/m: a mesh stiffness below "
+                       f"{PLAUSIBLE['stiffness_N_m']:g} N/m; given in N/um or N/mm? "
+                       f"(in N/m: {self.k_hm * 1e6:g} or {self.k_hm * 1e3:g})")
+        for name in ("I_g1", "I_g2"):
+            v = getattr(self, name)
+            if v > PLAUSIBLE["inertia_kg_m2"]:
+                out.append(f"physical.{name} = {v:g} kg m^2: an inertia above "
+                           f"{PLAUSIBLE['inertia_kg_m2']:g} kg m^2; given in kg mm^2?")
+        ratio = self.Omega_bar_h / self.omega_n
+        lo, hi = PLAUSIBLE["Omega_h"]
+        if not lo <= ratio <= hi:
+            out.append(f"Omega_h = {ratio:.3g} (mesh / natural frequency) outside [{lo:g}, "
+                       f"{hi:g}]: check the units of I_g1, I_g2 (kg m^2), d_g1, d_g2 (m), "
+                       "k_hm (N/m) and speed_rpm (rev/min)")
+        return out
 
     # -- eqs. (A5)-(A9) ---------------------------------------------------------------------
     @property

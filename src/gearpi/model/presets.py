@@ -1,6 +1,6 @@
 """Published (or, where the paper only draws them, our chosen) parameter sets, kept as data.
 
-The paper's filter values appear only in its figures. Our presets (DESIGN.md section 2) all
+The paper's filter values appear only in its figures. Our presets (docs/model.md, "Noise") all
 have unit variance of F_s ("equal energy"): first order F1-F3 with ``alpha = 0.2, 1, 5`` and
 ``gamma = sqrt(2 alpha)``; second order F_alpha1-3 with ``beta = 0.5, gamma = 1`` and
 ``alpha = 0.25, 1, 2.25`` (same width, PSD peaks at 0.5, 1, 1.5); F_beta1-3 with

@@ -3,7 +3,7 @@
 State ``(x1, x2, z)``: the gear's ``(q, dq/dt)`` and 0-2 filter states ``z`` with
 ``F_s = z[out]`` (white noise: no filter state, the noise enters ``dx2`` directly).
 
-THE CHAIN (shared by PI and MCS scheme ``"rkm"``; DESIGN.md section 3, improved). A step of
+THE CHAIN (shared by PI and MCS scheme ``"rkm"``; docs/methods.md, improved). A step of
 length ``dt`` from ``t`` is the Strang splitting
 
     Z(dt/2)  then  X(dt)  then  Z(dt/2)

@@ -16,7 +16,7 @@ from ..analysis import compare_rows
 from .catalogue import MARGINAL_TIME
 from .figures import PI4D_MISSING
 
-#: where the paper is silent or contradicts itself, and what gearpi does (DESIGN.md)
+#: where the paper is silent or contradicts itself, and what gearpi does (docs/model.md)
 ASSUMPTIONS = (
     ("Excitation convention",
      "Eq. (1) writes F_ah cos(Omega t) (c = 1), eqs. (3)-(6) and (A11) write F_ah Omega_h^2 "

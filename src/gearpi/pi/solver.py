@@ -619,7 +619,7 @@ class PIEngine:
 def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,
              checkpoint=None) -> xr.Dataset:
     """Evolve the response PDF of ``cfg`` by path integration and return the result Dataset
-    (DESIGN.md section 4; step history as ``step_*`` variables over ``step``).
+    (docs/results.md; step history as ``step_*`` variables over ``step``).
 
     ``pullback`` overrides ``[pi] pullback`` (``"backward"`` or ``"newton"``; ``"event"``
     stepping always uses the event pullback; ``checkpoint``: see :meth:`PIEngine.run`).
