@@ -9,7 +9,7 @@ from .. import plot
 from ..model.presets import filter_preset
 from .catalogue import MARGINAL_TIME, Figure, Level
 
-PI4D_MISSING = "PI 4D not yet available"
+PI4D_MISSING = "PI 4D run failed"
 
 
 def _pairs(outcomes):
@@ -79,8 +79,9 @@ def _joint(fig, outcomes, basins, level, notes):
             panels.append((preset, d["mcs"].ds, "MCS"))
             notes.append(f"{preset}: PI failed, MCS shown")
     notes.append(f"'stationary' = the PDF at t = {level.stationary_end} t_p (a whole number of "
-                 "mesh periods, so the periodic response is sampled at phase 0); gearpi has "
-                 "no stationarity criterion yet")
+                 "mesh periods, so the periodic response is sampled at phase 0), not a run to "
+                 "[time] end = \"stationary\", which case A meets only after hundreds of "
+                 "periods")
     attractors = basins.attractors if basins is not None else ()
     f, _ = plot.fig_joint(fig.case, panels, level.stationary_end, attractors)
     return f

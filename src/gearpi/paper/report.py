@@ -45,8 +45,10 @@ ASSUMPTIONS = (
      "error."),
     ("Stationary response",
      "The paper's Figs. 8-11 show the 'stationary' joint PDF without saying when it is "
-     "reached. gearpi has no stationarity criterion yet; we show the PDF at a long fixed time, "
-     "a whole number of mesh periods (phase 0 of the periodic response), stated per figure."),
+     "reached. gearpi has a criterion, [time] end = \"stationary\" (the joint PDF's L1 change "
+     "per mesh period below tol), but case A keeps drifting for hundreds of periods (about 360 "
+     "to reach tol = 1e-4), too long for this report: we show the PDF at a long fixed time, a "
+     "whole number of mesh periods (phase 0 of the periodic response), stated per figure."),
     ("Time stepping",
      "The paper uses adaptive steps (eq. 21); the figures here use fixed steps (the option "
      "[pi] stepping = \"adaptive\" exists); the step is stated per figure."),
