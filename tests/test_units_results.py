@@ -191,6 +191,7 @@ def test_api_accepts_numpy_scalars_and_refuses_booleans():
     cfg = config_from_dict({"model": {"zeta": np.float32(0.25), "case": "A"},
                             "time": {"end": np.float32(2.0), "save": [np.int64(1), 2]}})
     assert cfg.model.zeta == 0.25 and cfg.time.end == 2.0
+    assert "end = 2.0" in cfg.to_toml()  # stored as plain numbers
     for data, key in (({"model": {"zeta": True}}, "model.zeta"),
                       ({"time": {"end": True}}, "time.end"),
                       ({"time": {"save": [True]}}, "time.save"),

@@ -139,8 +139,27 @@ def _check_coords(a: xr.Dataset, b: xr.Dataset, names) -> None:
 
 
 def compare_rows(a: xr.Dataset, b: xr.Dataset) -> list[dict]:
-    """One row per (time, marginal) common to ``a`` and ``b``: L1, Hellinger and, where a
-    side is MCS, the L1 expected from its sampling noise (``noise_l1``, NaN otherwise)."""
+    """Distances between the PDFs of two results, per save time and marginal.
+
+    Parameters
+    ----------
+    a, b : xarray.Dataset
+        Two results on the same grid, both in model or both in physical units (results in
+        different unit systems are compared in model units; the distances are the same).
+
+    Returns
+    -------
+    list of dict
+        One row per (time, PDF) common to both: ``time`` (in the units of ``a.time``),
+        ``period`` (``time`` in mesh periods), ``pdf`` (``"x1"`` ... ``"x1_x2"``), ``l1``
+        (in [0, 2]), ``hellinger`` (in [0, 1]) and ``noise_l1``, the L1 expected from MCS
+        sampling noise alone where a side is MCS (NaN otherwise).
+
+    Raises
+    ------
+    gearpi.io.ResultError
+        Different grids, or no common save time.
+    """
     from .units import mesh_period, to_dimensionless
 
     if a.attrs.get("units_system") != b.attrs.get("units_system"):  # compare in model units

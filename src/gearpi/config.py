@@ -632,6 +632,9 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
 
 
 def config_from_dict(data: dict) -> Config:
+    """Validate a configuration given as nested dicts (the parsed TOML of
+    :func:`load_config`); numbers may be numpy scalars, booleans only where a key is one.
+    Raises :class:`ConfigError` (one line)."""
     try:
         cfg = Config.model_validate(data)
     except ValidationError as err:
@@ -645,7 +648,33 @@ def config_from_dict(data: dict) -> Config:
 
 
 def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
-    """Read, override and validate a TOML config (``path=None``: defaults only)."""
+    """Read, override and validate a TOML configuration.
+
+    Parameters
+    ----------
+    path : str or Path or None
+        The TOML file; ``None``: the defaults only.
+    overrides : sequence of str
+        ``"section.key=value"`` items, the value read as TOML (``"model.case='C'"``,
+        ``"time.save=[1, 5, 10]"``), applied in order (what ``--set`` does).
+
+    Returns
+    -------
+    Config
+        The validated configuration, defaults filled in (and ``[model]``/``[noise]`` derived
+        from ``[physical]`` when given).
+
+    Raises
+    ------
+    ConfigError
+        A missing or malformed file, an unknown key, a wrong type or a value out of range:
+        the message is one line naming the key, the value and what is allowed.
+
+    Warns
+    -----
+    gearpi.model.physical.PlausibilityWarning
+        ``[physical]`` values that look like a unit mistake (a base diameter in mm, ...).
+    """
     data: dict = {}
     if path is not None:
         p = Path(path)

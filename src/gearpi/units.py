@@ -185,8 +185,28 @@ def _set_units(out: xr.Dataset, scales: dict) -> None:
 
 
 def to_physical(ds: xr.Dataset) -> xr.Dataset:
-    """``ds`` in physical units (module docstring). Adds the attributes ``units_system =
-    "physical"``, ``units_factor_<axis>`` and the derived ``physical_*`` values (SI)."""
+    """A result in physical units (the table of the module docstring).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result in model units whose ``attrs["config"]`` has a ``[physical]`` section
+        (a result already in physical units is returned as it is).
+
+    Returns
+    -------
+    xarray.Dataset
+        Coordinates in ms, µm, mm/s and N m, densities divided by the Jacobian (each still
+        integrates to its mass), every variable converted or marked ``units = "1"`` with a
+        ``units_note``; the attributes ``units_system = "physical"``,
+        ``units_factor_<axis>`` (shown = factor x model value), ``t_p`` in ms
+        (``t_p_units``) and the derived SI values ``physical_*``.
+
+    Raises
+    ------
+    UnitsError
+        No readable config, or no ``[physical]`` section in it.
+    """
     if ds.attrs.get("units_system") == "physical":
         return ds
     cfg = result_config(ds)
@@ -205,8 +225,19 @@ def to_physical(ds: xr.Dataset) -> xr.Dataset:
 
 
 def to_dimensionless(ds: xr.Dataset) -> xr.Dataset:
-    """The inverse of :func:`to_physical` (by the stored ``units_factor_*``; the
-    ``physical_*`` attributes stay)."""
+    """The inverse of :func:`to_physical`.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result in physical units (one in model units is returned as it is).
+
+    Returns
+    -------
+    xarray.Dataset
+        The result in model units, by the stored ``units_factor_*`` (the ``physical_*``
+        attributes stay); ``t_p`` in model time again.
+    """
     if ds.attrs.get("units_system") != "physical":
         return ds
     f = {k.removeprefix("units_factor_"): v for k, v in ds.attrs.items()
