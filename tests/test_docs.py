@@ -5,22 +5,17 @@ in headless Chromium (skipped where Chromium is missing, as in tests/test_paper.
 from __future__ import annotations
 
 import json
+import os
 import re
-import shutil
 import subprocess
 import sys
-import tempfile
 from html.parser import HTMLParser
 
 import pytest
 
-from conftest import ROOT
+from conftest import CHROMIUM, NO_CHROMIUM, ROOT, chromium
 
 GALLERY = sorted((ROOT / "examples" / "gallery").glob("*.py"))
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu",
-                  "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--no-first-run"]
 #: put first into a copy of a page: on load, write what loaded into the DOM (every image's
 #: natural width, the MathJax-rendered formulas, the stylesheets, the script errors)
 PROBE = """<script>
@@ -49,15 +44,9 @@ def site(tmp_path_factory):
     out = tmp_path_factory.mktemp("site") / "site"
     res = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(out)],
                          cwd=ROOT, capture_output=True, text=True, timeout=300,
-                         env={**_env(), "NO_MKDOCS_2_WARNING": "1"})
+                         env={**os.environ, "NO_MKDOCS_2_WARNING": "1"})
     assert res.returncode == 0, res.stderr[-3000:]
     return out, res.stderr
-
-
-def _env():
-    import os
-
-    return dict(os.environ)
 
 
 def test_site_builds_without_warnings(site):
@@ -126,22 +115,15 @@ def test_every_internal_link_of_the_site_resolves(site):
     assert broken == []
 
 
-def _chromium(args, cwd):
-    user = tempfile.mkdtemp(prefix="chromium-", dir=cwd)
-    return subprocess.run([CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={user}", *args],
-                          capture_output=True, text=True, timeout=90, cwd=cwd)
-
-
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (Debian: apt-get "
-                    "install chromium; .ci/run installs it)")
-def test_every_page_and_image_loads_in_headless_chromium(site, tmp_path):
+@pytest.mark.skipif(CHROMIUM is None, reason=NO_CHROMIUM)
+def test_every_page_and_image_loads_in_headlesschromium(site, tmp_path):
     out, _ = site
     pages = sorted(p for p in out.rglob("*.html") if p.name != "404.html")
     results = {}
     for page in pages:
         probe = page.with_name(f"_probe_{page.name}")
         probe.write_text(page.read_text().replace("<head>", "<head>" + PROBE, 1))
-        dom = _chromium(["--allow-file-access-from-files", "--virtual-time-budget=15000",
+        dom = chromium(["--allow-file-access-from-files", "--virtual-time-budget=15000",
                          "--dump-dom", probe.as_uri()], tmp_path)
         probe.unlink()
         found = re.search(r'<pre id="probe">([^<]*)</pre>', dom.stdout)
@@ -159,7 +141,7 @@ def test_every_page_and_image_loads_in_headless_chromium(site, tmp_path):
         assert v["arithmatex"] > 5 and v["math"] >= v["arithmatex"], (name, v)
 
     shot = tmp_path / "index.png"
-    res = _chromium(["--window-size=1280,1000", f"--screenshot={shot}",
+    res = chromium(["--window-size=1280,1000", f"--screenshot={shot}",
                      (out / "index.html").as_uri()], tmp_path)
     assert shot.is_file(), res.stderr[-2000:]
     from matplotlib.image import imread

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
 import sys
-import tempfile
 
 import numpy as np
 import pytest
 
+from conftest import CHROMIUM, NO_CHROMIUM, chromium
 from gearpi.api import solve
 from gearpi.paper import QUICK, run_paper, runs_for
 from gearpi.paper.catalogue import CATALOGUE, NUMBERS, figure, with_level
@@ -24,10 +23,6 @@ TINY = with_level(QUICK, name="tiny", n3d=(20, 16, 6), n4d=(16, 12, 5, 5), pi_dt
 #: one figure of every kind: basins, PSD, 3D marginals, stationary joint (sharing Fig. 4's
 #: runs), 4D
 ONLY = (2, 3, 4, 8, 13)
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu",
-                  "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--no-first-run"]
 #: appended to a copy of the report: on load, write every image's naturalWidth into the DOM
 IMG_PROBE = """<script>window.addEventListener("load", function () {
   var w = Array.from(document.images).map(function (i) {
@@ -110,26 +105,19 @@ def test_report_content(paper_run):
     assert all(0 <= float(x) <= 2 for r in rows for x in r[1:])
 
 
-def _chromium(args, cwd):
-    user = tempfile.mkdtemp(prefix="chromium-", dir=cwd)
-    return subprocess.run([CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={user}", *args],
-                          capture_output=True, text=True, timeout=90, cwd=cwd)
-
-
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (Debian: apt-get "
-                    "install chromium; .ci/run installs it)")
-def test_report_in_headless_chromium(paper_run, tmp_path):
+@pytest.mark.skipif(CHROMIUM is None, reason=NO_CHROMIUM)
+def test_report_in_headlesschromium(paper_run, tmp_path):
     out, *_ = paper_run
     probe = tmp_path / "probe.html"
     probe.write_text((out / "report.html").read_text() + IMG_PROBE)
-    dom = _chromium(["--virtual-time-budget=10000", "--dump-dom", probe.as_uri()], tmp_path)
+    dom = chromium(["--virtual-time-budget=10000", "--dump-dom", probe.as_uri()], tmp_path)
     found = re.search(r'<pre id="imgcheck">([^<]*)</pre>', dom.stdout)
     assert found, dom.stderr[-2000:]
     widths = json.loads(found.group(1))
     assert len(widths) == len(ONLY) and all(w > 0 for w in widths), widths
 
     shot = tmp_path / "shot.png"
-    res = _chromium(["--window-size=1200,1600", f"--screenshot={shot}",
+    res = chromium(["--window-size=1200,1600", f"--screenshot={shot}",
                      (out / "report.html").as_uri()], tmp_path)
     assert shot.is_file(), res.stderr[-2000:]
     from matplotlib.image import imread
