@@ -4,6 +4,11 @@ site_description: Response PDF of a spur gear pair under filtered noise by path 
 docs_dir: docs
 site_dir: site
 use_directory_urls: false   # plain .html files: the site opens from the disk as well
+validation:                 # with --strict, a broken link or anchor fails the build
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 theme:
   name: material
   features:

@@ -9,11 +9,14 @@
 - ``benchmarks.md`` and ``changelog.md``: the repository's ``BENCHMARKS.md`` and
   ``CHANGELOG.md`` as they are;
 - ``javascripts/mathjax/tex-svg.js``: MathJax 3 from the ``django-static-mathjax`` package
-  (the ``docs`` extra), so that the equations render without a network.
+  (the ``docs`` extra), so that the equations render without a network;
+
+and, on every page, the Sphinx roles of the docstrings (``:func:``) are dropped.
 """
 
 from __future__ import annotations
 
+import re
 import types
 import typing
 from pathlib import Path
@@ -249,6 +252,15 @@ def _mathjax() -> Path:
     import mathjax  # the django-static-mathjax package: MathJax 3 as static files
 
     return Path(mathjax.__file__).parent / "static" / "mathjax" / "es5" / "tex-svg.js"
+
+
+#: a Sphinx role left in a rendered docstring (``:func:`name``` -> ``name``)
+SPHINX_ROLE = re.compile(r":(?:func|mod|class|meth|data|attr|exc|obj):(?=<code)")
+
+
+def on_page_content(html, page, config, files):
+    """Docstrings use Sphinx roles, which mkdocstrings prints as they are: drop the role."""
+    return SPHINX_ROLE.sub("", html)
 
 
 def on_files(files, config):

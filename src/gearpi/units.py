@@ -169,6 +169,10 @@ def _set_units(out: xr.Dataset, scales: dict) -> None:
             out[name].attrs.update(units="s-1", description="crossings per second")
         elif name in STATE_VALUED:
             out[name].attrs["description"] = "each state in the units of its coordinate"
+            if "state" in out[name].coords:
+                out[name].attrs["units_per_state"] = ", ".join(
+                    f"{st}: {scales[str(st)][1]}" for st in out[name]["state"].values
+                    if str(st) in scales)
         elif name in TIME_VALUED or name in STEP_TIME_VALUED:
             out[name].attrs["units"] = "ms"
         elif m := _BOX_VALUED.match(name):
@@ -255,6 +259,7 @@ def to_dimensionless(ds: xr.Dataset) -> xr.Dataset:
             var.attrs["description"] = "crossings per unit model time"
         if var.attrs.get("units_note") == UNCHANGED_NOTE:
             del var.attrs["units_note"]
+        var.attrs.pop("units_per_state", None)
     for k in [k for k in out.attrs if k.startswith("units_")]:
         del out.attrs[k]
     if "t_p" in out.attrs:
