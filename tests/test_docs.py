@@ -118,18 +118,22 @@ def test_every_internal_link_of_the_site_resolves(site):
 @pytest.mark.skipif(CHROMIUM is None, reason=NO_CHROMIUM)
 def test_every_page_and_image_loads_in_headlesschromium(site, tmp_path):
     out, _ = site
-    pages = sorted(p for p in out.rglob("*.html") if p.name != "404.html")
-    results = {}
-    for page in pages:
+    from concurrent.futures import ThreadPoolExecutor
+
+    def load(page):
         probe = page.with_name(f"_probe_{page.name}")
         probe.write_text(page.read_text().replace("<head>", "<head>" + PROBE, 1))
         dom = chromium(["--allow-file-access-from-files", "--virtual-time-budget=15000",
-                         "--dump-dom", probe.as_uri()], tmp_path)
+                        "--dump-dom", probe.as_uri()], tmp_path)
         probe.unlink()
         found = re.search(r'<pre id="probe">([^<]*)</pre>', dom.stdout)
         assert found, (page, dom.stderr[-2000:])
-        results[str(page.relative_to(out))] = json.loads(found.group(1).replace("&amp;", "&")
-                                                         .replace("&quot;", '"'))
+        return str(page.relative_to(out)), json.loads(found.group(1).replace("&amp;", "&")
+                                                      .replace("&quot;", '"'))
+
+    pages = sorted(p for p in out.rglob("*.html") if p.name != "404.html")
+    with ThreadPoolExecutor(2) as pool:  # a browser per page, two at a time
+        results = dict(pool.map(load, pages))
     bad = {k: v for k, v in results.items()
            if v["errors"] or not v["title"] or v["sheets"] < 1
            or any(w <= 0 for _, w in v["images"])}

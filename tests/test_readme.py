@@ -24,16 +24,26 @@ def blocks(kind: str) -> list[str]:
     return [body for lang, body in FENCE.findall(README.read_text()) if lang == kind]
 
 
-def commands() -> list[str]:
-    """Every shell command of the README's ``sh`` blocks (continuations joined, comments
-    dropped)."""
+def commands(bodies=None) -> list[str]:
+    """Every shell command of the README's ``sh`` blocks, or of ``bodies`` (continuations
+    joined, comments dropped)."""
     out = []
-    for body in blocks("sh"):
+    for body in blocks("sh") if bodies is None else bodies:
         for line in body.replace("\\\n", " ").splitlines():
             line = line.split(" #")[0].strip()
             if line and not line.startswith("#"):
                 out.append(line)
     return out
+
+
+def run_commands(cmds, cwd) -> None:
+    """Run each command (``.venv/bin/gearpi`` as this interpreter's ``-m gearpi``)."""
+    for cmd in cmds:
+        argv = shlex.split(cmd)
+        if argv[0] == ".venv/bin/gearpi":
+            argv = [sys.executable, "-m", "gearpi", *argv[1:]]
+        res = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, (cmd, res.stderr[-3000:])
 
 
 def test_readme_is_short_and_starts_with_the_two_commands():
@@ -76,17 +86,11 @@ def scratch(tmp_path):
 
 def test_every_quick_start_command_runs(scratch):
     cmds = [c for c in commands() if not c.startswith("make ")]
-    gearpi = [c for c in cmds if c.startswith(".venv/bin/gearpi ")]
-    assert len(gearpi) >= 6
-    for cmd in cmds:
-        argv = shlex.split(cmd)
-        if argv[0] == ".venv/bin/gearpi":
-            argv = [sys.executable, "-m", "gearpi", *argv[1:]]
-        elif argv[:3] == ["python3", "-m", "venv"]:  # the install line: checked, not run
-            assert "-e '.[dev]'" in cmd
-            continue
-        res = subprocess.run(argv, cwd=scratch, capture_output=True, text=True, timeout=300)
-        assert res.returncode == 0, (cmd, res.stderr[-3000:])
+    install = [c for c in cmds if c.startswith("python3 -m venv")]  # checked, not run
+    assert len(install) == 1 and "-e '.[dev]'" in install[0]
+    gearpi = [c for c in cmds if c not in install]
+    assert len(gearpi) >= 6 and all(c.startswith(".venv/bin/gearpi ") for c in gearpi)
+    run_commands(gearpi, scratch)
     assert (scratch / "out" / "pi.png").is_file()
     assert (scratch / "out" / "fig02b_basins.png").is_file()
 
@@ -97,3 +101,17 @@ def test_every_python_block_runs(scratch):
                              text=True, timeout=300)
         assert res.returncode == 0, res.stderr[-3000:]
         assert res.stdout.strip(), "a README example prints what it computed"
+
+
+def test_every_command_of_getting_started_runs(scratch):
+    """The docs' first page (indented blocks) is held to the same rule as the README."""
+    text = (ROOT / "docs" / "getting-started.md").read_text()
+    bodies = [re.sub(r"^    ", "", b, flags=re.M) for b in re.findall(r"(?:^    .*\n)+", text,
+                                                                       re.M)]
+    gearpi = [c for c in commands(bodies) if c.startswith(".venv/bin/gearpi ")]
+    assert len(gearpi) >= 6
+    run_commands(gearpi, scratch)
+    for code in re.findall(r"```python\n(.*?)```", text, re.S):
+        res = subprocess.run([sys.executable, "-c", "import matplotlib\nmatplotlib.use('Agg')\n"
+                              + code], cwd=scratch, capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr[-3000:]
