@@ -196,8 +196,21 @@ def _noise(a, b, pa, pb, coords, mcs) -> float:
 
 
 def compare_results(a: xr.Dataset, b: xr.Dataset) -> str:
-    """The table printed by ``gearpi compare``: L1 and Hellinger distances per marginal and
-    save time, and the L1 expected from MCS sampling noise where a side is MCS."""
+    """The table printed by ``gearpi compare``.
+
+    Parameters
+    ----------
+    a, b : xarray.Dataset
+        Two results on the same grid (:func:`compare_rows`).
+
+    Returns
+    -------
+    str
+        A header naming both methods, then a markdown table with one row per save time and
+        PDF: the time in mesh periods and in the units of the files (``time [ms]`` for
+        physical ones), L1, Hellinger and the L1 expected from MCS sampling noise where a
+        side is MCS; a note when two MCS runs share their seed.
+    """
     rows = compare_rows(a, b)
     head = (f"A: {a.attrs.get('method', '?')}"
             + (f" ({a.attrs['scheme']}, n={a.attrs['n_samples']})" if "n_samples" in a.attrs

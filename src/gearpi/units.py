@@ -321,8 +321,22 @@ def pretty_unit(unit: str) -> str:
 
 
 def axis_label(ds: xr.Dataset, name: str) -> str:
-    """A plot label for coordinate ``name`` of ``ds``: ``"long name [unit]"`` (``µm``, ``mm/s``,
-    ``ms``, ``N m``), or the bare name for a dimensionless result."""
+    """A plot label for a coordinate of a result.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result in model or physical units.
+    name : str
+        ``"time"``, ``"x1"`` ... ``"x4"``.
+
+    Returns
+    -------
+    str
+        ``"long name [unit]"`` with the unit printed by :func:`pretty_unit` (``µm``,
+        ``mm/s``, ``ms``, ``N m``) in physical units; the model's symbol (``"x1 = q"``) for a
+        dimensionless result.
+    """
     attrs = ds[name].attrs
     pretty = pretty_unit(attrs.get("units", "1"))
     if ds.attrs.get("units_system") != "physical":
