@@ -63,7 +63,7 @@ def test_site_builds_without_warnings(site):
     assert "noise_intensity" in config and "kg m^2" in config and "stationary" in config
     api = (out / "api" / "solve.html").read_text()
     assert "gearpi.api.solve" in api and "Parameters" in (out / "api" / "plot.html").read_text()
-    assert "under re-validation (issue 20)" in (out / "validation.html").read_text()
+    assert "Case C against an independent oracle" in (out / "validation.html").read_text()
 
 
 @pytest.mark.parametrize("script", GALLERY, ids=[p.stem for p in GALLERY])
