@@ -9,6 +9,7 @@ import pytest
 
 from conftest import PAPER_TOML
 from gearpi.config import Config, ConfigError, config_from_dict, load_config, parse_override
+from gearpi.grid import resolve_grid
 
 BAD = [
     # (data, substrings the one-line message must contain)
@@ -51,7 +52,6 @@ BAD = [
     ({"time": {"end": "stationary", "save_phases": 0}}, ["time.save_phases", ">= 1"]),
     ({"grid": {"x1": {"min": 1, "max": 0, "n": 5}}}, ["grid.x1", "min", "max"]),
     ({"grid": {"x1": {"min": 0, "max": 1, "n": 1}}}, ["grid.x1.n", "1", ">= 4"]),
-    ({"grid": {"x1": {"min": 10}}}, ["grid.x1", "min (10)", "smaller than max"]),
     ({"pi": {"stepping": "magic"}}, ["pi.stepping", "'fixed'"]),
     ({"pi": {"dt": 0}}, ["pi.dt", "> 0"]),
     ({"pi": {"dt_min": 0.5, "dt_max": 0.1}}, ["pi", "dt_min"]),
@@ -70,6 +70,18 @@ def test_bad_input_is_one_clear_line(data, needles):
     assert "\n" not in msg
     assert msg.startswith("config error:")
     for needle in needles:
+        assert needle in msg, msg
+
+
+def test_an_axis_given_in_part_is_checked_where_the_grid_is_resolved():
+    """Loading integrates no orbits (issue 16): the defaults of an axis given in part are
+    checked by resolve_grid, in the same one line (the CLI: exit 2, tests/test_robustness)."""
+    cfg = config_from_dict({"grid": {"x1": {"min": 10}}})
+    with pytest.raises(ConfigError) as info:
+        resolve_grid(cfg)
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith("config error:")
+    for needle in ["grid.x1", "min (10)", "smaller than max"]:
         assert needle in msg, msg
 
 

@@ -30,8 +30,9 @@ def test_axis_keys_left_out_take_their_defaults():
     # x2's count is x2's default on the new bounds (wider: more nodes, default_xnodes)
     assert part["x2"].n == default_xnodes(load_config(PAPER_TOML), (0, 1, part["x2"].min, 3.0))[1]
     assert part["x3"] == full["x3"]
+    # checked where the grid is resolved (loading the config integrates no orbits)
     with pytest.raises(ConfigError, match=r"grid.x1: min \(9\) must be smaller"):
-        load_config(PAPER_TOML, ["grid.x1.min=9"])
+        resolve_grid(load_config(PAPER_TOML, ["grid.x1.min=9"]))
 
 
 def test_default_box_covers_the_initial_pdf_and_the_attractors():

@@ -5,12 +5,16 @@ from __future__ import annotations
 import xarray as xr
 
 from .config import Config
+from .mcs import solve_mcs
+from .mcs.stationary import solve_mcs_stationary
+from .pi import solve_pi
+from .pi.stationary import solve_pi_stationary
+from .reliability import add_reliability
 
 METHODS = ("pi", "mcs")
-
-
-class NotAvailable(RuntimeError):
-    """A method whose engine has not landed yet."""
+#: (method, to the steady state) -> the function that runs it
+ENGINES = {("pi", False): solve_pi, ("pi", True): solve_pi_stationary,
+           ("mcs", False): solve_mcs, ("mcs", True): solve_mcs_stationary}
 
 
 def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability: bool = True,
@@ -21,21 +25,10 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     :func:`gearpi.reliability.add_reliability` (from the PDFs; an MCS result also holds the
     same measures counted from its paths, ``*_counted``). ``[time] end = "stationary"`` runs
     to the periodic steady state (:mod:`gearpi.stationary`)."""
-    if method == "pi":
-        try:
-            from .pi import solve_pi as engine
-        except ImportError:
-            raise NotAvailable("method 'pi' is not available yet") from None
-    elif method == "mcs":
-        try:
-            from .mcs import solve_mcs as engine
-        except ImportError:
-            raise NotAvailable("method 'mcs' is not available yet") from None
-    else:
+    if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    engine = ENGINES[method, cfg.time.stationary]
     ds = engine(cfg, progress=progress, **options)
     if reliability:
-        from .reliability import add_reliability
-
         ds = add_reliability(ds)
     return ds

@@ -145,7 +145,7 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
     the guards' warnings (also stored in the result's ``warnings`` attribute)."""
     import warnings
 
-    from .api import NotAvailable, solve
+    from .api import solve
     from .checkpoint import CheckpointError, CheckpointRefused, Interrupted
     from .grid import resolve_grid
     from .guards import (
@@ -158,7 +158,10 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
     )
     from .stationary import StationaryWarning
 
-    grid = resolve_grid(cfg)
+    try:  # an axis given in part: its defaults must fit (bad input, exit 2)
+        grid = resolve_grid(cfg)
+    except ConfigError as err:
+        fail(str(err))
     resumed = ck.resume and ck.exists()
     notes = resolution_warnings(cfg, grid) if method == "pi" else []
     for line in notes:
@@ -170,8 +173,6 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
             ds = solve(cfg, method, checkpoint=ck, **options)
         check_finite_result(ds)
         losses = loss_messages(face_losses(ds), grid, allow=allow_loss)
-    except NotAvailable as err:
-        fail(str(err))
     except CheckpointRefused as err:
         fail(str(err))
     except CheckpointError as err:

@@ -609,11 +609,6 @@ def config_from_dict(data: dict) -> Config:
         cfg = Config.model_validate(data)
     except ValidationError as err:
         raise ConfigError(_format_error(err, Config)) from None
-    g = cfg.grid
-    if any(a is not None and None in (a.min, a.max) for a in (g.x1, g.x2, g.x3, g.x4)):
-        from .grid import resolve_grid  # an axis given in part: its defaults must fit
-
-        resolve_grid(cfg)
     return cfg
 
 

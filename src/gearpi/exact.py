@@ -22,6 +22,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .config import Config
+from .grid import resolve_grid
+from .io import make_result
 from .model.gear import mesh_stiffness_piece, white_noise_gain, white_noise_variance
 from .model.sde import gear_rk4_step
 from .schedule import breakpoints
@@ -157,9 +159,6 @@ def solve_exact(cfg: Config):
     """The linear model's exact Gaussian PDFs (every marginal and the joint (x1, x2)) on the
     grid of ``cfg`` at its save times, as a result Dataset of the contract (method "exact")."""
     from scipy.stats import multivariate_normal
-
-    from .grid import resolve_grid
-    from .io import make_result
 
     grid = resolve_grid(cfg)
     times = cfg.save_times()

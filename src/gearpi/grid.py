@@ -10,6 +10,8 @@ from functools import lru_cache
 import numpy as np
 
 from .config import AxisConfig, Config, ConfigError
+from .deterministic import envelope
+from .model.gear import mesh_stiffness_array
 
 #: default node counts per axis (x1, x2, then filter axes for 1 and 2 filter states)
 #: 241 x 161 in (x1, x2): the coarsest measured to meet issue 4's L1 <= 0.015 against MCS at
@@ -124,8 +126,6 @@ def response_covariance(cfg: Config) -> np.ndarray | None:
     linear system has no stationary law (unstable: zeta <= 0, k <= 0)."""
     from scipy.linalg import solve_continuous_lyapunov
 
-    from .model.gear import mesh_stiffness_array
-
     gp = cfg.gear().params()
     flt = cfg.noise_filter()
     tp = 2.0 * np.pi / gp.Omega_h
@@ -177,8 +177,6 @@ def conditional_shift_per_x3(cfg: Config) -> float:
 @lru_cache(maxsize=64)
 def _default_xbox(toml: str) -> tuple[float, float, float, float]:
     cfg = Config.model_validate(tomllib.loads(toml))  # valid: it came from a Config
-    from .deterministic import envelope
-
     m, s = cfg.initial.mean, cfg.initial.std
     periods = max(cfg.save_times()) * cfg.model.Omega_h / (2 * np.pi)
     e1lo, e1hi, e2lo, e2hi = envelope(cfg, periods)

@@ -28,6 +28,7 @@ from .grid import (
     resolve_grid,
     response_noise_std,
 )
+from .model.gear import gear_accel_array, white_noise_variance
 from .model.sde import CASE_C_PHASE_MAX, case_c_phase_per_step, case_c_steps_per_period
 
 #: cumulative probability lost through the faces above which a run warns (issue 8's default):
@@ -159,8 +160,6 @@ def noise_spread(cfg: Config, dt: float) -> tuple[str, float]:
     """(axis the noise enters, std of one step's noise increment along it)."""
     flt = cfg.noise_filter()
     if flt.n_states == 0:
-        from .model.gear import white_noise_variance
-
         gp = cfg.gear().params()
         tp = 2 * math.pi / cfg.model.Omega_h
         v = max(white_noise_variance(t, dt, gp) for t in np.linspace(0, tp, N_PHASE))
@@ -171,8 +170,6 @@ def noise_spread(cfg: Config, dt: float) -> tuple[str, float]:
 
 def _max_accel(cfg: Config, grid: Grid) -> float:
     """Largest |dx2/dt| over the grid box corners, a mesh period and F_s in +-5 std."""
-    from .model.gear import gear_accel_array
-
     flt = cfg.noise_filter()
     fs_max = FS_SPAN_STD * math.sqrt(flt.variance) if flt.n_states else 0.0
     tp = 2 * math.pi / cfg.model.Omega_h

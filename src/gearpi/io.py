@@ -16,8 +16,10 @@ import numpy as np
 import xarray as xr
 
 from . import __version__
+from .checkpoint import write_atomic
 from .config import Config
 from .grid import Grid
+from .model.physical import derived_attrs
 
 _LONG_NAMES = {
     "x1": ("q, dynamic minus static transmission error / half backlash", "1"),
@@ -76,8 +78,6 @@ def make_result(
         python=platform.python_version(),
     )
     if cfg.physical is not None:  # the derived SI numbers next to the dimensionless ones
-        from .model.physical import derived_attrs
-
         ds.attrs.update(derived_attrs(cfg.physical.build()))
     for k, v in (attrs or {}).items():
         ds.attrs[k] = v
@@ -93,8 +93,6 @@ def write_result(ds: xr.Dataset, path: str | Path) -> Path:
     into a full file system itself failed inside a destructor (no clean exception) in one try
     and crashed the process (segfault) in another (16 KiB tmpfs, issue 8)."""
     import dask
-
-    from .checkpoint import write_atomic
 
     path = Path(path)
     # with a dask.distributed client active xarray would guard the write with a distributed

@@ -66,6 +66,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
+from .checkpoint import CheckpointRefused
 from .config import STATIONARY, Config
 
 #: MCS: the half-run drift D_N may exceed the plug-in noise estimate by this factor (module
@@ -186,40 +187,9 @@ def final_period(ds: xr.Dataset, k: int) -> xr.Dataset:
     return ds.isel(time=slice(max(ds.sizes["time"] - keep, 0), None))
 
 
-def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | None = None,
-                        checkpoint=None) -> xr.Dataset:
-    """PI to the periodic steady state (module docstring). The engine runs its normal loop
-    over the candidate saves of :meth:`Config.save_times`; its ``on_save`` hook compares each
-    period sample with the previous one, keeps only the last ``save_phases + 1`` saves and
-    stops the run when :class:`Convergence` says so. Checkpoints are not supported yet
-    (the convergence history is not part of the engine's state)."""
-    from .analysis import l1_distance
-    from .pi.solver import PIEngine
-
-    refuse_checkpoint(checkpoint)
-    eng = PIEngine(cfg, pullback)
-    conv = Convergence.of(cfg, "pi")
-    k, t_p = cfg.time.save_phases, cfg.gear().t_p
-    x1, x2 = eng.grid["x1"].nodes, eng.grid["x2"].nodes
-
-    def on_save(saved_t: list, saved: list) -> bool:
-        stop = False
-        j = phase_index(saved_t[-1], t_p, k)
-        if j > 0 and j % k == 0:  # a period sample; the previous one is k saves back
-            stop = conv.check(l1_distance(saved[-1][1], saved[-1 - k][1], x1, x2),
-                              saved[-1][2])
-        del saved_t[: -(k + 1)], saved[: -(k + 1)]
-        return stop
-
-    ds = eng.run(progress, checkpoint, on_save=on_save)
-    return conv.annotate(final_period(ds, k))
-
-
 def refuse_checkpoint(checkpoint) -> None:
     """:class:`~gearpi.checkpoint.CheckpointRefused` for a checkpoint folder (PI and MCS
     stationary runs: their convergence history is not part of the saved state)."""
     if checkpoint is not None and getattr(checkpoint, "folder", None) is not None:
-        from .checkpoint import CheckpointRefused
-
         raise CheckpointRefused(f'checkpoint error: --checkpoint with time.end = "{STATIONARY}"'
                                 " is not supported yet; run without it")

@@ -34,8 +34,11 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from . import __version__
+from .api import METHODS, solve
 from .checkpoint import config_hash
+from .cluster import dask_client
 from .config import Config, ConfigError, apply_overrides, config_from_dict, load_config
+from .grid import resolve_grid
 from .io import read_cached, write_result
 from .reliability import add_reliability
 
@@ -181,8 +184,6 @@ def _common_xgrid(points: list[Point]) -> list[Point]:
     grid differs between points (its bounds follow each point's orbits and noise,
     :func:`gearpi.grid.default_xbox`), the union of the points' boxes with the largest node
     count. Axes given in full in the base config or swept are left as they are."""
-    from .grid import resolve_grid
-
     grids = [resolve_grid(pt.cfg) for pt in points]
     fixed = {}
     for name in ("x1", "x2"):
@@ -223,16 +224,12 @@ class ApiSolver:
     method: str = "pi"
 
     def __call__(self, cfg: Config) -> xr.Dataset:
-        from .api import solve
-
         return solve(cfg, self.method, progress=False)
 
 
 def require_method(method: str) -> None:
     """:class:`SweepError` unless the engine of ``method`` is importable (before any work)."""
     import importlib
-
-    from .api import METHODS
 
     if method not in METHODS:
         raise SweepError(f"--method = {method!r}: allowed: {', '.join(METHODS)}")
@@ -346,8 +343,6 @@ def _run_dask(todo: list[Point], solver: Solver, workers, scheduler, done) -> No
     import os
 
     from dask.distributed import as_completed
-
-    from .cluster import dask_client
 
     n = workers or max(1, min(os.cpu_count() or 1, len(todo)))
     with dask_client(n, scheduler) as client:

@@ -9,6 +9,8 @@ import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
 
+from ..checkpoint import CheckpointRefused
+from ..cluster import dask_client
 from ..config import Config
 from ..grid import Grid, resolve_grid
 from ..io import make_result
@@ -44,14 +46,12 @@ def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
     the next chunk are saved through it; a resumed run skips the merged chunks. Chunks are
     merged strictly in chunk order, so a resumed run is bit-identical to an uninterrupted one.
 
-    ``[time] end = "stationary"``: :func:`gearpi.mcs.stationary.solve_mcs_stationary`.
+    ``[time] end = "stationary"`` is the steady-state driver's,
+    :func:`gearpi.mcs.stationary.solve_mcs_stationary` (:func:`gearpi.api.solve` picks it).
     """
     if cfg.time.stationary:
-        from .stationary import solve_mcs_stationary
-
-        return solve_mcs_stationary(cfg, progress=progress, workers=workers,
-                                    scheduler=scheduler, step_times=step_times,
-                                    checkpoint=checkpoint)
+        raise ValueError('time.end = "stationary": run it with gearpi.api.solve (or '
+                         "gearpi.mcs.stationary.solve_mcs_stationary)")
     wall0 = time.perf_counter()
     grid = resolve_grid(cfg)
     plan, times, dt = make_plan(cfg, grid, step_times)
@@ -93,8 +93,6 @@ def _resumed_tally(plan: Plan, checkpoint) -> tuple[Tally, float]:
     arrays, meta = saved
     missing = [k for k in _TALLY_FIELDS if k not in arrays]
     if missing:
-        from ..checkpoint import CheckpointRefused
-
         raise CheckpointRefused(f"checkpoint error: {checkpoint.path} holds no {missing[0]} "
                                 "(written before the counted reliability measures); remove "
                                 "it to start afresh")
@@ -118,8 +116,6 @@ def _run_local(plan: Plan, bar, tally: Tally, checkpoint=None, save=None) -> Tal
 def _run_dask(plan: Plan, bar, workers: int | None, scheduler: str | None, tally: Tally,
               checkpoint=None, save=None) -> Tally:
     from dask.distributed import as_completed
-
-    from ..cluster import dask_client
 
     with dask_client(workers, scheduler) as client:
         n_workers = max(1, len(client.scheduler_info()["workers"]))

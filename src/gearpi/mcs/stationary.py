@@ -41,6 +41,7 @@ from .engine import (
     run_chunks,
     step_times_for,
 )
+from .solve import assemble
 
 
 def _take(tally: Tally, sl: slice) -> Tally:
@@ -107,8 +108,6 @@ def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | N
     """MCS run to the periodic steady state of ``cfg`` (module docstring; options as
     :func:`gearpi.mcs.solve_mcs`, without ``step_times``; no checkpoints yet: a checkpoint
     control without a folder still stops the run on SIGINT/SIGTERM between periods)."""
-    from .solve import assemble
-
     if step_times is not None:
         raise ValueError('step_times: not with time.end = "stationary" (the schedule is '
                          "PI's fixed one, period by period)")

@@ -423,7 +423,7 @@ class PIEngine:
         resumes continues bit-identically to an uninterrupted one. ``on_save(saved_t,
         saved)``: called after each save (not the one at t = 0) with the lists of saved times
         and :meth:`_snapshot` s, which it may shorten; True ends the run there
-        (:func:`gearpi.stationary.solve_pi_stationary`)."""
+        (:func:`gearpi.pi.stationary.solve_pi_stationary`)."""
         from tqdm.auto import tqdm
 
         cfg = self.cfg
@@ -623,10 +623,9 @@ def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,
 
     ``pullback`` overrides ``[pi] pullback`` (``"backward"`` or ``"newton"``; ``"event"``
     stepping always uses the event pullback; ``checkpoint``: see :meth:`PIEngine.run`).
-    ``[time] end = "stationary"``: :func:`gearpi.stationary.solve_pi_stationary`."""
+    ``[time] end = "stationary"`` is the steady-state driver's,
+    :func:`gearpi.pi.stationary.solve_pi_stationary` (:func:`gearpi.api.solve` picks it)."""
     if cfg.time.stationary:
-        from ..stationary import solve_pi_stationary
-
-        return solve_pi_stationary(cfg, progress=progress, pullback=pullback,
-                                   checkpoint=checkpoint)
+        raise ValueError('time.end = "stationary": run it with gearpi.api.solve (or '
+                         "gearpi.pi.stationary.solve_pi_stationary)")
     return PIEngine(cfg, pullback).run(progress, checkpoint)

@@ -1,0 +1,37 @@
+"""PI to the periodic steady state, ``[time] end = "stationary"`` (:mod:`gearpi.stationary`:
+the criterion, the saved period and the result's convergence record)."""
+
+from __future__ import annotations
+
+import xarray as xr
+
+from ..analysis import l1_distance
+from ..config import Config
+from ..stationary import Convergence, final_period, phase_index, refuse_checkpoint
+from .solver import PIEngine
+
+
+def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | None = None,
+                        checkpoint=None) -> xr.Dataset:
+    """PI to the periodic steady state (module docstring). The engine runs its normal loop
+    over the candidate saves of :meth:`Config.save_times`; its ``on_save`` hook compares each
+    period sample with the previous one, keeps only the last ``save_phases + 1`` saves and
+    stops the run when :class:`Convergence` says so. Checkpoints are not supported yet
+    (the convergence history is not part of the engine's state)."""
+    refuse_checkpoint(checkpoint)
+    eng = PIEngine(cfg, pullback)
+    conv = Convergence.of(cfg, "pi")
+    k, t_p = cfg.time.save_phases, cfg.gear().t_p
+    x1, x2 = eng.grid["x1"].nodes, eng.grid["x2"].nodes
+
+    def on_save(saved_t: list, saved: list) -> bool:
+        stop = False
+        j = phase_index(saved_t[-1], t_p, k)
+        if j > 0 and j % k == 0:  # a period sample; the previous one is k saves back
+            stop = conv.check(l1_distance(saved[-1][1], saved[-1 - k][1], x1, x2),
+                              saved[-1][2])
+        del saved_t[: -(k + 1)], saved[: -(k + 1)]
+        return stop
+
+    ds = eng.run(progress, checkpoint, on_save=on_save)
+    return conv.annotate(final_period(ds, k))
