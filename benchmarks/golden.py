@@ -2,7 +2,8 @@
 compared bitwise after it (issue 16).
 
     python benchmarks/golden.py record DIR [--only NAME ...]   # write DIR/NAME.nc per job
-    python benchmarks/golden.py compare OLD NEW                 # every difference, exit 1 if any
+    python benchmarks/golden.py compare OLD NEW                 # every difference; exit 1 if
+                                                                # any but additions
 
 Every job is a fresh ``python -m gearpi`` process (an in-process run after others may differ
 in the last bits, tests/test_robustness.py), run on 2 numba threads. The jobs cover PI and MCS
@@ -180,7 +181,7 @@ def compare_files(pa: Path, pb: Path) -> list[str]:
 
 def compare(old: Path, new: Path) -> int:
     names = sorted({p.name for p in old.glob("*.nc")} | {p.name for p in new.glob("*.nc")})
-    bad = 0
+    bad = grown = 0
     for name in names:
         pa, pb = old / name, new / name
         if not (pa.exists() and pb.exists()):
@@ -188,11 +189,18 @@ def compare(old: Path, new: Path) -> int:
             bad += 1
             continue
         diffs = compare_files(pa, pb)
-        print(f"{name}: {'identical' if not diffs else f'{len(diffs)} differences'}")
+        changed = [d for d in diffs if ": only in new" not in d]
+        added = len(diffs) - len(changed)
+        state = "identical" if not diffs else (
+            f"{len(changed)} differences" + (f", {added} added" if added else "") if changed
+            else f"identical in all it had; {added} added")
+        print(f"{name}: {state}")
         for d in diffs:
             print(f"    {d}")
-        bad += bool(diffs)
-    print(f"{len(names) - bad} of {len(names)} identical")
+        bad += bool(changed)
+        grown += bool(added) and not changed
+    print(f"{len(names) - bad} of {len(names)} identical in every variable and attribute "
+          f"they had ({grown} of them with added ones)")
     return bad
 
 

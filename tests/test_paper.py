@@ -18,9 +18,10 @@ from gearpi.paper import QUICK, run_paper, runs_for
 from gearpi.paper.catalogue import CATALOGUE, NUMBERS, figure, with_level
 from gearpi.paper.figures import PI4D_MISSING
 
-#: tiny grids and few samples: the reduced set runs in seconds
+#: tiny grids and few samples: the reduced set runs in seconds (its grids lose more than the
+#: guard's limit in some runs: accepted here, test_a_refused_run_is_reported_as_refused)
 TINY = with_level(QUICK, name="tiny", n3d=(20, 16, 6), n4d=(16, 12, 5, 5), pi_dt=0.1,
-                  mcs_n=1000, mcs_dt=0.05, stationary_end=11, basins=(11, 9))
+                  mcs_n=1000, mcs_dt=0.05, stationary_end=11, basins=(11, 9), allow_loss=True)
 #: one figure of every kind: basins, PSD, 3D marginals, stationary joint (sharing Fig. 4's
 #: runs), 4D
 ONLY = (2, 3, 4, 8, 13)
@@ -42,9 +43,9 @@ class CountingSolver:
     def __init__(self):
         self.calls: list[str] = []
 
-    def __call__(self, cfg, method, progress=False):
+    def __call__(self, cfg, method, progress=False, **options):
         self.calls.append(method)
-        return solve(cfg, method, progress=progress)
+        return solve(cfg, method, progress=progress, **options)
 
 
 @pytest.fixture(scope="module")
@@ -159,10 +160,10 @@ def test_psd_figure_equal_energy():
 def test_missing_4d_pi_gives_mcs_only_figure_marked_in_report(tmp_path):
     """Until the 4D PI works (here: it raises), Figs. 13-19 come from MCS alone, marked."""
 
-    def no_4d_pi(cfg, method, progress=False):
+    def no_4d_pi(cfg, method, progress=False, **options):
         if method == "pi" and cfg.noise_filter().n_states == 2:
             raise NotImplementedError("second-order filter")
-        return solve(cfg, method, progress=progress)
+        return solve(cfg, method, progress=progress, **options)
 
     s = run_paper(tmp_path, TINY, only=(13,), solver=no_4d_pi, log=lambda _: None)
     assert s.failed == []  # a missing 4D PI is not a failure of the set
@@ -170,6 +171,22 @@ def test_missing_4d_pi_gives_mcs_only_figure_marked_in_report(tmp_path):
     page = (tmp_path / "report.html").read_text()
     assert f"{PI4D_MISSING}: this figure shows MCS alone" in page
     assert len(list((tmp_path / "results").glob("*.nc"))) == 1  # the MCS run only
+
+
+def test_a_refused_run_is_reported_as_refused(tmp_path):
+    """Issue 16: the paper runner applies the guards of gearpi.api.solve. On the tiny grids
+    without ``allow_loss`` Fig. 4's PI runs lose more than the limit through a face: each is
+    reported refused with the guard's message (log, summary, report), not "ok"."""
+    lines: list[str] = []
+    s = run_paper(tmp_path, with_level(TINY, allow_loss=False), only=(4,), log=lines.append)
+    pi = [o for f in s.figures for o in f.outcomes if o.run.method == "pi"]
+    assert pi and all(o.status == "refused" and o.ds is None for o in pi)
+    assert all(o.error.startswith("loss error:") and "through face" in o.error for o in pi)
+    assert any("refused: loss error:" in line for line in lines)
+    assert len(s.failed) == len(pi) and all(": refused: loss error:" in e for e in s.failed)
+    assert "refused: loss error:" in (tmp_path / "report.html").read_text()
+    mcs = [o for f in s.figures for o in f.outcomes if o.run.method == "mcs"]
+    assert mcs and all(o.status in ("ok", "warning") and o.ds is not None for o in mcs)
 
 
 def test_cli_paper_only_psd(tmp_path):

@@ -105,10 +105,13 @@ def test_pi_cap_and_phases_of_the_final_period():
     events per period (events_per_period) are defined; a cap of 2 periods ends the run
     unconverged with a StationaryWarning naming time.max_periods, and the warning is in the
     result. The run is the numeric one to 2 t_p saved at the same instants (identical
-    step schedule from 0 to 2 t_p: the candidate saves are breakpoints either way)."""
+    step schedule from 0 to 2 t_p: the candidate saves are breakpoints either way). The
+    coarse grid loses ~2 % through x1's upper face: accepted (``allow_loss``), a warning in
+    the result's status (gearpi.api.solve applies the guards)."""
     cfg = stationary_cfg("time.max_periods=2", "time.save_phases=4", "model.F_m=1")
     with pytest.warns(StationaryWarning, match="time.max_periods = 2"):
-        ds = solve(cfg, "pi", progress=False)
+        ds = solve(cfg, "pi", progress=False, allow_loss=True)
+    assert ds.attrs["status"] == "warning" and ds.attrs["status_face"] == "x1_hi"
     t_p = cfg.gear().t_p
     np.testing.assert_allclose(ds.time.values / t_p, [1, 1.25, 1.5, 1.75, 2], rtol=1e-12)
     assert ds.attrs["stationary_converged"] == 0 and ds.attrs["stationary_periods"] == 2
@@ -116,7 +119,7 @@ def test_pi_cap_and_phases_of_the_final_period():
     assert np.isfinite(float(ds["contact_loss_last_period"]))
     numeric = load_config(PAPER_TOML, [*LINEAR, *COARSE, "model.F_m=1", "time.end=2",
                                        f"time.save={np.arange(0, 2.01, 0.25).tolist()}"])
-    ref = solve(numeric, "pi", progress=False)
+    ref = solve(numeric, "pi", progress=False, allow_loss=True)
     np.testing.assert_array_equal(ds.pdf_x1_x2.values, ref.pdf_x1_x2.values[-5:])
 
 

@@ -141,38 +141,26 @@ def _checkpointer(cfg, method: str, folder: Path | None, every: str, resume: boo
 
 
 def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
-    """``solve`` under the checkpoint control, the signal handlers and the guards; prints
-    the guards' warnings (also stored in the result's ``warnings`` attribute)."""
+    """:func:`gearpi.api.solve` (which applies the guards) under the checkpoint control and
+    the signal handlers. Prints each warning as it comes and how a stationary run ended; an
+    error ends in one line with the exit code of its kind (2 bad input, 3 refused by a guard,
+    1 failed, 130/143 interrupted)."""
     import warnings
 
     from .api import solve
     from .checkpoint import CheckpointError, CheckpointRefused, Interrupted
-    from .grid import resolve_grid
-    from .guards import (
-        GuardError,
-        StepGuard,
-        check_finite_result,
-        face_losses,
-        loss_messages,
-        resolution_warnings,
-    )
+    from .guards import GuardError
     from .stationary import StationaryWarning
 
-    try:  # an axis given in part: its defaults must fit (bad input, exit 2)
-        grid = resolve_grid(cfg)
-    except ConfigError as err:
-        fail(str(err))
-    resumed = ck.resume and ck.exists()
-    notes = resolution_warnings(cfg, grid) if method == "pi" else []
-    for line in notes:
+    def log(line):
         typer.echo(line, err=True)
-    ck.guard = StepGuard(grid, t_p=cfg.gear().t_p, allow=allow_loss)
+
     try:
         with ck.signals(), warnings.catch_warnings():
             warnings.simplefilter("ignore", StationaryWarning)  # printed below, one line
-            ds = solve(cfg, method, checkpoint=ck, **options)
-        check_finite_result(ds)
-        losses = loss_messages(face_losses(ds), grid, allow=allow_loss)
+            ds = solve(cfg, method, checkpoint=ck, allow_loss=allow_loss, log=log, **options)
+    except ConfigError as err:  # an axis given in part whose defaults do not fit it
+        fail(str(err))
     except CheckpointRefused as err:
         fail(str(err))
     except CheckpointError as err:
@@ -187,8 +175,6 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
             raise
         fail(f"internal error: {type(err).__name__}: {err} (a gearpi bug: please report it; "
              "GEARPI_TRACEBACK=1 shows the traceback)", 1)
-    for line in losses:
-        typer.echo(line, err=True)
     stationary = ds.attrs.get("stationary_message")
     if stationary is not None:  # [time] end = "stationary": how it ended
         if ds.attrs.get("stationary_converged"):
@@ -196,13 +182,6 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
                 typer.echo(stationary)
         else:
             typer.echo(stationary, err=True)
-    if notes or losses:
-        ds.attrs["warnings"] = "\n".join(filter(None, [ds.attrs.get("warnings"), *notes,
-                                                       *losses]))
-    import numba
-
-    ds.attrs.setdefault("numba_threads", numba.get_num_threads())
-    ds.attrs["resumed"] = int(resumed)  # 1: continued from a checkpoint (same numbers)
     return ds
 
 
@@ -296,9 +275,13 @@ def sweep(
         help="Address of an existing dask scheduler instead.")] = None,
     set_: SetOpt = None,
     quiet: QuietOpt = False,
+    allow_loss: Annotated[bool, typer.Option(
+        help="Accept a point that lost more than 1e-2 of the probability through a face "
+        "(a warning instead of a refusal).")] = False,
 ):
     """Run every point of a parameter sweep on dask and stack the marginals and reliability
-    measures into one file; a rerun computes only the missing points."""
+    measures into one file; a rerun computes only the missing points. A point refused by a
+    guard, failed or warned on is listed with its message (exit 1 when any has no result)."""
     from .api import METHODS
     from .sweep import load_base, parse_param, run_sweep
 
@@ -309,12 +292,15 @@ def sweep(
     try:
         params = [parse_param(p) for p in param or ()]
         report = run_sweep(load_base(config, set_ or ()), params, output, method=method,
-                           workers=workers, scheduler=scheduler, progress=not quiet)
+                           workers=workers, scheduler=scheduler, progress=not quiet,
+                           allow_loss=allow_loss)
     except ConfigError as err:
         fail(str(err))
     typer.echo(f"{report.summary()}; wrote {output}")
+    for label, message in report.warned.items():
+        typer.echo(f"warning: {label}: {message}", err=True)
     for label, message in report.failed.items():
-        typer.echo(f"failed: {label}: {message}", err=True)
+        typer.echo(f"{report.status.get(label, 'failed')}: {label}: {message}", err=True)
     if report.failed:
         raise typer.Exit(1)
 

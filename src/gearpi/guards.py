@@ -63,7 +63,20 @@ FACE_KEYS = {"lo": "min", "hi": "max"}
 
 
 class GuardError(RuntimeError):
-    """A run stopped by a guard; ``str(err)`` is one line saying what to change."""
+    """A run stopped by a guard; ``str(err)`` is one line saying what to change.
+
+    Parameters
+    ----------
+    message : str
+        One line: what the guard found and what to change.
+    figures : dict, optional
+        The guard's numbers (name -> float or str), e.g. the face, the probability it lost
+        and the limit; a refused run's status carries them (:func:`gearpi.api.status_of`).
+    """
+
+    def __init__(self, message: str, figures: dict | None = None):
+        super().__init__(message)
+        self.figures = dict(figures or {})
 
 
 def _face_key(face: str, grid: Grid) -> str:
@@ -99,7 +112,8 @@ def loss_messages(losses: dict[str, float], grid: Grid, *, allow: bool = False,
         v, f = bad[0]
         raise GuardError(f"loss error: {v:.3g} of the probability left the grid through face "
                          f"{f} (> {hard:g}); widen {_face_key(f, grid)}, or pass --allow-loss "
-                         "to accept a result that misses this mass")
+                         "to accept a result that misses this mass",
+                         {"face": f, "loss": v, "limit": hard})
     return [f"warning: {v:.3g} of the probability left the grid through face {f} "
             f"(> {warn:g}); widen {_face_key(f, grid)}" for v, f in bad]
 
@@ -109,7 +123,8 @@ def check_finite_step(mass: float, defect: float, step: int, t: float, t_p: floa
     propagates into the trapezoid sum that gives them, so this costs nothing per step."""
     if not (math.isfinite(mass) and math.isfinite(defect)):
         raise GuardError(f"PDF error: NaN/Inf in the PDF at step {step}, t = {t:.6g} "
-                         f"({t / t_p:.4g} t_p); reduce pi.dt or check the model parameters")
+                         f"({t / t_p:.4g} t_p); reduce pi.dt or check the model parameters",
+                         {"step": step, "t": t})
 
 
 class LossError(GuardError):
@@ -142,7 +157,7 @@ class StepGuard:
             try:
                 loss_messages(self.cum, self.grid, hard=self.hard)
             except GuardError as err:
-                raise LossError(str(err)) from None
+                raise LossError(str(err), err.figures) from None
 
 
 def check_finite_result(ds) -> None:
@@ -150,9 +165,11 @@ def check_finite_result(ds) -> None:
     if "nonfinite_fraction" in ds and float(ds["nonfinite_fraction"].max()) > 0:
         k = int(np.argmax(ds["nonfinite_fraction"].values > 0))
         t = float(ds.time[k])
-        raise GuardError(f"sample error: {float(ds['nonfinite_fraction'][k]):.3g} of the "
+        fraction = float(ds["nonfinite_fraction"][k])
+        raise GuardError(f"sample error: {fraction:.3g} of the "
                          f"samples are NaN/Inf at t = {t:.6g} ({t / ds.attrs['t_p']:.4g} t_p); "
-                         "reduce mcs.dt or check the model parameters")
+                         "reduce mcs.dt or check the model parameters",
+                         {"nonfinite_fraction": fraction, "t": t})
 
 
 # -- resolution of the kernel and the flow (PI) -----------------------------------------------

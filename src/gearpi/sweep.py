@@ -15,8 +15,10 @@ cluster by address; each task sets numba to one thread so workers do not oversub
 
 Caching: every finished point is written to ``OUT.points/<hash>.nc`` next to the output, the
 hash (SHA-256 of the method and the point's full TOML config) naming the point. A rerun reads
-the cached points and computes only the missing ones; a failed point is reported (its error
-message in ``point_error``), the others are kept, and the sweep file marks it in ``point_ok``.
+the cached points and computes only the missing ones; a point refused by a guard or failed is
+reported (its message in ``point_error``), the others are kept, and the sweep file marks it in
+``point_ok``. Every point's status (:data:`gearpi.api.STATUSES`: a guard's warning or refusal
+is not "ok") and its one-line message are in ``point_status`` and ``point_message``.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from . import __version__
-from .api import METHODS, solve
+from .api import METHODS, solve, status_of
 from .checkpoint import config_hash
 from .cluster import dask_client
 from .config import Config, ConfigError, apply_overrides, config_from_dict, load_config
@@ -219,55 +221,63 @@ def load_base(path: str | Path, overrides: Sequence[str] = ()) -> dict:
 # -- running ----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ApiSolver:
-    """The default per-point solver: :func:`gearpi.api.solve` with ``method`` (picklable)."""
+    """The default per-point solver: :func:`gearpi.api.solve` with ``method`` (picklable),
+    under its guards (``allow_loss``: a loss above the limit is a warning, not a refusal)."""
 
     method: str = "pi"
+    allow_loss: bool = False
 
     def __call__(self, cfg: Config) -> xr.Dataset:
-        return solve(cfg, self.method, progress=False)
+        return solve(cfg, self.method, progress=False, allow_loss=self.allow_loss)
 
 
 def require_method(method: str) -> None:
-    """:class:`SweepError` unless the engine of ``method`` is importable (before any work)."""
-    import importlib
-
+    """:class:`SweepError` unless ``method`` is one of :data:`gearpi.api.METHODS`."""
     if method not in METHODS:
         raise SweepError(f"--method = {method!r}: allowed: {', '.join(METHODS)}")
-    engine = {"pi": ("gearpi.pi", "solve_pi"), "mcs": ("gearpi.mcs", "solve_mcs")}[method]
-    try:
-        getattr(importlib.import_module(engine[0]), engine[1])
-    except (ImportError, AttributeError):
-        raise SweepError(f"--method = {method!r}: its engine is not available yet") from None
 
 
 def run_point(solver: Solver, cfg: Config, single_thread: bool = True):
-    """The task of one point: ``("ok", dataset with reliability)`` or ``("error", message)``.
-    ``single_thread``: numba on one thread (the worker is one core)."""
+    """The task of one point: ``(status, dataset with reliability)`` for a result (status
+    ``"ok"`` or ``"warning"``), ``(status, message)`` without one (``"refused"`` by a guard,
+    ``"failed"``; :func:`gearpi.api.status_of`). ``single_thread``: numba on one thread (the
+    worker is one core). The measures are added here only to a custom solver's result that
+    lacks them (the default solver's already has them: computed once)."""
     if single_thread:
         import numba
 
         numba.set_num_threads(1)
     try:
-        return "ok", add_reliability(solver(cfg))
+        ds = solver(cfg)
+        if "p_regime" not in ds:
+            ds = add_reliability(ds)
     except Exception as err:  # every failure of a point is reported, never fatal
-        return "error", f"{type(err).__name__}: {err}".splitlines()[0]
+        status, message, _ = status_of(err)
+        return status, message
+    return status_of(ds)[0], ds
 
 
 @dataclass
 class SweepReport:
     """What a sweep did: the stacked ``dataset`` and the labels of the points ``computed``,
-    read from the cache (``cached``) and ``failed`` (label -> message)."""
+    read from the cache (``cached``) and without a result (``failed``: label -> message),
+    each point's ``status`` (label -> :data:`gearpi.api.STATUSES`) and the messages of the
+    points with a result and a warning (``warned``: label -> message)."""
 
     dataset: xr.Dataset | None
     output: Path
     computed: list[str] = field(default_factory=list)
     cached: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
+    status: dict[str, str] = field(default_factory=dict)
+    warned: dict[str, str] = field(default_factory=dict)
 
     def summary(self) -> str:
         n = len(self.computed) + len(self.cached) + len(self.failed)
+        refused = sum(1 for s in self.status.values() if s == "refused")
         return (f"sweep: {n} points: {len(self.computed)} computed, {len(self.cached)} cached, "
-                f"{len(self.failed)} failed")
+                f"{len(self.failed)} failed ({refused} refused by a guard), "
+                f"{len(self.warned)} with warnings")
 
 
 def cache_dir(output: str | Path) -> Path:
@@ -285,7 +295,8 @@ def _cached(path: Path, method: str) -> xr.Dataset | None:
 
 def run_sweep(base: dict, params: Sequence[Param], output: str | Path, *, method: str = "pi",
               solver: Solver | None = None, workers: int | None = None,
-              scheduler: str | None = None, progress: bool = True) -> SweepReport:
+              scheduler: str | None = None, progress: bool = True,
+              allow_loss: bool = False) -> SweepReport:
     """Run (or complete) the sweep of ``params`` over the raw config ``base`` and write the
     stacked result to ``output``.
 
@@ -293,7 +304,9 @@ def run_sweep(base: dict, params: Sequence[Param], output: str | Path, *, method
     custom solver passes the ``method`` its results carry, which names its cached points);
     ``workers``: size of the loopback LocalCluster (default: cores, at most the points to
     run; ``0``: in this process, one point after the other); ``scheduler``: address of an
-    existing cluster instead. Points already in :func:`cache_dir` are not run again."""
+    existing cluster instead; ``allow_loss``: the default solver's (a point that lost more
+    than the guard's limit through a face is then a warning, not refused). Points already in
+    :func:`cache_dir` are not run again."""
     if workers is not None and scheduler is not None:
         raise SweepError("--workers and --scheduler exclude each other; give one")
     if workers is not None and workers < 0:
@@ -301,7 +314,7 @@ def run_sweep(base: dict, params: Sequence[Param], output: str | Path, *, method
     points = make_points(base, params)
     if solver is None:
         require_method(method)
-        solver = ApiSolver(method)
+        solver = ApiSolver(method, allow_loss)
     folder = cache_dir(output)
     folder.mkdir(parents=True, exist_ok=True)
     report = SweepReport(None, Path(output))
@@ -314,17 +327,22 @@ def run_sweep(base: dict, params: Sequence[Param], output: str | Path, *, method
         else:
             results[pt.index] = ds
             report.cached.append(pt.label)
+            _record(report, pt, ds)
     bar = tqdm(total=len(todo), unit="point", desc="sweep", disable=not progress)
 
     def done(pt: Point, status: str, value) -> None:
         bar.update(1)
-        if status == "ok":
+        if isinstance(value, xr.Dataset):
             write_result(value, folder / f"{pt.hash(method)}.nc")
             results[pt.index] = value
             report.computed.append(pt.label)
+            _record(report, pt, value)
+            if status == "warning":
+                bar.write(f"point {pt.label}: {report.warned[pt.label]}")
         else:
             report.failed[pt.label] = value
-            bar.write(f"point {pt.label} failed: {value}")
+            report.status[pt.label] = status
+            bar.write(f"point {pt.label} {status}: {value}")
 
     try:
         if todo and workers == 0:
@@ -334,9 +352,18 @@ def run_sweep(base: dict, params: Sequence[Param], output: str | Path, *, method
             _run_dask(todo, solver, workers, scheduler, done)
     finally:
         bar.close()
-    report.dataset = stack(points, params, results, report.failed, base, method)
+    report.dataset = stack(points, params, results, report.failed, base, method,
+                           report.status)
     write_result(report.dataset, output)
     return report
+
+
+def _record(report: SweepReport, pt: Point, ds: xr.Dataset) -> None:
+    """The status of a point with a result (computed or cached)."""
+    status, message, _ = status_of(ds)
+    report.status[pt.label] = status
+    if status == "warning":
+        report.warned[pt.label] = message
 
 
 def _run_dask(todo: list[Point], solver: Solver, workers, scheduler, done) -> None:
@@ -349,8 +376,7 @@ def _run_dask(todo: list[Point], solver: Solver, workers, scheduler, done) -> No
         futures = {client.submit(run_point, solver, pt.cfg, pure=False): pt for pt in todo}
         for fut in as_completed(futures):
             if fut.status == "error":  # the worker died (the task itself never raises)
-                done(futures[fut], "error", f"{type(fut.exception()).__name__}: "
-                     f"{fut.exception()}".splitlines()[0])
+                done(futures[fut], *status_of(fut.exception())[:2])
             else:
                 done(futures[fut], *fut.result())
 
@@ -368,9 +394,10 @@ def _shared_coords(oks: list[xr.Dataset]) -> dict:
 
 
 def stack(points: list[Point], params: Sequence[Param], results: dict, failed: dict,
-          base: dict, method: str) -> xr.Dataset:
+          base: dict, method: str, status: dict | None = None) -> xr.Dataset:
     """One Dataset over the param grid: dims ``(*params, save, ...)``; failed or missing
-    points are NaN with ``point_ok = False``."""
+    points are NaN with ``point_ok = False``; ``status``: label -> the status of a point
+    without a result (``point_status``; a result's own is read from it)."""
     dims = dim_names(params)
     shape = tuple(len(p.values) for p in params)
     oks = [results[pt.index] for pt in points if pt.index in results]
@@ -381,12 +408,23 @@ def stack(points: list[Point], params: Sequence[Param], results: dict, failed: d
     ok = np.zeros(shape, dtype=bool)
     errors = np.full(shape, "", dtype=object)
     files = np.full(shape, "", dtype=object)
+    statuses = np.full(shape, "", dtype=object)
+    messages = np.full(shape, "", dtype=object)
     for pt in points:
         ok[pt.index] = pt.index in results
         errors[pt.index] = failed.get(pt.label, "" if ok[pt.index] else "not run")
         files[pt.index] = f"{pt.hash(method)}.nc"
+        if ok[pt.index]:
+            statuses[pt.index], messages[pt.index], _ = status_of(results[pt.index])
+        else:
+            statuses[pt.index] = (status or {}).get(pt.label, "failed")
+            messages[pt.index] = errors[pt.index]
     ds["point_ok"] = (dims, ok)
     ds["point_error"] = (dims, errors.astype(str))
+    ds["point_status"] = (dims, statuses.astype(str))
+    ds["point_status"].attrs["long_name"] = "ok, warning, refused (by a guard) or failed"
+    ds["point_message"] = (dims, messages.astype(str))
+    ds["point_message"].attrs["long_name"] = "the point's status in one line"
     ds["point_file"] = (dims, files.astype(str))
     ds["point_ok"].attrs["long_name"] = "the point's run finished"
     ds["point_file"].attrs["long_name"] = "the point's result in the cache folder"

@@ -42,6 +42,9 @@ class Level:
     basins: tuple[int, int]  # initial conditions of Fig. 2
     mcs_seed: int = 1
     note: str = ""
+    #: accept runs that lost more than the guard's limit through a face (a warning in their
+    #: status instead of a refusal; :func:`gearpi.api.solve`)
+    allow_loss: bool = False
 
     def describe(self) -> str:
         return (f"{self.name}: 3D grid {'x'.join(map(str, self.n3d))}, 4D grid "

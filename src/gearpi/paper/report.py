@@ -122,12 +122,14 @@ def _runs(fo) -> str:
     rows = []
     for o in fo.outcomes:
         if o.error:
-            state = f"failed: {o.error}"
+            state = f"{o.status}: {o.error}"
         elif o.cached:
             state = (f"reused from cache (computed in {_num(o.seconds, '.1f')} s, CPU "
                      f"{_num(o.cpu_s, '.1f')} s)")
         else:
             state = f"computed in {o.seconds:.1f} s (CPU {_num(o.cpu_s, '.1f')} s)"
+        if o.status == "warning":
+            state += f"; {o.message}"
         mass = "-" if o.ds is None else " / ".join(f"{m:.4f}" for m in o.ds["mass"].values)
         rows.append([o.run.label, state, mass, f"results/{o.path.name}"])
     return _table(["run", "runtime", "mass on the grid at the save times", "file"],

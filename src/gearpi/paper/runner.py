@@ -9,6 +9,7 @@ Use::
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -18,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from ..api import solve, status_of
 from ..config import config_from_dict
 from .cache import CPU_ATTR, WALL_ATTR, ResultCache
 from .catalogue import CATALOGUE, Figure, Level, Run, base_data, figure, runs_for
@@ -33,8 +35,10 @@ OVERHEAD_S = {"figure": 2.0, "basins_per_1000": 3.0}
 
 @dataclass
 class Outcome:
-    """What became of one run: its result (None on failure), the wall time of its computation
-    (from the cache file when reused), whether it was reused, and the error if it failed."""
+    """What became of one run: its result (None without one), the wall time of its
+    computation (from the cache file when reused), whether it was reused, its ``status``
+    (:data:`gearpi.api.STATUSES`) and one-line ``message``, and ``error``, the message of a run
+    without a result (refused by a guard, or failed)."""
 
     run: Run
     path: Path
@@ -43,6 +47,8 @@ class Outcome:
     cached: bool = False
     error: str | None = None
     cpu_s: float = float("nan")
+    status: str = "ok"
+    message: str = "ok"
 
 
 @dataclass
@@ -74,14 +80,15 @@ class Summary:
     def failed(self) -> list[str]:
         """Errors other than a missing 4D PI (which the figures handle by design)."""
         errs = [f"Fig. {f.figure.number}: {f.error}" for f in self.figures if f.error]
-        errs += [f"{o.run.label}: {o.error}" for f in self.figures for o in f.outcomes
-                 if o.error and not pi4d_missing(o)]
+        errs += [f"{o.run.label}: {o.status}: {o.error}" for f in self.figures
+                 for o in f.outcomes if o.error and not pi4d_missing(o)]
         return errs
 
 
 def pi4d_missing(o: Outcome) -> bool:
-    """A 4D PI run that failed: the engine for the second-order filter is not available."""
-    return o.error is not None and o.run.method == "pi" and o.run.dim == 4
+    """A 4D PI run that failed (the engine for the second-order filter not available; not one
+    a guard refused, which is reported)."""
+    return o.status == "failed" and o.run.method == "pi" and o.run.dim == 4
 
 
 # -- estimate --------------------------------------------------------------------------------
@@ -154,12 +161,15 @@ def execute(run: Run, cache: ResultCache, solver: Callable, memo: dict) -> Outco
         try:
             ds = solver(run.cfg, run.method, progress=False)
         except Exception as err:  # noqa: BLE001 - reported per run, the set goes on
-            msg = f"{type(err).__name__}: {err}".splitlines()[0]
-            out = Outcome(run, path, None, time.perf_counter() - t0, error=msg)
-        else:
-            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-            cache.store(run, ds, wall, cpu)
-            out = Outcome(run, path, ds, wall, cpu_s=cpu)
+            status, msg, _ = status_of(err)
+            out = Outcome(run, path, None, time.perf_counter() - t0, error=msg, status=status,
+                          message=msg)
+            memo[path] = out
+            return out
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        cache.store(run, ds, wall, cpu)
+        out = Outcome(run, path, ds, wall, cpu_s=cpu)
+    out.status, out.message, _ = status_of(ds)
     memo[path] = out
     return out
 
@@ -198,11 +208,12 @@ def run_paper(out: str | Path, level: Level, *, only: Sequence[int] | None = Non
               report: bool = True) -> Summary:
     """Produce the figures ``only`` (default all) of ``level`` in ``out``: the PNGs, the cached
     results in ``out/results``, and ``out/report.html``. ``solver(cfg, method, progress=)``
-    defaults to :func:`gearpi.api.solve`. Progress goes to ``log``."""
+    defaults to :func:`gearpi.api.solve`, under its guards: a run they refuse, or one they warn
+    on, is reported with its message (``level.allow_loss``: a loss above the limit is then a
+    warning). Progress goes to ``log``."""
     from .figures import draw_figure
 
-    if solver is None:
-        from ..api import solve as solver
+    solver = functools.partial(solver or solve, allow_loss=level.allow_loss)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cache = ResultCache(out / "results")
@@ -244,8 +255,10 @@ def _one_figure(fig, level, cache, solver, memo, out, draw, log, tag) -> FigureO
         o = execute(run, cache, solver, memo)
         fo.outcomes.append(o)
         if not known:
-            state = ("reused" if o.cached else f"failed: {o.error}" if o.error
+            state = ("reused" if o.cached else f"{o.status}: {o.error}" if o.error
                      else f"{o.seconds:.1f} s (CPU {o.cpu_s:.1f} s)")
+            if o.status == "warning":
+                state += f"; {o.message}"
             log(f"    {run.label}: {state}")
     try:
         basins = None
