@@ -25,6 +25,7 @@ SRC = ROOT / "src" / "gearpi"
 
 #: bottom to top, as the layers contract of pyproject.toml (module prefixes after "gearpi.")
 LAYERS = [
+    ["tolerances"],
     ["model"],
     ["config"],
     ["grid", "schedule", "deterministic", "problem"],
@@ -41,6 +42,7 @@ LAYERS = [
 #: the target layering of issue 16 (config, the TOML schema, at the io layer above the
 #: methods): the walk counts its climbs with both orders
 LAYERS_ISSUE = [
+    ["tolerances"],
     ["model", "deterministic"],
     ["grid", "schedule", "problem"],
     ["checkpoint", "cluster", "guards", "stationary", "pi", "mcs", "exact", "methods", "api"],

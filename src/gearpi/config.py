@@ -29,9 +29,10 @@ from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
 from .model.presets import FILTER_PRESETS
 from .model.sde import case_c_steps_per_period
+from .tolerances import SAME_INSTANT_RTOL
 
 #: relative tolerance under which two instants of a schedule are taken as one
-MERGE_RTOL = 1e-12
+MERGE_RTOL = SAME_INSTANT_RTOL
 
 
 class ConfigError(ValueError):
@@ -513,7 +514,7 @@ class Config(_Section):
     @property
     def time_scale(self) -> float:
         """Model time per config time unit: ``t_p`` for ``"periods"``, else 1."""
-        return 2.0 * math.pi / self.model.Omega_h if self.time.unit == "periods" else 1.0
+        return self.gear().t_p if self.time.unit == "periods" else 1.0
 
     def save_times(self) -> list[float]:
         """Save times in model time (``[time] save``, or just ``end``). With ``end =
@@ -522,7 +523,7 @@ class Config(_Section):
         engines keep only the final period, :mod:`gearpi.stationary`)."""
         if self.time.stationary:
             k = self.time.save_phases
-            t_p = 2.0 * math.pi / self.model.Omega_h
+            t_p = self.gear().t_p
             return [j * t_p / k for j in range(self.time.max_periods * k + 1)]
         save = self.time.save if self.time.save is not None else [self.time.end]
         return [s * self.time_scale for s in save]

@@ -47,6 +47,7 @@ from .config import Config
 from .model import GearModel
 from .model.gear import backlash_region
 from .model.sde import gear_rk4_step
+from .tolerances import CEIL_SLACK
 
 #: ``|x1 - (+-1)|`` accepted at a located crossing (state units; rounding is ~1e-16)
 CROSS_TOL = 1e-14
@@ -356,7 +357,8 @@ class PeriodPieces:
         tp = gear.t_p
         edges = np.concatenate([[0.0], gear.switch_times(0.0, tp), [tp]])
         lengths = np.diff(edges)
-        n = np.maximum(1, np.ceil(lengths / (tp / steps_per_period) - 1e-9)).astype(np.int64)
+        n = np.maximum(1, np.ceil(lengths / (tp / steps_per_period) - CEIL_SLACK)).astype(
+            np.int64)
         return cls(tp, edges[:-1].copy(), lengths / n, n)
 
     def args(self):
@@ -700,7 +702,7 @@ def envelope(cfg: Config, periods: float, *, steps_per_period: int = 100
     a = 2.0 * math.pi * np.arange(ENVELOPE_RING) / ENVELOPE_RING
     x1 = np.concatenate([[m[0]], m[0] + ENVELOPE_STDS * s[0] * np.cos(a)])
     x2 = np.concatenate([[m[1]], m[1] + ENVELOPE_STDS * s[1] * np.sin(a)])
-    n = max(1, math.ceil(periods - 1e-9))
+    n = max(1, math.ceil(periods - CEIL_SLACK))
     lo1, hi1, lo2, hi2 = np.inf, -np.inf, np.inf, -np.inf
     for u, v in zip(x1, x2, strict=True):
         o = orbit(gear, u, v, n, steps_per_period=steps_per_period)

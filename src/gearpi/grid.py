@@ -126,9 +126,9 @@ def response_covariance(cfg: Config) -> np.ndarray | None:
     linear system has no stationary law (unstable: zeta <= 0, k <= 0)."""
     from scipy.linalg import solve_continuous_lyapunov
 
-    gp = cfg.gear().params()
+    gear = cfg.gear()
+    gp, tp = gear.params(), gear.t_p
     flt = cfg.noise_filter()
-    tp = 2.0 * np.pi / gp.Omega_h
     amp = gp.F_ah * gp.c
     t_end = max(cfg.save_times())
     g = (gp.lam, gp.lam * gp.c, amp * min(gp.lam * t_end, 1.0), amp * gp.lam)[gp.case]

@@ -178,7 +178,7 @@ def noise_spread(cfg: Config, dt: float) -> tuple[str, float]:
     flt = cfg.noise_filter()
     if flt.n_states == 0:
         gp = cfg.gear().params()
-        tp = 2 * math.pi / cfg.model.Omega_h
+        tp = cfg.gear().t_p
         v = max(white_noise_variance(t, dt, gp) for t in np.linspace(0, tp, N_PHASE))
         return "x2", math.sqrt(max(v, 0.0))
     _, Q = flt.transition(dt)
@@ -189,7 +189,7 @@ def _max_accel(cfg: Config, grid: Grid) -> float:
     """Largest |dx2/dt| over the grid box corners, a mesh period and F_s in +-5 std."""
     flt = cfg.noise_filter()
     fs_max = FS_SPAN_STD * math.sqrt(flt.variance) if flt.n_states else 0.0
-    tp = 2 * math.pi / cfg.model.Omega_h
+    tp = cfg.gear().t_p
     t, x1, x2, fs = np.meshgrid(np.linspace(0, tp, N_PHASE), [grid["x1"].min, grid["x1"].max],
                                 [grid["x2"].min, 0.0, grid["x2"].max], [-fs_max, 0.0, fs_max],
                                 indexing="ij")
@@ -221,8 +221,8 @@ def _case_c_realignment(cfg: Config, grid: Grid) -> list[str]:
     121 nodes, realigning after 156, met it at period 21)."""
     if cfg.model.case != "C" or not cfg.time.stationary or "x3" not in grid.names:
         return []
-    gp = cfg.gear().params()
-    t_p = 2.0 * math.pi / gp.Omega_h
+    gear = cfg.gear()
+    gp, t_p = gear.params(), gear.t_p
     turns = gp.lam * grid["x3"].h * t_p * cfg.time.max_periods / (2.0 * math.pi)
     if turns <= 1.0:  # realigned at most once by the cap (or no noise: never)
         return []

@@ -72,7 +72,7 @@ def make_result(
         gearpi_version=__version__,
         case=cfg.model.case,
         noise=cfg.noise.preset if cfg.noise.preset not in (None, "none") else cfg.noise.kind,
-        t_p=2.0 * np.pi / cfg.model.Omega_h,
+        t_p=cfg.gear().t_p,
         threads=os.cpu_count() or 1,
         machine=platform.machine(),
         python=platform.python_version(),

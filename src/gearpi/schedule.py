@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from .config import MERGE_RTOL, Config
+from .tolerances import CEIL_SLACK
 
 
 def breakpoints(cfg: Config, t_end: float | None = None) -> np.ndarray:
@@ -33,6 +34,6 @@ def fixed_schedule(cfg: Config, dt: float | None = None) -> np.ndarray:
         return pts
     pieces = [pts[:1]]
     for a, b in zip(pts[:-1], pts[1:], strict=True):
-        n = max(1, math.ceil((b - a) / dt - 1e-9))
+        n = max(1, math.ceil((b - a) / dt - CEIL_SLACK))
         pieces.append(np.linspace(a, b, n + 1)[1:])
     return np.concatenate(pieces)

@@ -462,6 +462,6 @@ def _stack_vars(ds, points, results, oks, dims, shape):
     ds["t_p"] = (tuple(dims), np.full(shape, np.nan))
     for pt in points:
         if pt.index in results:
-            ds["t_p"][pt.index] = 2.0 * np.pi / pt.cfg.model.Omega_h
+            ds["t_p"][pt.index] = pt.cfg.gear().t_p
     ds["t_p"].attrs.update(long_name="mesh period 2 pi / Omega_h", units="1")
     return ds

@@ -39,6 +39,7 @@ from ..config import Config
 from ..grid import Axis, Grid, resolve_grid
 from ..io import make_result
 from ..model.gear import backlash_array, white_noise_variance
+from ..tolerances import SAME_INSTANT_RTOL
 from .box import bin_average_matrix, next_box, outside_mass
 from .kernel import Kernel1D, gaussian_kernel
 from .pullback import MODE_BACKWARD, MODE_EVENT, MODE_NEWTON, pullback, step_constants
@@ -459,7 +460,8 @@ class PIEngine:
             dt = t1 - t
             losses_x = self.x_step(t, dt)
             losses = {k: losses.get(k, 0.0) + losses_x.get(k, 0.0) for k in self.faces}
-            at_save = bool(np.any(np.isclose(save, t1, rtol=1e-12, atol=1e-12)))
+            at_save = bool(np.any(np.isclose(save, t1, rtol=SAME_INSTANT_RTOL,
+                                             atol=SAME_INSTANT_RTOL)))
             if at_save or t1 >= t_end:
                 lz = self.z_step(t + 0.5 * dt, 0.5 * dt)
                 self._merge(losses, lz)

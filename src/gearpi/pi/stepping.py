@@ -19,6 +19,7 @@ import numpy as np
 
 from ..config import Config
 from ..schedule import breakpoints, fixed_schedule
+from ..tolerances import CEIL_SLACK
 
 STEPPINGS = ("fixed", "adaptive", "event")
 #: relative slack under which a step reaching a breakpoint is taken to end on it
@@ -58,5 +59,5 @@ class Schedule:
         x1 = self.x1 if x1_nodes is None else x1_nodes
         dt = eq21_dt(x1, pdf_x1, self.dt_min, self.dt_max)
         nxt = float(self.breaks[np.searchsorted(self.breaks, t + tol, side="left")])
-        n = max(1, math.ceil((nxt - t) / dt - 1e-9))
+        n = max(1, math.ceil((nxt - t) / dt - CEIL_SLACK))
         return nxt if n == 1 else t + (nxt - t) / n
