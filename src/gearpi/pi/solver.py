@@ -36,13 +36,15 @@ import numpy as np
 import xarray as xr
 
 from ..config import Config
-from ..grid import Axis, Grid, resolve_grid
-from ..io import make_result
+from ..grid import Grid, resolve_grid
 from ..model.gear import backlash_array, white_noise_variance
 from ..tolerances import SAME_INSTANT_RTOL
-from .box import bin_average_matrix, next_box, outside_mass
-from .kernel import Kernel1D, gaussian_kernel
+from .box import next_box
+from .checkpointing import checkpoint_state, restore
+from .kernel import gaussian_kernel
+from .losses import advective_losses, merge_losses, trim_losses
 from .pullback import MODE_BACKWARD, MODE_EVENT, MODE_NEWTON, pullback, step_constants
+from .result import assemble, snapshot
 from .spline import band_factors, clip_and_mass, new_coefficients, prefilter_slices
 from .stepping import Schedule
 
@@ -257,18 +259,6 @@ def box_spec(box) -> np.ndarray:
     return np.array([a1.min, a1.h, a2.min, a2.h])
 
 
-def _face_density(p: np.ndarray, axis: int, a, pos: float):
-    """``p`` (S, n1, n2) interpolated linearly along ``axis`` (1: x1, 2: x2) at ``pos`` on the
-    axis ``a``; None outside ``[a.min, a.max]`` (the density is zero there)."""
-    u = (pos - a.min) / a.h
-    if u < -1e-9 or u > a.n - 1 + 1e-9:
-        return None
-    i = min(max(int(math.floor(u)), 0), a.n - 2)
-    w = min(max(u - i, 0.0), 1.0)
-    lo, hi = np.take(p, i, axis=axis), np.take(p, i + 1, axis=axis)
-    return (1.0 - w) * lo + w * hi
-
-
 # -- the engine -----------------------------------------------------------------------------------
 class PIEngine:
     """One PI run: state, operators and bookkeeping. ``run()`` returns the result Dataset."""
@@ -323,31 +313,31 @@ class PIEngine:
         Lb, kb, Lf, kf = step_constants(t, dt, self.fs, self.gp)
         old = self.box
         new = self._next_box(t, dt, Lf, kf) if self.adapt else old
-        losses = self._advective_losses(dt, Lf, kf, new)
+        losses = advective_losses(self, dt, Lf, kf, new)
         if new != old:
-            self._merge(losses, self._trim_losses(new))
+            merge_losses(losses, trim_losses(self, new))
         prefilter_slices(self.p, self.coef, self.f1, self.f2)
         pullback(self.coef, self.q, box_spec(old), box_spec(new), t, dt, self.fs, Lb, kb, Lf,
                  kf, self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order)
         self.p, self.q = self.q, self.p
-        self._set_box(new)
+        self.set_box(new)
         self.timing["x"] += time.perf_counter() - t0
         return losses
 
-    def _set_box(self, box) -> None:
+    def set_box(self, box) -> None:
         self.box = box
         self.red.set_box(*box)
         if hasattr(self.zop, "set_box"):
             self.zop.set_box(*box)
 
-    def _native_marginals(self) -> tuple[np.ndarray, np.ndarray]:
+    def native_marginals(self) -> tuple[np.ndarray, np.ndarray]:
         j = self.red.joint(self.p)
         return j @ self.red.w["x2"], self.red.w["x1"] @ j
 
     def _next_box(self, t: float, dt: float, Lf: np.ndarray, kf: np.ndarray):
         """:func:`gearpi.pi.box.next_box` for the step from ``t``: the drift bound from this
         step's stage loadings ``Lf`` (all slices) and stiffness ``kf``."""
-        m1, m2 = self._native_marginals()
+        m1, m2 = self.native_marginals()
         zeta2, load, kmax = 2.0 * self.gp.zeta, float(np.abs(Lf).max()), float(kf.max())
 
         def accel_bound(lo1, hi1, lo2, hi2):
@@ -359,39 +349,6 @@ class PIEngine:
             noise = math.sqrt(max(white_noise_variance(t, dt, self.gp), 0.0))
         return next_box(self.box, self.domain, m1, m2, self.cfg.pi.box_tail, dt, accel_bound,
                         noise)
-
-    def _trim_losses(self, new) -> dict:
-        """Mass of the current density outside the ``new`` box, per face (module
-        :mod:`gearpi.pi.box`: at most ``box_tail`` per side and axis)."""
-        m1, m2 = self._native_marginals()
-        out = {}
-        for (face_lo, face_hi), a, m, b in ((("x1_lo", "x1_hi"), self.box[0], m1, new[0]),
-                                            (("x2_lo", "x2_hi"), self.box[1], m2, new[1])):
-            out[face_lo], out[face_hi] = outside_mass(a.nodes, m, b.min, b.max)
-        return out
-
-    def _advective_losses(self, dt: float, Lf: np.ndarray, k: np.ndarray, new=None) -> dict:
-        """First-order outflow ``dt * int_face p max(v_n, 0)`` through the four faces of the
-        box ``new`` (default: the current one); the density on a face is interpolated
-        linearly between the current nodes (0 outside the current box)."""
-        a1, a2 = self.box
-        new = self.box if new is None else new
-        p, w, wz = self.p, self.red.w, self.red.wz
-        x1, x2 = a1.nodes, a2.nodes
-        f = backlash_array(x1, self.gp.backlash)
-        out = {}
-        for face, pos, sign in (("x1_lo", new[0].min, -1.0), ("x1_hi", new[0].max, 1.0)):
-            pf = _face_density(p, 1, a1, pos)
-            out[face] = 0.0 if pf is None else dt * wz @ (pf @ (w["x2"] * np.maximum(
-                sign * x2, 0.0)))
-        for face, pos, sign in (("x2_lo", new[1].min, -1.0), ("x2_hi", new[1].max, 1.0)):
-            pf = _face_density(p, 2, a2, pos)
-            if pf is None:
-                out[face] = 0.0
-                continue
-            acc = Lf[:, :1] - 2.0 * self.gp.zeta * pos - k[0] * f[None, :]
-            out[face] = dt * wz @ ((pf * np.maximum(sign * acc, 0.0)) @ w["x1"])
-        return {k_: float(v) for k_, v in out.items()}
 
     def finish_step(self, t1: float, dt: float, m_before: float, losses: dict) -> None:
         """Clip negatives, renormalise to ``m_before - losses``, record the step."""
@@ -417,45 +374,55 @@ class PIEngine:
         self.timing["other"] += time.perf_counter() - t0
 
     # -- the run -----------------------------------------------------------------------------
+    def _progress_bar(self, t_end: float, progress: bool):
+        from tqdm.auto import tqdm
+
+        cfg = self.cfg
+        return tqdm(total=round(t_end / cfg.time_scale, 6), disable=not progress,
+                    desc=f"PI {cfg.model.case} {self.grid.shape}", leave=False, mininterval=0.5,
+                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} t_p "
+                               "[{elapsed}<{remaining}{postfix}]")
+
+    def _show(self, bar, t1: float, n_steps: int, mass: float, elapsed: float) -> None:
+        bar.n = round(t1 / self.cfg.time_scale, 6)
+        bar.set_postfix(steps_s=f"{n_steps / max(elapsed, 1e-9):.0f}", mass=f"{mass:.8f}",
+                        refresh=False)
+        bar.update(0)
+
     @_single_threaded_blas
     def run(self, progress: bool = True, checkpoint=None, on_save=None) -> xr.Dataset:
         """Evolve to the last save time. ``checkpoint``: a :class:`gearpi.checkpoint.
         Checkpointer` (or None): the state after each step is offered to it, and a run it
         resumes continues bit-identically to an uninterrupted one. ``on_save(saved_t,
         saved)``: called after each save (not the one at t = 0) with the lists of saved times
-        and :meth:`_snapshot` s, which it may shorten; True ends the run there
+        and :func:`~gearpi.pi.result.snapshot` s, which it may shorten; True ends the run there
         (:func:`gearpi.pi.stationary.solve_pi_stationary`)."""
-        from tqdm.auto import tqdm
-
         cfg = self.cfg
         sched = Schedule(cfg, self.grid["x1"].nodes)
         x1_now = lambda: self.box[0].nodes  # noqa: E731 - the adaptive box moves the nodes
 
         def eq21_marginal():  # only eq. (21) steps read the x1 marginal: a pass over p saved
-            return self._native_marginals()[0] if sched.kind == "adaptive" else None
+            return self.native_marginals()[0] if sched.kind == "adaptive" else None
 
         save = np.asarray(cfg.save_times())
         saved_t, saved = [], []
         if np.any(np.isclose(save, 0.0, atol=1e-15)):
             saved_t.append(0.0)
-            saved.append(self._snapshot())
+            saved.append(snapshot(self))
         t_end = sched.t_end
         wall0 = time.perf_counter()
-        bar = tqdm(total=round(t_end / cfg.time_scale, 6), disable=not progress,
-                   desc=f"PI {cfg.model.case} {self.grid.shape}", leave=False, mininterval=0.5,
-                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} t_p "
-                              "[{elapsed}<{remaining}{postfix}]")
+        bar = self._progress_bar(t_end, progress)
         t = 0.0
         if t_end <= 0.0:  # nothing to evolve: the result is the initial PDF
             bar.close()
-            return self._result(saved_t, saved, 0, time.perf_counter() - wall0)
+            return assemble(self, saved_t, saved, 0, time.perf_counter() - wall0)
         pdf_x1 = eq21_marginal()
         t1 = sched.next_time(t, pdf_x1, x1_now())
         mass = self.red.mass(self.p)
         losses = self.z_step(t, 0.5 * (t1 - t))
         n_steps = 0
         if checkpoint is not None and (state := checkpoint.load()) is not None:
-            t, t1, mass, losses, n_steps, wall0 = self._restore(state, saved_t, saved)
+            t, t1, mass, losses, n_steps, wall0 = restore(self, state, saved_t, saved)
         while t < t_end:
             dt = t1 - t
             losses_x = self.x_step(t, dt)
@@ -464,11 +431,11 @@ class PIEngine:
                                              atol=SAME_INSTANT_RTOL)))
             if at_save or t1 >= t_end:
                 lz = self.z_step(t + 0.5 * dt, 0.5 * dt)
-                self._merge(losses, lz)
+                merge_losses(losses, lz)
                 self.finish_step(t1, dt, mass, losses)
                 mass = self.history["mass"][-1]
                 saved_t.append(t1)
-                saved.append(self._snapshot(mass))
+                saved.append(snapshot(self, mass))
                 if on_save is not None and on_save(saved_t, saved):
                     t_end = t1
                 if t1 >= t_end:
@@ -481,142 +448,22 @@ class PIEngine:
                 pdf_x1 = eq21_marginal()
                 t2 = sched.next_time(t1, pdf_x1, x1_now())
                 lz = self.z_step(t + 0.5 * dt, 0.5 * dt + 0.5 * (t2 - t1))
-                self._merge(losses, lz)
+                merge_losses(losses, lz)
                 self.finish_step(t1, dt, mass, losses)
                 mass = self.history["mass"][-1]
                 losses = {}
             n_steps += 1
             if progress:
-                el = time.perf_counter() - wall0
-                bar.n = round(t1 / cfg.time_scale, 6)
-                bar.set_postfix(steps_s=f"{n_steps / max(el, 1e-9):.0f}", mass=f"{mass:.8f}",
-                                refresh=False)
-                bar.update(0)
+                self._show(bar, t1, n_steps, mass, time.perf_counter() - wall0)
             t = t1
             t1 = t2
             if checkpoint is not None:
-                checkpoint.after_step(partial(self._checkpoint_state, t, t1, mass, losses,
+                checkpoint.after_step(partial(checkpoint_state, self, t, t1, mass, losses,
                                               n_steps, saved_t, saved, wall0), 1,
                                       {"history": self.history, "step": n_steps, "t": t})
         bar.close()
         wall = time.perf_counter() - wall0
-        return self._result(saved_t, saved, n_steps, wall)
-
-    def _snapshot(self, mass: float | None = None) -> tuple:
-        """A save: ``(marginals, joint (x1, x2), mass, native)`` on the configured grid; with
-        the adaptive box the PDFs are bin averages over its bins (:func:`~gearpi.pi.box.
-        bin_average_matrix`) and ``native`` keeps the box and the marginals on its nodes."""
-        marg, joint = self.red.all(self.p)
-        mass = self.red.mass(self.p) if mass is None else mass
-        native = {"box": np.array([self.box[0].min, self.box[0].max, self.box[1].min,
-                                   self.box[1].max]),
-                  "x1": marg["x1"], "x2": marg["x2"]}
-        if self.adapt:
-            A1 = bin_average_matrix(self.box[0], self.domain[0])
-            A2 = bin_average_matrix(self.box[1], self.domain[1])
-            marg = {**marg, "x1": A1 @ marg["x1"], "x2": A2 @ marg["x2"]}
-            joint = A1 @ joint @ A2.T
-        return marg, joint, mass, native
-
-    def _checkpoint_state(self, t, t1, mass, losses, n_steps, saved_t, saved, wall0):
-        """``(arrays, meta)`` of the loop state between two steps (p already carries the
-        next step's first half Z step; ``losses`` are that half step's)."""
-        names, k = self.grid.names, len(saved)
-        arrays = {"p": self.p, "saved_t": np.asarray(saved_t, dtype=float),
-                  "saved_joint": np.array([s[1] for s in saved]).reshape(
-                      k, self.grid["x1"].n, self.grid["x2"].n),
-                  "saved_mass": np.array([s[2] for s in saved], dtype=float)}
-        for key, n in (("box", 4), ("x1", self.grid["x1"].n), ("x2", self.grid["x2"].n)):
-            arrays[f"saved_native_{key}"] = np.array([s[3][key] for s in saved]).reshape(k, n)
-        for n in names:
-            arrays[f"saved_{n}"] = np.array([s[0][n] for s in saved]).reshape(k, self.grid[n].n)
-        for key, values in self.history.items():
-            arrays[f"history_{key}"] = np.asarray(values)
-        cache = self._kernel_cache()
-        for j, value in enumerate(cache.values()):
-            for f, a in enumerate(value if isinstance(value, tuple) else (value,)):
-                arrays[f"kernel_{j}_{f}"] = a
-        meta = {"t": t, "t1": t1, "mass": mass, "losses": losses, "n_steps": n_steps,
-                "wall_time_s": time.perf_counter() - wall0, "kernel_keys": list(cache),
-                "box": [[a.min, a.max] for a in self.box]}
-        return arrays, meta
-
-    def _kernel_cache(self) -> dict:
-        """The Z operator's kernel cache (key -> Kernel1D or 2D array), part of the state: a
-        kernel is built from the first step length rounding to its key, so a rebuilt one
-        can differ in the last bits (measured: a resumed run differed without this)."""
-        z = self.zop
-        return z.kernels._cache if hasattr(z, "kernels") else z._cache
-
-    def _restore(self, state, saved_t, saved):
-        """Put a checkpoint's state back; returns the loop variables."""
-        arrays, meta = state
-        self.p[...] = arrays["p"]
-        saved_t[:] = arrays["saved_t"].tolist()
-        saved[:] = [({n: arrays[f"saved_{n}"][j] for n in self.grid.names},
-                     arrays["saved_joint"][j], float(arrays["saved_mass"][j]),
-                     {key: arrays[f"saved_native_{key}"][j] for key in ("box", "x1", "x2")})
-                    for j in range(len(saved_t))]
-        self._set_box(tuple(Axis(a.name, lo, hi, a.n)
-                            for a, (lo, hi) in zip(self.domain, meta["box"], strict=True)))
-        for key in self.history:
-            self.history[key] = arrays[f"history_{key}"].tolist()
-        cache = self._kernel_cache()
-        cache.clear()
-        for j, key in enumerate(meta["kernel_keys"]):
-            parts = [arrays[f"kernel_{j}_{f}"] for f in range(3) if f"kernel_{j}_{f}" in arrays]
-            key = tuple(key) if isinstance(key, list) else key  # JSON turned tuples to lists
-            cache[key] = parts[0] if len(parts) == 1 else Kernel1D(*parts)
-        return (meta["t"], meta["t1"], meta["mass"], dict(meta["losses"]), meta["n_steps"],
-                time.perf_counter() - meta["wall_time_s"])
-
-    @staticmethod
-    def _merge(losses: dict, more: dict) -> None:
-        for k, v in more.items():
-            losses[k] = losses.get(k, 0.0) + v
-
-    def _result(self, saved_t, saved, n_steps, wall) -> xr.Dataset:
-        names = self.grid.names
-        marg = {n: np.array([s[0][n] for s in saved]) for n in names}
-        joint = np.array([s[1] for s in saved])
-        mass = np.array([s[2] for s in saved])
-        h = self.history
-        data_vars = {f"step_{k}": (("step",), np.asarray(v)) for k, v in h.items()}
-        box = np.array([s[3]["box"] for s in saved]).reshape(len(saved), 4)
-        for j, name in enumerate(("box_x1_min", "box_x1_max", "box_x2_min", "box_x2_max")):
-            data_vars[name] = (("time",), box[:, j], {"long_name": "PI's (x1, x2) box"})
-        for j, ax in enumerate(("x1", "x2")):
-            lo, hi, n = box[:, 2 * j], box[:, 2 * j + 1], self.grid[ax].n
-            data_vars[f"native_{ax}"] = (("time", f"native_{ax}_node"),
-                                         lo[:, None] + (hi - lo)[:, None] * np.linspace(0, 1, n))
-            data_vars[f"native_pdf_{ax}"] = (("time", f"native_{ax}_node"),
-                                             np.array([s[3][ax] for s in saved]).reshape(-1, n),
-                                             {"long_name": f"marginal PDF of {ax} at the nodes "
-                                                           "of the box (point values)"})
-        nodes = int(np.prod(self.grid.shape))
-        attrs = {
-            "stepping": self.cfg.pi.stepping,
-            "pullback": self.mode_name,
-            "spline_order": self.order,
-            "n_steps": n_steps,
-            "wall_time_s": wall,
-            "node_updates_per_s": nodes * n_steps / max(self.timing["x"] + self.timing["z"],
-                                                        1e-12),
-            "time_x_step_s": self.timing["x"],
-            "time_z_step_s": self.timing["z"],
-            "grid_shape": list(self.grid.shape),
-            "adapt_box": int(self.adapt),
-            "saved_pdfs": "bin averages" if self.adapt else "node values",
-            "initial_truncation": self.initial_truncation,
-            "total_loss": float(np.sum(h["loss"])),
-            "total_clipped_mass": float(np.sum(h["clipped_mass"])),
-            "max_abs_defect": float(np.max(np.abs(h["defect"]))) if h["defect"] else 0.0,
-        }
-        for f in self.faces:
-            attrs[f"loss_{f}"] = float(np.sum(h[f"loss_{f}"]))
-        return make_result(self.cfg, "pi", self.grid, saved_t, marg, joint, mass,
-                           data_vars=data_vars, attrs=attrs)
-
+        return assemble(self, saved_t, saved, n_steps, wall)
 
 def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,
              checkpoint=None) -> xr.Dataset:

@@ -1,0 +1,83 @@
+"""Face-loss accounting of a PI step: the probability leaving the (x1, x2) box through each
+face, by the advective flux and by trimming the adaptive box (:mod:`gearpi.pi.solver`'s module
+docstring, "Bookkeeping")."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..model.gear import backlash_array
+from .box import outside_mass
+
+
+def face_density(p: np.ndarray, axis: int, a, pos: float):
+    """``p`` (S, n1, n2) interpolated linearly along ``axis`` (1: x1, 2: x2) at ``pos`` on the
+    axis ``a``; None outside ``[a.min, a.max]`` (the density is zero there)."""
+    u = (pos - a.min) / a.h
+    if u < -1e-9 or u > a.n - 1 + 1e-9:
+        return None
+    i = min(max(int(math.floor(u)), 0), a.n - 2)
+    w = min(max(u - i, 0.0), 1.0)
+    lo, hi = np.take(p, i, axis=axis), np.take(p, i + 1, axis=axis)
+    return (1.0 - w) * lo + w * hi
+
+
+def trim_losses(eng, new) -> dict:
+    """Mass of the engine ``eng``'s density outside the ``new`` box, per face (module
+    :mod:`gearpi.pi.box`: at most ``box_tail`` per side and axis)."""
+    m1, m2 = eng.native_marginals()
+    out = {}
+    for (face_lo, face_hi), a, m, b in ((("x1_lo", "x1_hi"), eng.box[0], m1, new[0]),
+                                        (("x2_lo", "x2_hi"), eng.box[1], m2, new[1])):
+        out[face_lo], out[face_hi] = outside_mass(a.nodes, m, b.min, b.max)
+    return out
+
+
+def advective_losses(eng, dt: float, Lf: np.ndarray, k: np.ndarray, new=None) -> dict:
+    """First-order outflow ``dt * int_face p max(v_n, 0)`` through the four faces of the
+    box ``new`` (default: the current one) of the engine ``eng``'s density; the density on a
+    face is interpolated linearly between the current nodes (0 outside the current box).
+
+    Parameters
+    ----------
+    eng : PIEngine
+        Its density ``p`` (S, n1, n2) on its ``box``, quadrature ``red`` and gear ``gp``.
+    dt : float
+        The step (model time).
+    Lf, k : numpy.ndarray
+        The step's stage loadings (S, 4) and stiffness (4,) (:func:`~gearpi.pi.pullback.
+        step_constants`).
+    new : tuple of Axis, optional
+        The (x1, x2) box of the step's end.
+
+    Returns
+    -------
+    dict
+        Face (``"x1_lo"``, ``"x1_hi"``, ``"x2_lo"``, ``"x2_hi"``) -> probability lost.
+    """
+    a1, a2 = eng.box
+    new = eng.box if new is None else new
+    p, w, wz = eng.p, eng.red.w, eng.red.wz
+    x1, x2 = a1.nodes, a2.nodes
+    f = backlash_array(x1, eng.gp.backlash)
+    out = {}
+    for face, pos, sign in (("x1_lo", new[0].min, -1.0), ("x1_hi", new[0].max, 1.0)):
+        pf = face_density(p, 1, a1, pos)
+        out[face] = 0.0 if pf is None else dt * wz @ (pf @ (w["x2"] * np.maximum(
+            sign * x2, 0.0)))
+    for face, pos, sign in (("x2_lo", new[1].min, -1.0), ("x2_hi", new[1].max, 1.0)):
+        pf = face_density(p, 2, a2, pos)
+        if pf is None:
+            out[face] = 0.0
+            continue
+        acc = Lf[:, :1] - 2.0 * eng.gp.zeta * pos - k[0] * f[None, :]
+        out[face] = dt * wz @ ((pf * np.maximum(sign * acc, 0.0)) @ w["x1"])
+    return {k_: float(v) for k_, v in out.items()}
+
+
+def merge_losses(losses: dict, more: dict) -> None:
+    """Add the per-face losses ``more`` into ``losses`` (in place)."""
+    for k, v in more.items():
+        losses[k] = losses.get(k, 0.0) + v
