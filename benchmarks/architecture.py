@@ -27,8 +27,8 @@ SRC = ROOT / "src" / "gearpi"
 LAYERS = [
     ["tolerances"],
     ["model"],
-    ["config"],
-    ["grid", "schedule", "deterministic", "problem"],
+    ["config", "deterministic"],
+    ["grid", "schedule", "problem"],
     ["checkpoint", "cluster", "io", "analysis", "reliability"],
     ["guards", "stationary"],
     ["pi", "mcs", "exact"],

@@ -38,6 +38,11 @@ FRACTION_FINE = 0.95883
 
 
 # -- the reference: scipy on smooth pieces -----------------------------------------------
+def _noise_free(cfg):
+    """What the deterministic dynamics take of a config: the gear and the initial PDF."""
+    return cfg.gear(), cfg.initial.mean, cfg.initial.std
+
+
 def _ref_rhs(t, y, gp, k, r):
     f = 0.0 if r == 0 else y[0] - r
     return [y[1], gp.F_m + gp.F_ah * gp.c * math.cos(gp.Omega_h * t) - 2 * gp.zeta * y[1] - k * f]
@@ -151,7 +156,7 @@ def test_period_detection_on_closed_form_sequences():
 # -- attractors and basins of the paper --------------------------------------------------
 @pytest.fixture(scope="module")
 def paper_basins():
-    return compute_basins(load_config(PAPER_TOML), 61, 41)
+    return compute_basins(*_noise_free(load_config(PAPER_TOML)), 61, 41)
 
 
 def test_paper_has_the_two_attractors_of_section_5_1(paper_basins):
@@ -237,7 +242,7 @@ def test_transmission_error_convention_has_only_the_no_impact_attractor():
     """c = Omega_h^2 (DESIGN.md section 1): one attractor, no impact, on a wide grid
     (q in [-4, 4], dq/dt in [-2, 2])."""
     cfg = load_config(PAPER_TOML, ['model.excitation="transmission_error"'])
-    rep = basin_report(cfg, 21, 15, span=8.0)
+    rep = basin_report(*_noise_free(cfg), 21, 15, span=8.0)
     assert [(a["kind"], a["period"]) for a in rep["attractors"]] == [("no_impact", 1)]
     assert rep["unassigned_fraction"] == 0.0
     assert rep["attractors"][0]["fraction"] == pytest.approx(1.0 - rep["outside_grid_fraction"])
@@ -256,7 +261,7 @@ def test_orbit_and_classification():
 def test_bad_arguments_are_one_line_errors():
     cfg = load_config(PAPER_TOML)
     with pytest.raises(ValueError, match="n1 = 1"):
-        compute_basins(cfg, 1, 5)
+        compute_basins(*_noise_free(cfg), 1, 5)
     with pytest.raises(ValueError, match="steps_per_period = 0"):
         poincare_map(GearModel(), 0.0, 0.0, 1, steps_per_period=0)
 
@@ -280,5 +285,5 @@ def test_cli_basins_json_and_figures(tmp_path):
 @pytest.mark.slow
 def test_fraction_on_a_fine_grid():
     """The 241 x 161 value behind FRACTION_FINE (52 s on 2 cores)."""
-    res = compute_basins(load_config(PAPER_TOML), 241, 161)
+    res = compute_basins(*_noise_free(load_config(PAPER_TOML)), 241, 161)
     assert res.attractors[1].fraction == pytest.approx(FRACTION_FINE, abs=1e-5)

@@ -74,7 +74,7 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     Returns
     -------
     xarray.Dataset
-        The result of the DESIGN.md contract, with ``status`` ``"ok"`` or ``"warning"``,
+        The result (:func:`gearpi.io.make_result`), with ``status`` ``"ok"`` or ``"warning"``,
         ``status_message``, ``status_max_face_loss``, ``status_face`` and ``warnings`` (one
         line per warning) in its attributes.
 
@@ -102,7 +102,7 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
         log(line)
     checkpoint.guard = StepGuard(grid, t_p=cfg.gear().t_p, allow=allow_loss)
     ds = ENGINES[method, cfg.time.stationary](cfg, progress=progress, checkpoint=checkpoint,
-                                              **options)
+                                              grid=grid, **options)
     check_finite_result(ds)
     losses = face_losses(ds)
     loss_lines = loss_messages(losses, grid, allow=allow_loss)

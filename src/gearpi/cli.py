@@ -230,7 +230,8 @@ def basins(
     from .deterministic import compute_basins, format_report
 
     cfg = _config(config, set_)
-    result = compute_basins(cfg, n1=n1, n2=n2, span=span)
+    result = compute_basins(cfg.gear(), cfg.initial.mean, cfg.initial.std, n1=n1, n2=n2,
+                            span=span)
     report = result.report()
     if plot_dir is not None:
         from .plot import fig02a_attractors, fig02b_basins, save

@@ -27,11 +27,11 @@ All trajectory loops run in numba (``prange`` over initial conditions).
 
 Use::
 
-    res = compute_basins(cfg, 61, 41)       # BasinResult
+    res = compute_basins(gear, mean, std, 61, 41)  # BasinResult (initial PDF mean, std)
     res.labels                              # (n1, n2) basin index per IC, -1 unassigned
     res.attractors[k].orbit.x1, .x2         # dense orbit of attractor k (for plots)
     res.attractors[k].kind, .q_min, .q_max  # classification and range of q
-    res.report()                            # JSON-able dict (= basin_report(cfg))
+    res.report()                            # JSON-able dict (= basin_report(gear, ...))
 """
 
 from __future__ import annotations
@@ -43,7 +43,6 @@ import numba as nb
 import numpy as np
 from scipy.special import ndtr
 
-from .config import Config
 from .model import GearModel
 from .model.gear import backlash_region
 from .model.sde import gear_rk4_step
@@ -602,28 +601,52 @@ def _ordered(labels, attractors):
     return remap[labels], [attractors[a] for a in order]
 
 
-def default_ic_axes(cfg: Config, n1: int, n2: int, span: float) -> tuple[np.ndarray, ...]:
-    """IC grid nodes: ``mean +- span std`` of the initial PDF on each axis."""
+def default_ic_axes(mean, std, n1: int, n2: int, span: float) -> tuple[np.ndarray, ...]:
+    """IC grid nodes: ``mean +- span std`` of the initial PDF (``mean``, ``std``: of (x1, x2),
+    eq. 20) on each axis."""
     for key, n in (("n1", n1), ("n2", n2)):
         if n < 2:
             raise ValueError(f"{key} = {n}: the IC grid needs at least 2 nodes per axis")
     if not span > 0:
         raise ValueError(f"span = {span}: must be > 0 (initial standard deviations)")
-    (m1, m2), (s1, s2) = cfg.initial.mean, cfg.initial.std
+    (m1, m2), (s1, s2) = mean, std
     return (np.linspace(m1 - span * s1, m1 + span * s1, n1),
             np.linspace(m2 - span * s2, m2 + span * s2, n2))
 
 
-def compute_basins(cfg: Config, n1: int = 61, n2: int = 41, *, span: float = 4.0,
-                   settings: BasinSettings | None = None) -> BasinResult:
-    """Attractors and basins of the noise-free gear of ``cfg`` (paper section 5.1, Fig. 2b).
+def compute_basins(gear: GearModel, mean, std, n1: int = 61, n2: int = 41, *,
+                   span: float = 4.0, settings: BasinSettings | None = None) -> BasinResult:
+    """Attractors and basins of the noise-free ``gear`` (``F_s = 0``; paper section 5.1,
+    Fig. 2b).
 
-    Initial conditions: an ``n1 x n2`` grid over ``mean +- span std`` of ``[initial]`` at
-    ``t = 0``; each cell carries its initial Gaussian mass. ``cfg``'s noise, grid, PI and MCS
-    sections are ignored (``F_s = 0``)."""
+    Parameters
+    ----------
+    gear : GearModel
+        The gear pair (its noise is ignored).
+    mean, std : tuple of float
+        Mean and standard deviations of the initial Gaussian PDF of (x1, x2), eq. (20)
+        (``[initial]``; model units).
+    n1, n2 : int
+        Initial conditions per axis (>= 2), over ``mean +- span std`` at ``t = 0``; each cell
+        carries its initial Gaussian mass.
+    span : float
+        Half-width of the grid of initial conditions, in initial standard deviations.
+    settings : BasinSettings, optional
+        The numerical settings.
+
+    Returns
+    -------
+    BasinResult
+        The attractors (ordered), the basin label of each initial condition (n1, n2) and the
+        initial PDF's mass in each basin.
+
+    Raises
+    ------
+    ValueError
+        ``n1`` or ``n2`` < 2, or ``span`` <= 0.
+    """
     s = settings or BasinSettings()
-    gear = cfg.gear()
-    x1, x2 = default_ic_axes(cfg, n1, n2, span)
+    x1, x2 = default_ic_axes(mean, std, n1, n2, span)
     g1, g2 = np.meshgrid(x1, x2, indexing="ij")
     n_ic = g1.size
     period = np.zeros(n_ic, dtype=np.int64)
@@ -635,7 +658,7 @@ def compute_basins(cfg: Config, n1: int = 61, n2: int = 41, *, span: float = 4.0
                       period, points, used)
     labels, found = _ordered(*_cluster(period, points, gear, s))
     labels = labels.reshape(g1.shape)
-    w = _cell_weights(x1, x2, cfg.initial.mean, cfg.initial.std)
+    w = _cell_weights(x1, x2, mean, std)
     attractors = [
         Attractor(a.kind, a.period, a.q_min, a.q_max, a.points, a.orbit, a.multiplier,
                   fraction=float(w[labels == k].sum()),
@@ -644,15 +667,15 @@ def compute_basins(cfg: Config, n1: int = 61, n2: int = 41, *, span: float = 4.0
         for k, a in enumerate(found)
     ]
     return BasinResult(gear, x1, x2, labels, w, used.reshape(g1.shape), attractors, s,
-                       tuple(cfg.initial.mean), tuple(cfg.initial.std))
+                       tuple(mean), tuple(std))
 
 
-def basin_report(cfg: Config, n1: int = 61, n2: int = 41, *, span: float = 4.0,
+def basin_report(gear: GearModel, mean, std, n1: int = 61, n2: int = 41, *, span: float = 4.0,
                  settings: BasinSettings | None = None) -> dict:
     """JSON-able report of :func:`compute_basins`: ``{"attractors": [{"kind", "period",
     "q_min", "q_max", "fraction", ...}], "unassigned_fraction", "outside_grid_fraction",
     "grid", "initial", "model", "integration"}``."""
-    return compute_basins(cfg, n1, n2, span=span, settings=settings).report()
+    return compute_basins(gear, mean, std, n1, n2, span=span, settings=settings).report()
 
 
 def format_report(report: dict) -> str:
@@ -690,15 +713,15 @@ ENVELOPE_RING = 32
 ENVELOPE_STDS = 4.0
 
 
-def envelope(cfg: Config, periods: float, *, steps_per_period: int = 100
+def envelope(gear: GearModel, mean, std, periods: float, *, steps_per_period: int = 100
              ) -> tuple[float, float, float, float]:
     """``(x1_min, x1_max, x2_min, x2_max)`` swept over ``periods`` mesh periods by the noise-free
     flow (eqs. 1-2 with ``F_s = 0``) from the centre of the initial PDF and
     :data:`ENVELOPE_RING` points on its ``ENVELOPE_STDS``-sigma ellipse. The flow contracts
     area (``exp(-2 zeta t)``), so these orbits bound the deterministic transport of the initial
-    PDF's bulk onto its attractors; :func:`gearpi.grid.resolve_grid` adds the noise's spread."""
-    gear = cfg.gear()
-    m, s = cfg.initial.mean, cfg.initial.std
+    PDF's bulk onto its attractors; :func:`gearpi.grid.resolve_grid` adds the noise's spread.
+    ``mean``, ``std``: of the initial PDF of (x1, x2), eq. (20)."""
+    m, s = mean, std
     a = 2.0 * math.pi * np.arange(ENVELOPE_RING) / ENVELOPE_RING
     x1 = np.concatenate([[m[0]], m[0] + ENVELOPE_STDS * s[0] * np.cos(a)])
     x2 = np.concatenate([[m[1]], m[1] + ENVELOPE_STDS * s[1] * np.sin(a)])

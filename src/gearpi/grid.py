@@ -179,7 +179,7 @@ def _default_xbox(toml: str) -> tuple[float, float, float, float]:
     cfg = Config.model_validate(tomllib.loads(toml))  # valid: it came from a Config
     m, s = cfg.initial.mean, cfg.initial.std
     periods = max(cfg.save_times()) * cfg.model.Omega_h / (2 * np.pi)
-    e1lo, e1hi, e2lo, e2hi = envelope(cfg, periods)
+    e1lo, e1hi, e2lo, e2hi = envelope(cfg.gear(), m, s, periods)
     s1, s2 = response_noise_std(cfg)
     w = INITIAL_HALF_WIDTH_STD
     return (min(m[0] - w * s[0], e1lo - NOISE_MARGIN_STD * s1),

@@ -1,4 +1,4 @@
-"""Result files: the NetCDF contract of DESIGN.md section 4, written atomically.
+"""Result files: the NetCDF contract of every gearpi result, written atomically.
 
 Coordinates ``time`` (model time), ``x1``, ``x2`` (``x3``, ``x4``); variables ``pdf_x1(time,
 x1)`` ... ``pdf_x1_x2(time, x1, x2)``, ``mass(time)``; attributes ``method``, ``config`` (the

@@ -31,7 +31,9 @@ def deterministic_response(base: dict, values: Sequence[float], key: str = "mode
 
     rows = []
     for pt in make_points(base, [Param(key, tuple(float(v) for v in values))]):
-        for a in compute_basins(pt.cfg, n1, n2).attractors:
+        cfg = pt.cfg
+        for a in compute_basins(cfg.gear(), cfg.initial.mean, cfg.initial.std, n1,
+                                n2).attractors:
             rows.append({"value": pt.values[0], "kind": a.kind, "period": a.period,
                          "q_min": a.q_min, "q_max": a.q_max, "fraction": a.fraction})
     return rows

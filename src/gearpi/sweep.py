@@ -238,11 +238,26 @@ def require_method(method: str) -> None:
 
 
 def run_point(solver: Solver, cfg: Config, single_thread: bool = True):
-    """The task of one point: ``(status, dataset with reliability)`` for a result (status
-    ``"ok"`` or ``"warning"``), ``(status, message)`` without one (``"refused"`` by a guard,
-    ``"failed"``; :func:`gearpi.api.status_of`). ``single_thread``: numba on one thread (the
-    worker is one core). The measures are added here only to a custom solver's result that
-    lacks them (the default solver's already has them: computed once)."""
+    """The task of one point.
+
+    Parameters
+    ----------
+    solver : callable
+        ``cfg -> result Dataset`` (:class:`ApiSolver` by default).
+    cfg : Config
+        The point's config.
+    single_thread : bool
+        numba on one thread (the worker is one core).
+
+    Returns
+    -------
+    tuple
+        ``(status, dataset with the reliability measures)`` for a result (status ``"ok"`` or
+        ``"warning"``), ``(status, one-line message)`` without one (``"refused"`` by a guard,
+        ``"failed"``; :func:`gearpi.api.status_of`). Never raises. The measures are added
+        here only to a custom solver's result that lacks them (the default solver's has
+        them already: computed once).
+    """
     if single_thread:
         import numba
 
@@ -298,15 +313,42 @@ def run_sweep(base: dict, params: Sequence[Param], output: str | Path, *, method
               scheduler: str | None = None, progress: bool = True,
               allow_loss: bool = False) -> SweepReport:
     """Run (or complete) the sweep of ``params`` over the raw config ``base`` and write the
-    stacked result to ``output``.
+    stacked result to ``output``. Points already in :func:`cache_dir` are not run again.
 
-    ``solver``: ``cfg -> result Dataset`` (default :class:`ApiSolver` ``(method)``; a
-    custom solver passes the ``method`` its results carry, which names its cached points);
-    ``workers``: size of the loopback LocalCluster (default: cores, at most the points to
-    run; ``0``: in this process, one point after the other); ``scheduler``: address of an
-    existing cluster instead; ``allow_loss``: the default solver's (a point that lost more
-    than the guard's limit through a face is then a warning, not refused). Points already in
-    :func:`cache_dir` are not run again."""
+    Parameters
+    ----------
+    base : dict
+        The raw config (:func:`load_base`).
+    params : sequence of Param
+        The swept keys and their values (all combinations).
+    output : str or Path
+        The sweep NetCDF file.
+    method : {"pi", "mcs"}
+        The method of the default solver, and the name of the cached points.
+    solver : callable, optional
+        ``cfg -> result Dataset`` (default :class:`ApiSolver` ``(method, allow_loss)``; a
+        custom solver passes the ``method`` its results carry).
+    workers : int, optional
+        Size of the loopback LocalCluster (default: cores, at most the points to run; ``0``:
+        in this process, one point after the other).
+    scheduler : str, optional
+        Address of an existing cluster instead.
+    progress : bool
+        Show a progress bar.
+    allow_loss : bool
+        The default solver's: a point that lost more than the guard's limit through a face
+        is then a warning, not refused.
+
+    Returns
+    -------
+    SweepReport
+        The stacked dataset and every point's status and message.
+
+    Raises
+    ------
+    SweepError
+        Bad sweep input (before any work).
+    """
     if workers is not None and scheduler is not None:
         raise SweepError("--workers and --scheduler exclude each other; give one")
     if workers is not None and workers < 0:

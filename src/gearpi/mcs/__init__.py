@@ -1,8 +1,8 @@
 """Monte Carlo simulation of the gear SDE: chunked, streaming numba ensembles, reproducible
 from one seed whatever the number of threads or dask workers (issue 3).
 
-``solve_mcs(cfg)`` returns the result Dataset of DESIGN.md section 4; the schemes ("rkm", the
-chain PI approximates, and "reference", an independent fine scheme) are described in
+``solve_mcs(cfg)`` returns the result Dataset (:func:`gearpi.io.make_result`); the schemes
+("rkm", the chain PI approximates, and "reference", an independent fine scheme) are described in
 :mod:`gearpi.mcs.kernels`.
 """
 

@@ -27,8 +27,10 @@ from .engine import (
 
 
 def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
-              scheduler: str | None = None, step_times=None, checkpoint=None) -> xr.Dataset:
-    """Monte Carlo estimate of the response PDF of ``cfg`` (DESIGN.md section 4 contract).
+              scheduler: str | None = None, step_times=None, checkpoint=None,
+              grid: Grid | None = None) -> xr.Dataset:
+    """Monte Carlo estimate of the response PDF of ``cfg`` (the result contract of
+    :func:`gearpi.io.make_result`; no guards: those are :func:`gearpi.api.solve`'s).
 
     ``[mcs] n_samples`` paths of scheme ``[mcs] scheme`` ("rkm": the chain PI approximates,
     on PI's schedule or on ``step_times`` (model time, e.g. a PI run's steps); "reference":
@@ -45,6 +47,7 @@ def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
     ``checkpoint``: a :class:`gearpi.checkpoint.Checkpointer` (or None): the merged tally and
     the next chunk are saved through it; a resumed run skips the merged chunks. Chunks are
     merged strictly in chunk order, so a resumed run is bit-identical to an uninterrupted one.
+    ``grid``: ``cfg``'s, when the caller has resolved it already.
 
     ``[time] end = "stationary"`` is the steady-state driver's,
     :func:`gearpi.mcs.stationary.solve_mcs_stationary` (:func:`gearpi.api.solve` picks it).
@@ -53,7 +56,7 @@ def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
         raise ValueError('time.end = "stationary": run it with gearpi.api.solve (or '
                          "gearpi.mcs.stationary.solve_mcs_stationary)")
     wall0 = time.perf_counter()
-    grid = resolve_grid(cfg)
+    grid = resolve_grid(cfg) if grid is None else grid
     plan, times, dt = make_plan(cfg, grid, step_times)
     tally, wall_before = _resumed_tally(plan, checkpoint)
     bar = tqdm(total=plan.n_chunks, initial=tally.next_chunk, unit="chunk",

@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 from ..analysis import l1_distance, sampling_l1
 from ..cluster import dask_client
 from ..config import Config
-from ..grid import resolve_grid
+from ..grid import Grid, resolve_grid
 from ..stationary import Convergence, refuse_checkpoint
 from .engine import (
     BATCH_PER_THREAD,
@@ -104,7 +104,7 @@ def _segment_task(plan: Plan, first: int, count: int, gens, states, fresh: bool)
 
 def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | None = None,
                          scheduler: str | None = None, step_times=None,
-                         checkpoint=None) -> xr.Dataset:
+                         checkpoint=None, grid: Grid | None = None) -> xr.Dataset:
     """MCS run to the periodic steady state of ``cfg`` (module docstring; options as
     :func:`gearpi.mcs.solve_mcs`, without ``step_times``; no checkpoints yet: a checkpoint
     control without a folder still stops the run on SIGINT/SIGTERM between periods)."""
@@ -113,7 +113,7 @@ def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | N
                          "PI's fixed one, period by period)")
     refuse_checkpoint(checkpoint)
     wall0 = time.perf_counter()
-    grid = resolve_grid(cfg)
+    grid = resolve_grid(cfg) if grid is None else grid
     times, dt = step_times_for(cfg)
     saves = np.asarray(cfg.save_times())  # j t_p / k, j = 0 .. max_periods k
     at = np.flatnonzero(_save_indices(times, saves) >= 0)  # their step indices, in order

@@ -182,7 +182,7 @@ def basins_for(level: Level, cache: ResultCache):
     key = f"{level.basins}\n{cfg.model.model_dump_json()}\n{cfg.initial.model_dump_json()}"
     result = cache.load_object("basins", key)
     if result is None:
-        result = compute_basins(cfg, *level.basins)
+        result = compute_basins(cfg.gear(), cfg.initial.mean, cfg.initial.std, *level.basins)
         cache.store_object("basins", key, result)
         return result, False
     return result, True

@@ -13,8 +13,31 @@ from .kernel import Kernel1D
 
 
 def checkpoint_state(eng, t, t1, mass, losses, n_steps, saved_t, saved, wall0):
-    """``(arrays, meta)`` of the engine ``eng``'s loop state between two steps (p already
-    carries the next step's first half Z step; ``losses`` are that half step's)."""
+    """The engine ``eng``'s loop state between two steps, for a checkpoint.
+
+    Parameters
+    ----------
+    eng : PIEngine
+        Its density ``p`` (S, n1, n2) already carries the next step's first half Z step.
+    t, t1 : float
+        The time reached and the end of the next step (model time).
+    mass : float
+        The mass on the grid at ``t``.
+    losses : dict
+        Face -> probability lost in that half Z step.
+    n_steps : int
+        Steps run.
+    saved_t, saved : list
+        The saves so far (:func:`gearpi.pi.result.snapshot`).
+    wall0 : float
+        ``time.perf_counter()`` at the run's start.
+
+    Returns
+    -------
+    tuple of (dict, dict)
+        ``arrays`` (name -> numpy array: the density, the saves, the step history, the Z
+        operator's kernels) and ``meta`` (JSON-able loop variables, the box, kernel keys).
+    """
     names, k = eng.grid.names, len(saved)
     arrays = {"p": eng.p, "saved_t": np.asarray(saved_t, dtype=float),
               "saved_joint": np.array([s[1] for s in saved]).reshape(

@@ -28,9 +28,28 @@ def snapshot(eng, mass: float | None = None) -> tuple:
 
 
 def assemble(eng, saved_t, saved, n_steps: int, wall: float) -> xr.Dataset:
-    """The result Dataset of the engine ``eng``'s run (DESIGN.md section 4): the saves
-    (:func:`snapshot`) at ``saved_t``, the step history as ``step_*`` variables, the
-    adaptive box per save and the run's statistics as attributes."""
+    """The result Dataset of the engine ``eng``'s run.
+
+    Parameters
+    ----------
+    eng : PIEngine
+        The engine after its run (grid, step history, timing, options).
+    saved_t : list of float
+        The save times (model time), one per entry of ``saved``.
+    saved : list of tuple
+        The saves, :func:`snapshot` each.
+    n_steps : int
+        Steps run (a resumed run counts those before the checkpoint).
+    wall : float
+        Wall time of the run (s).
+
+    Returns
+    -------
+    xarray.Dataset
+        :func:`gearpi.io.make_result` with the step history as ``step_*`` variables over
+        ``step``, the (x1, x2) box per save (``box_*``, ``native_*``) and the run's
+        statistics (steps, losses per face, timing) as attributes.
+    """
     names = eng.grid.names
     marg = {n: np.array([s[0][n] for s in saved]) for n in names}
     joint = np.array([s[1] for s in saved])

@@ -263,9 +263,9 @@ def box_spec(box) -> np.ndarray:
 class PIEngine:
     """One PI run: state, operators and bookkeeping. ``run()`` returns the result Dataset."""
 
-    def __init__(self, cfg: Config, pullback_mode: str | None = None):
+    def __init__(self, cfg: Config, pullback_mode: str | None = None, grid: Grid | None = None):
         self.cfg = cfg
-        self.grid = resolve_grid(cfg)
+        self.grid = resolve_grid(cfg) if grid is None else grid
         self.gp = cfg.gear().params()
         self.flt = cfg.noise_filter()
         self.red = Marginals(self.grid)
@@ -465,16 +465,38 @@ class PIEngine:
         wall = time.perf_counter() - wall0
         return assemble(self, saved_t, saved, n_steps, wall)
 
-def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,
-             checkpoint=None) -> xr.Dataset:
-    """Evolve the response PDF of ``cfg`` by path integration and return the result Dataset
-    (DESIGN.md section 4; step history as ``step_*`` variables over ``step``).
 
-    ``pullback`` overrides ``[pi] pullback`` (``"backward"`` or ``"newton"``; ``"event"``
-    stepping always uses the event pullback; ``checkpoint``: see :meth:`PIEngine.run`).
-    ``[time] end = "stationary"`` is the steady-state driver's,
-    :func:`gearpi.pi.stationary.solve_pi_stationary` (:func:`gearpi.api.solve` picks it)."""
+def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,
+             checkpoint=None, grid: Grid | None = None) -> xr.Dataset:
+    """Evolve the response PDF of ``cfg`` by path integration (no guards: those are
+    :func:`gearpi.api.solve`'s, which calls this).
+
+    Parameters
+    ----------
+    cfg : Config
+        The run, with a numeric ``[time] end``; ``"stationary"`` is the steady-state driver's,
+        :func:`gearpi.pi.stationary.solve_pi_stationary`.
+    progress : bool
+        Show a progress bar.
+    pullback : {"backward", "newton"}, optional
+        Overrides ``[pi] pullback`` (``"event"`` stepping always uses the event pullback).
+    checkpoint : Checkpointer, optional
+        See :meth:`PIEngine.run`.
+    grid : Grid, optional
+        ``cfg``'s grid, when the caller has resolved it already.
+
+    Returns
+    -------
+    xarray.Dataset
+        The result (:func:`gearpi.io.make_result`: PDFs over ``time`` and the grid's axes,
+        model units), with the step history as ``step_*`` variables over ``step``.
+
+    Raises
+    ------
+    ValueError
+        ``[time] end = "stationary"``, or an unknown ``pullback``.
+    """
     if cfg.time.stationary:
         raise ValueError('time.end = "stationary": run it with gearpi.api.solve (or '
                          "gearpi.pi.stationary.solve_pi_stationary)")
-    return PIEngine(cfg, pullback).run(progress, checkpoint)
+    return PIEngine(cfg, pullback, grid).run(progress, checkpoint)

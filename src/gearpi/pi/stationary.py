@@ -7,19 +7,41 @@ import xarray as xr
 
 from ..analysis import l1_distance
 from ..config import Config
+from ..grid import Grid
 from ..stationary import Convergence, final_period, phase_index, refuse_checkpoint
 from .solver import PIEngine
 
 
 def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | None = None,
-                        checkpoint=None) -> xr.Dataset:
-    """PI to the periodic steady state (module docstring). The engine runs its normal loop
-    over the candidate saves of :meth:`Config.save_times`; its ``on_save`` hook compares each
-    period sample with the previous one, keeps only the last ``save_phases + 1`` saves and
-    stops the run when :class:`Convergence` says so. Checkpoints are not supported yet
-    (the convergence history is not part of the engine's state)."""
+                        checkpoint=None, grid: Grid | None = None) -> xr.Dataset:
+    """PI to the periodic steady state (:mod:`gearpi.stationary`). The engine runs its normal
+    loop over the candidate saves of :meth:`Config.save_times`; its ``on_save`` hook compares
+    each period sample with the previous one, keeps only the last ``save_phases + 1`` saves
+    and stops the run when :class:`~gearpi.stationary.Convergence` says so.
+
+    Parameters
+    ----------
+    cfg : Config
+        The run, with ``[time] end = "stationary"``.
+    progress, pullback, grid
+        As :func:`gearpi.pi.solve_pi`.
+    checkpoint : Checkpointer, optional
+        Only one without a folder (the stop-on-signal control and the per-step guard): the
+        convergence history is not part of the engine's state.
+
+    Returns
+    -------
+    xarray.Dataset
+        The final mesh period (1 or ``save_phases + 1`` save times) with the convergence
+        record (``stationary_*`` variables over ``period`` and attributes).
+
+    Raises
+    ------
+    CheckpointRefused
+        A checkpoint with a folder.
+    """
     refuse_checkpoint(checkpoint)
-    eng = PIEngine(cfg, pullback)
+    eng = PIEngine(cfg, pullback, grid)
     conv = Convergence.of(cfg, "pi")
     k, t_p = cfg.time.save_phases, cfg.gear().t_p
     x1, x2 = eng.grid["x1"].nodes, eng.grid["x2"].nodes
