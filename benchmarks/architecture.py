@@ -27,6 +27,7 @@ SRC = ROOT / "src" / "gearpi"
 LAYERS = [
     ["tolerances"],
     ["model"],
+    ["defaults"],
     ["config", "deterministic"],
     ["grid", "schedule", "problem"],
     ["checkpoint", "cluster", "io", "analysis", "reliability"],
@@ -44,7 +45,7 @@ LAYERS = [
 LAYERS_ISSUE = [
     ["tolerances"],
     ["model", "deterministic"],
-    ["grid", "schedule", "problem"],
+    ["grid", "schedule", "problem", "defaults"],
     ["checkpoint", "cluster", "guards", "stationary", "pi", "mcs", "exact", "methods", "api"],
     ["analysis", "reliability"],
     ["config", "io", "units"],

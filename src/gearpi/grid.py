@@ -10,49 +10,23 @@ from functools import lru_cache
 import numpy as np
 
 from .config import AxisConfig, Config, ConfigError
+from .defaults import (  # the measured rules (the section of each: gearpi.defaults)
+    BOX_NODES_PER_NOISE_STD,
+    CASE_C_PHASE_PER_NODE,
+    CASE_D_SHIFT_PER_NODE,
+    DEFAULT_N,
+    FILTER_HALF_WIDTH_STD,
+    INITIAL_HALF_WIDTH_STD,
+    MAX_DEFAULT_N,
+    MAX_DEFAULT_N3,
+    MAX_DEFAULT_N_BOX,
+    MAX_DEFAULT_NODES_BOX,
+    MIN_N3_CASE_D,
+    NODES_PER_NOISE_STD,
+    NOISE_MARGIN_STD,
+)
 from .deterministic import envelope
 from .model.gear import mesh_stiffness_array
-
-#: default node counts per axis (x1, x2, then filter axes for 1 and 2 filter states)
-#: 241 x 161 in (x1, x2): the coarsest measured to meet issue 4's L1 <= 0.015 against MCS at
-#: 10 t_p in cases A (F1, F2, F3) and B (121 x 81 misses it for A-F1, A-F3 and B; BENCHMARKS)
-DEFAULT_N = {"x1": 241, "x2": 161, "x3_first": 31, "x3_second": 25, "x4": 25}
-#: default (x1, x2) node counts grow beyond DEFAULT_N until the spacing is at most
-#: 1/NODES_PER_NOISE_STD of :func:`response_noise_std`: B-F3 (std 0.069 in x1) missed the
-#: target with 2.8 spacings per std (241 nodes over 6: L1 0.019) and met it with 4.1 (361:
-#: 0.0116), A-F3 (the same std) passed at 2.8 by the smallest margin (0.0098); BENCHMARKS
-NODES_PER_NOISE_STD = 4.0
-#: the most nodes that rule gives an axis on a fixed grid (case D's noise would ask for
-#: 1900-3100: on the fixed grid its error falls slowly, 0.25 -> 0.16 from 361 to 541 x1 nodes)
-MAX_DEFAULT_N = {"x1": 361, "x2": 241}
-#: with the adaptive box (``[pi] adapt_box``) the spacing shrinks with the PDF's support, so
-#: fewer domain spacings per noise-driven std suffice: D-F2 (the box then about 0.6 x 0.5 of
-#: the domain) missed the target with 1.55 (721 x 481: L1 0.0115 / 0.0179) and met it with
-#: 2.3 (1081 x 721: 0.0072 / 0.0101); BENCHMARKS
-BOX_NODES_PER_NOISE_STD = 2.5
-#: the most nodes the box rule gives an axis
-MAX_DEFAULT_N_BOX = {"x1": 2001, "x2": 1201}
-#: the most nodes (x1, x2 and filter axes together) the box rule gives a grid: above it both
-#: counts are scaled down by the same factor (25e6 nodes: 200 MB a copy of the density, ~8 min
-#: for 10 t_p at t_p/100 on 2 cores)
-MAX_DEFAULT_NODES_BOX = 25_000_000
-#: case C: default x3 nodes so that the loading phases (Omega_h + lambda x3) t of neighbouring
-#: nodes differ by at most this at the end (rad): C-F1 at t_p/400 missed the target with 1.6
-#: (31 nodes, L1 0.028) and met it with 0.8 (61 nodes, 0.0091); BENCHMARKS
-CASE_C_PHASE_PER_NODE = 0.8
-#: the most x3 nodes the case C and D rules give (a case C run to the steady state would ask
-#: for thousands, a case D run at a tiny step hundreds)
-MAX_DEFAULT_N3 = 121
-#: case D with the adaptive box, whose (x1, x2) grid is 4-20x the others': default x3 nodes
-#: so that neighbouring slices' responses differ by at most this many conditional std
-#: (:func:`conditional_shift_per_x3`): D-F1 on 721 x 481 missed the target with 0.68 (11
-#: nodes, L1 0.0227) and met it with 0.23 (31, 0.0105); D-F2: 0.0115 with 0.22 (11), 0.0107
-#: with 0.075 (31) at 2.7x the time; BENCHMARKS
-CASE_D_SHIFT_PER_NODE = 0.23
-#: the fewest default x3 nodes in case D (the fewest measured: 11, +-5 std at 1 std spacing)
-MIN_N3_CASE_D = 11
-#: half-width of a default filter axis, in stationary standard deviations
-FILTER_HALF_WIDTH_STD = 5.0
 
 
 def trapezoid_weights(x) -> np.ndarray:
@@ -109,12 +83,6 @@ class Grid:
     @property
     def shape(self) -> tuple[int, ...]:
         return tuple(a.n for a in self.axes)
-
-
-#: half-width added to the deterministic envelope, in stationary response std of the noise
-NOISE_MARGIN_STD = 5.0
-#: half-width of the initial-PDF part of the default box, in initial std (eq. 20)
-INITIAL_HALF_WIDTH_STD = 5.0
 
 
 def response_covariance(cfg: Config) -> np.ndarray | None:

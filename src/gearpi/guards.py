@@ -17,10 +17,18 @@ import math
 import numpy as np
 
 from .config import Config
-from .grid import (
+from .defaults import (  # the measured thresholds (the section of each: gearpi.defaults)
     BOX_NODES_PER_NOISE_STD,
+    CASE_C_PHASE_MAX,
+    CFL_MAX,
+    KERNEL_RATIO_MIN,
+    LOSS_HARD,
+    LOSS_WARN,
     MAX_DEFAULT_NODES_BOX,
     NODES_PER_NOISE_STD,
+    case_c_steps_per_period,
+)
+from .grid import (
     Grid,
     default_xnodes,
     longest_pi_step,
@@ -29,30 +37,8 @@ from .grid import (
     response_noise_std,
 )
 from .model.gear import gear_accel_array, white_noise_variance
-from .model.sde import CASE_C_PHASE_MAX, case_c_phase_per_step, case_c_steps_per_period
+from .model.sde import case_c_phase_per_step
 
-#: cumulative probability lost through the faces above which a run warns (issue 8's default):
-#: 1e-3 is below the L1 error PI reaches against the exact solution at 10 t_p on the default
-#: grid (BENCHMARKS, 6e-4 .. 9e-4 per marginal), i.e. the point where the loss starts to matter
-LOSS_WARN = 1e-3
-#: ... and above which it stops (unless allowed): every PDF of the result then misses >= 1 % of
-#: its mass, an L1 error of at least 1e-2 on its own - ten times the accuracy PI reaches on the
-#: default grid, so the numbers are wrong beyond what the method is trusted for
-LOSS_HARD = 1e-2
-#: noise spread of one step / node spacing below which the step's kernel is sub-grid: the
-#: spread per step no longer spans a cell, so what the grid represents of each step's diffusion
-#: is the spline projection, whose error accumulates over the steps (h^p / dt, FIELD-NOTES;
-#: measured: 2D white noise on 121 x 81, ratio 0.3, L1 5.6e-3 at 10 t_p, 6x the 3D error with
-#: ratio 1.3 on the same (x1, x2) grid, BENCHMARKS "Path integration")
-KERNEL_RATIO_MIN = 1.0
-#: largest CFL-like ratio |drift| dt / h verified accurate: the dt = 0.02 t_p row of
-#: BENCHMARKS' PI accuracy table has 10.5 (x1) and 9.1 (x2) with L1 <= 1.9e-3 against the exact
-#: solution, B-F3 on 361 x 241 (x1 in [-2.5, 3.5], x2 in [-2, 2], dt = t_p/100) has 11.6
-#: (x1) and 18.8 (x2) with L1 0.0116 against MCS, and D-F3 on its default 1663 x 1001 x 15
-#: (adaptive box, dt = t_p/100) 50.4 (x1) and 72.24 (x2) with L1 0.0108 / 0.0146 (the target
-#: 0.015 met); beyond that the pullback's single backward RK4 step and the first-order
-#: face-loss estimate are outside what has been measured
-CFL_MAX = 72.24
 #: filter axes: the filter output is sampled to +-5 stationary std for the drift bound (the
 #: default filter axis span, gearpi.grid.FILTER_HALF_WIDTH_STD)
 FS_SPAN_STD = 5.0

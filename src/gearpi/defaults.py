@@ -1,0 +1,122 @@
+"""The measured defaults of gearpi, one section per case (issue 16): the grid's node-count
+and box rules and the guards' thresholds, each with the study it comes from (BENCHMARKS.md,
+the section named). The grid (:mod:`gearpi.grid`) and the guards (:mod:`gearpi.guards`) take
+them from here. Rules measured elsewhere and not yet moved: case C's step rule
+(:mod:`gearpi.model.sde`, re-exported below), the [pi] defaults of cases C and D
+(:mod:`gearpi.config`), the MCS reference scheme's sub-step (:mod:`gearpi.mcs.engine`).
+"""
+
+from __future__ import annotations
+
+from .model.sde import CASE_C_PHASE_MAX, case_c_steps_per_period
+
+__all__ = [
+    "DEFAULT_N",
+    "NODES_PER_NOISE_STD",
+    "MAX_DEFAULT_N",
+    "NOISE_MARGIN_STD",
+    "INITIAL_HALF_WIDTH_STD",
+    "FILTER_HALF_WIDTH_STD",
+    "BOX_NODES_PER_NOISE_STD",
+    "MAX_DEFAULT_N_BOX",
+    "MAX_DEFAULT_NODES_BOX",
+    "CASE_C_PHASE_PER_NODE",
+    "MAX_DEFAULT_N3",
+    "CASE_D_SHIFT_PER_NODE",
+    "MIN_N3_CASE_D",
+    "LOSS_WARN",
+    "LOSS_HARD",
+    "KERNEL_RATIO_MIN",
+    "CFL_MAX",
+    "CASE_C_PHASE_MAX",
+    "case_c_steps_per_period",
+]
+
+
+# -- All cases: the grid --------------------------------------------------------------------------
+# Measured in BENCHMARKS.md, "PI against MCS" and its "Session 3: the default node-count rule, case
+# C at finer steps".
+#: default node counts per axis (x1, x2, then filter axes for 1 and 2 filter states)
+#: 241 x 161 in (x1, x2): the coarsest measured to meet issue 4's L1 <= 0.015 against MCS at
+#: 10 t_p in cases A (F1, F2, F3) and B (121 x 81 misses it for A-F1, A-F3 and B; BENCHMARKS)
+DEFAULT_N = {"x1": 241, "x2": 161, "x3_first": 31, "x3_second": 25, "x4": 25}
+#: default (x1, x2) node counts grow beyond DEFAULT_N until the spacing is at most
+#: 1/NODES_PER_NOISE_STD of :func:`gearpi.grid.response_noise_std`: B-F3 (std 0.069 in x1)
+#: missed the target with 2.8 spacings per std (241 nodes over 6: L1 0.019) and met it with
+#: 4.1 (361: 0.0116), A-F3 (the same std) passed at 2.8 by the smallest margin (0.0098);
+#: BENCHMARKS
+NODES_PER_NOISE_STD = 4.0
+#: the most nodes that rule gives an axis on a fixed grid (case D's noise would ask for
+#: 1900-3100: on the fixed grid its error falls slowly, 0.25 -> 0.16 from 361 to 541 x1 nodes)
+MAX_DEFAULT_N = {"x1": 361, "x2": 241}
+#: half-width added to the deterministic envelope, in stationary response std of the noise
+NOISE_MARGIN_STD = 5.0
+#: half-width of the initial-PDF part of the default box, in initial std (eq. 20)
+INITIAL_HALF_WIDTH_STD = 5.0
+#: half-width of a default filter axis, in stationary standard deviations
+FILTER_HALF_WIDTH_STD = 5.0
+
+# -- Cases C and D: the adaptive box's grid -------------------------------------------------------
+# Measured in BENCHMARKS.md, "Session 5: case D's defaults (adaptive box, a finer grid, x3 by the
+# conditional shift)".
+#: with the adaptive box (``[pi] adapt_box``) the spacing shrinks with the PDF's support, so
+#: fewer domain spacings per noise-driven std suffice: D-F2 (the box then about 0.6 x 0.5 of
+#: the domain) missed the target with 1.55 (721 x 481: L1 0.0115 / 0.0179) and met it with
+#: 2.3 (1081 x 721: 0.0072 / 0.0101); BENCHMARKS
+BOX_NODES_PER_NOISE_STD = 2.5
+#: the most nodes the box rule gives an axis
+MAX_DEFAULT_N_BOX = {"x1": 2001, "x2": 1201}
+#: the most nodes (x1, x2 and filter axes together) the box rule gives a grid: above it both
+#: counts are scaled down by the same factor (25e6 nodes: 200 MB a copy of the density, ~8 min
+#: for 10 t_p at t_p/100 on 2 cores)
+MAX_DEFAULT_NODES_BOX = 25_000_000
+
+# -- Case C ---------------------------------------------------------------------------------------
+# Measured in BENCHMARKS.md, "Session 4: case C's own defaults (step rule, adaptive box); case D";
+# the step rule itself is gearpi.model.sde's (CASE_C_PHASE_MAX, case_c_steps_per_period, re-
+# exported here) and the [pi] defaults it sets are gearpi.config's (PHASE_CASE_PI_DEFAULTS).
+#: case C: default x3 nodes so that the loading phases (Omega_h + lambda x3) t of neighbouring
+#: nodes differ by at most this at the end (rad): C-F1 at t_p/400 missed the target with 1.6
+#: (31 nodes, L1 0.028) and met it with 0.8 (61 nodes, 0.0091); BENCHMARKS
+CASE_C_PHASE_PER_NODE = 0.8
+#: the most x3 nodes the case C and D rules give (a case C run to the steady state would ask
+#: for thousands, a case D run at a tiny step hundreds)
+MAX_DEFAULT_N3 = 121
+
+# -- Case D ---------------------------------------------------------------------------------------
+# Measured in BENCHMARKS.md, "Session 5: case D's defaults (adaptive box, a finer grid, x3 by the
+# conditional shift)".
+#: case D with the adaptive box, whose (x1, x2) grid is 4-20x the others': default x3 nodes
+#: so that neighbouring slices' responses differ by at most this many conditional std
+#: (:func:`gearpi.grid.conditional_shift_per_x3`): D-F1 on 721 x 481 missed the target with
+#: 0.68 (11 nodes, L1 0.0227) and met it with 0.23 (31, 0.0105); D-F2: 0.0115 with 0.22 (11),
+#: 0.0107 with 0.075 (31) at 2.7x the time; BENCHMARKS
+CASE_D_SHIFT_PER_NODE = 0.23
+#: the fewest default x3 nodes in case D (the fewest measured: 11, +-5 std at 1 std spacing)
+MIN_N3_CASE_D = 11
+
+# -- Guards: probability loss, kernel and flow resolution -----------------------------------------
+# Measured in BENCHMARKS.md, "Accuracy: linear model against the exact Gaussian", "4D (second-order
+# filter) and 2D (white noise)" and "Robustness (issue 8)".
+#: cumulative probability lost through the faces above which a run warns (issue 8's default):
+#: 1e-3 is below the L1 error PI reaches against the exact solution at 10 t_p on the default
+#: grid (BENCHMARKS, 6e-4 .. 9e-4 per marginal), i.e. the point where the loss starts to matter
+LOSS_WARN = 1e-3
+#: ... and above which it stops (unless allowed): every PDF of the result then misses >= 1 % of
+#: its mass, an L1 error of at least 1e-2 on its own - ten times the accuracy PI reaches on the
+#: default grid, so the numbers are wrong beyond what the method is trusted for
+LOSS_HARD = 1e-2
+#: noise spread of one step / node spacing below which the step's kernel is sub-grid: the
+#: spread per step no longer spans a cell, so what the grid represents of each step's diffusion
+#: is the spline projection, whose error accumulates over the steps (h^p / dt;
+#: measured: 2D white noise on 121 x 81, ratio 0.3, L1 5.6e-3 at 10 t_p, 6x the 3D error with
+#: ratio 1.3 on the same (x1, x2) grid, BENCHMARKS "Path integration")
+KERNEL_RATIO_MIN = 1.0
+#: largest CFL-like ratio |drift| dt / h verified accurate: the dt = 0.02 t_p row of
+#: BENCHMARKS' PI accuracy table has 10.5 (x1) and 9.1 (x2) with L1 <= 1.9e-3 against the exact
+#: solution, B-F3 on 361 x 241 (x1 in [-2.5, 3.5], x2 in [-2, 2], dt = t_p/100) has 11.6
+#: (x1) and 18.8 (x2) with L1 0.0116 against MCS, and D-F3 on its default 1663 x 1001 x 15
+#: (adaptive box, dt = t_p/100) 50.4 (x1) and 72.24 (x2) with L1 0.0108 / 0.0146 (the target
+#: 0.015 met); beyond that the pullback's single backward RK4 step and the first-order
+#: face-loss estimate are outside what has been measured
+CFL_MAX = 72.24
