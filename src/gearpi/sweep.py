@@ -29,6 +29,7 @@ import math
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -361,31 +362,9 @@ def run_sweep(base: dict, params: Sequence[Param], output: str | Path, *, method
     folder.mkdir(parents=True, exist_ok=True)
     report = SweepReport(None, Path(output))
     results: dict[tuple, xr.Dataset] = {}
-    todo = []
-    for pt in points:
-        ds = _cached(folder / f"{pt.hash(method)}.nc", method)
-        if ds is None:
-            todo.append(pt)
-        else:
-            results[pt.index] = ds
-            report.cached.append(pt.label)
-            _record(report, pt, ds)
+    todo = _read_cache(points, folder, method, report, results)
     bar = tqdm(total=len(todo), unit="point", desc="sweep", disable=not progress)
-
-    def done(pt: Point, status: str, value) -> None:
-        bar.update(1)
-        if isinstance(value, xr.Dataset):
-            write_result(value, folder / f"{pt.hash(method)}.nc")
-            results[pt.index] = value
-            report.computed.append(pt.label)
-            _record(report, pt, value)
-            if status == "warning":
-                bar.write(f"point {pt.label}: {report.warned[pt.label]}")
-        else:
-            report.failed[pt.label] = value
-            report.status[pt.label] = status
-            bar.write(f"point {pt.label} {status}: {value}")
-
+    done = partial(_done, report, results, folder, method, bar)
     try:
         if todo and workers == 0:
             for pt in todo:
@@ -398,6 +377,40 @@ def run_sweep(base: dict, params: Sequence[Param], output: str | Path, *, method
                            report.status)
     write_result(report.dataset, output)
     return report
+
+
+def _read_cache(points: list[Point], folder: Path, method: str, report: SweepReport,
+                results: dict) -> list[Point]:
+    """Put the points cached in ``folder`` into ``results`` and ``report``; the others, to
+    run."""
+    todo = []
+    for pt in points:
+        ds = _cached(folder / f"{pt.hash(method)}.nc", method)
+        if ds is None:
+            todo.append(pt)
+        else:
+            results[pt.index] = ds
+            report.cached.append(pt.label)
+            _record(report, pt, ds)
+    return todo
+
+
+def _done(report: SweepReport, results: dict, folder: Path, method: str, bar, pt: Point,
+          status: str, value) -> None:
+    """A point's task returned (:func:`run_point`): cache and record its result, or record
+    why it has none; one line on the progress bar unless it is "ok"."""
+    bar.update(1)
+    if isinstance(value, xr.Dataset):
+        write_result(value, folder / f"{pt.hash(method)}.nc")
+        results[pt.index] = value
+        report.computed.append(pt.label)
+        _record(report, pt, value)
+        if status == "warning":
+            bar.write(f"point {pt.label}: {report.warned[pt.label]}")
+    else:
+        report.failed[pt.label] = value
+        report.status[pt.label] = status
+        bar.write(f"point {pt.label} {status}: {value}")
 
 
 def _record(report: SweepReport, pt: Point, ds: xr.Dataset) -> None:
