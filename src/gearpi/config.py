@@ -31,9 +31,10 @@ from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
 from .model.presets import FILTER_PRESETS
 from .model.sde import case_c_steps_per_period
+from .tolerances import SAME_INSTANT_RTOL
 
 #: relative tolerance under which two instants of a schedule are taken as one
-MERGE_RTOL = 1e-12
+MERGE_RTOL = SAME_INSTANT_RTOL
 
 
 class ConfigError(ValueError):
@@ -540,7 +541,7 @@ class Config(_Section):
     @property
     def time_scale(self) -> float:
         """Model time per config time unit: ``t_p`` for ``"periods"``, else 1."""
-        return 2.0 * math.pi / self.model.Omega_h if self.time.unit == "periods" else 1.0
+        return self.gear().t_p if self.time.unit == "periods" else 1.0
 
     def save_times(self) -> list[float]:
         """Save times in model time (``[time] save``, or just ``end``). With ``end =
@@ -549,7 +550,7 @@ class Config(_Section):
         engines keep only the final period, :mod:`gearpi.stationary`)."""
         if self.time.stationary:
             k = self.time.save_phases
-            t_p = 2.0 * math.pi / self.model.Omega_h
+            t_p = self.gear().t_p
             return [j * t_p / k for j in range(self.time.max_periods * k + 1)]
         save = self.time.save if self.time.save is not None else [self.time.end]
         return [s * self.time_scale for s in save]
@@ -639,11 +640,6 @@ def config_from_dict(data: dict) -> Config:
         cfg = Config.model_validate(data)
     except ValidationError as err:
         raise ConfigError(_format_error(err, Config)) from None
-    g = cfg.grid
-    if any(a is not None and None in (a.min, a.max) for a in (g.x1, g.x2, g.x3, g.x4)):
-        from .grid import resolve_grid  # an axis given in part: its defaults must fit
-
-        resolve_grid(cfg)
     return cfg
 
 

@@ -17,10 +17,18 @@ import math
 import numpy as np
 
 from .config import Config
-from .grid import (
+from .defaults import (  # the measured thresholds (the section of each: gearpi.defaults)
     BOX_NODES_PER_NOISE_STD,
+    CASE_C_PHASE_MAX,
+    CFL_MAX,
+    KERNEL_RATIO_MIN,
+    LOSS_HARD,
+    LOSS_WARN,
     MAX_DEFAULT_NODES_BOX,
     NODES_PER_NOISE_STD,
+    case_c_steps_per_period,
+)
+from .grid import (
     Grid,
     default_xnodes,
     longest_pi_step,
@@ -28,30 +36,9 @@ from .grid import (
     resolve_grid,
     response_noise_std,
 )
-from .model.sde import CASE_C_PHASE_MAX, case_c_phase_per_step, case_c_steps_per_period
+from .model.gear import gear_accel_array, white_noise_variance
+from .model.sde import case_c_phase_per_step
 
-#: cumulative probability lost through the faces above which a run warns (issue 8's default):
-#: 1e-3 is below the L1 error PI reaches against the exact solution at 10 t_p on the default
-#: grid (BENCHMARKS, 6e-4 .. 9e-4 per marginal), i.e. the point where the loss starts to matter
-LOSS_WARN = 1e-3
-#: ... and above which it stops (unless allowed): every PDF of the result then misses >= 1 % of
-#: its mass, an L1 error of at least 1e-2 on its own - ten times the accuracy PI reaches on the
-#: default grid, so the numbers are wrong beyond what the method is trusted for
-LOSS_HARD = 1e-2
-#: noise spread of one step / node spacing below which the step's kernel is sub-grid: the
-#: spread per step no longer spans a cell, so what the grid represents of each step's diffusion
-#: is the spline projection, whose error accumulates over the steps (h^p / dt, FIELD-NOTES;
-#: measured: 2D white noise on 121 x 81, ratio 0.3, L1 5.6e-3 at 10 t_p, 6x the 3D error with
-#: ratio 1.3 on the same (x1, x2) grid, BENCHMARKS "Path integration")
-KERNEL_RATIO_MIN = 1.0
-#: largest CFL-like ratio |drift| dt / h verified accurate: the dt = 0.02 t_p row of
-#: BENCHMARKS' PI accuracy table has 10.5 (x1) and 9.1 (x2) with L1 <= 1.9e-3 against the exact
-#: solution, B-F3 on 361 x 241 (x1 in [-2.5, 3.5], x2 in [-2, 2], dt = t_p/100) has 11.6
-#: (x1) and 18.8 (x2) with L1 0.0116 against MCS, and D-F3 on its default 1663 x 1001 x 15
-#: (adaptive box, dt = t_p/100) 50.4 (x1) and 72.24 (x2) with L1 0.0108 / 0.0146 (the target
-#: 0.015 met); beyond that the pullback's single backward RK4 step and the first-order
-#: face-loss estimate are outside what has been measured
-CFL_MAX = 72.24
 #: filter axes: the filter output is sampled to +-5 stationary std for the drift bound (the
 #: default filter axis span, gearpi.grid.FILTER_HALF_WIDTH_STD)
 FS_SPAN_STD = 5.0
@@ -62,7 +49,20 @@ FACE_KEYS = {"lo": "min", "hi": "max"}
 
 
 class GuardError(RuntimeError):
-    """A run stopped by a guard; ``str(err)`` is one line saying what to change."""
+    """A run stopped by a guard; ``str(err)`` is one line saying what to change.
+
+    Parameters
+    ----------
+    message : str
+        One line: what the guard found and what to change.
+    figures : dict, optional
+        The guard's numbers (name -> float or str), e.g. the face, the probability it lost
+        and the limit; a refused run's status carries them (:func:`gearpi.api.status_of`).
+    """
+
+    def __init__(self, message: str, figures: dict | None = None):
+        super().__init__(message)
+        self.figures = dict(figures or {})
 
 
 def _face_key(face: str, grid: Grid) -> str:
@@ -98,7 +98,8 @@ def loss_messages(losses: dict[str, float], grid: Grid, *, allow: bool = False,
         v, f = bad[0]
         raise GuardError(f"loss error: {v:.3g} of the probability left the grid through face "
                          f"{f} (> {hard:g}); widen {_face_key(f, grid)}, or pass --allow-loss "
-                         "to accept a result that misses this mass")
+                         "to accept a result that misses this mass",
+                         {"face": f, "loss": v, "limit": hard})
     return [f"warning: {v:.3g} of the probability left the grid through face {f} "
             f"(> {warn:g}); widen {_face_key(f, grid)}" for v, f in bad]
 
@@ -108,7 +109,8 @@ def check_finite_step(mass: float, defect: float, step: int, t: float, t_p: floa
     propagates into the trapezoid sum that gives them, so this costs nothing per step."""
     if not (math.isfinite(mass) and math.isfinite(defect)):
         raise GuardError(f"PDF error: NaN/Inf in the PDF at step {step}, t = {t:.6g} "
-                         f"({t / t_p:.4g} t_p); reduce pi.dt or check the model parameters")
+                         f"({t / t_p:.4g} t_p); reduce pi.dt or check the model parameters",
+                         {"step": step, "t": t})
 
 
 class LossError(GuardError):
@@ -141,7 +143,7 @@ class StepGuard:
             try:
                 loss_messages(self.cum, self.grid, hard=self.hard)
             except GuardError as err:
-                raise LossError(str(err)) from None
+                raise LossError(str(err), err.figures) from None
 
 
 def check_finite_result(ds) -> None:
@@ -149,9 +151,11 @@ def check_finite_result(ds) -> None:
     if "nonfinite_fraction" in ds and float(ds["nonfinite_fraction"].max()) > 0:
         k = int(np.argmax(ds["nonfinite_fraction"].values > 0))
         t = float(ds.time[k])
-        raise GuardError(f"sample error: {float(ds['nonfinite_fraction'][k]):.3g} of the "
+        fraction = float(ds["nonfinite_fraction"][k])
+        raise GuardError(f"sample error: {fraction:.3g} of the "
                          f"samples are NaN/Inf at t = {t:.6g} ({t / ds.attrs['t_p']:.4g} t_p); "
-                         "reduce mcs.dt or check the model parameters")
+                         "reduce mcs.dt or check the model parameters",
+                         {"nonfinite_fraction": fraction, "t": t})
 
 
 # -- resolution of the kernel and the flow (PI) -----------------------------------------------
@@ -159,10 +163,8 @@ def noise_spread(cfg: Config, dt: float) -> tuple[str, float]:
     """(axis the noise enters, std of one step's noise increment along it)."""
     flt = cfg.noise_filter()
     if flt.n_states == 0:
-        from .model.gear import white_noise_variance
-
         gp = cfg.gear().params()
-        tp = 2 * math.pi / cfg.model.Omega_h
+        tp = cfg.gear().t_p
         v = max(white_noise_variance(t, dt, gp) for t in np.linspace(0, tp, N_PHASE))
         return "x2", math.sqrt(max(v, 0.0))
     _, Q = flt.transition(dt)
@@ -171,11 +173,9 @@ def noise_spread(cfg: Config, dt: float) -> tuple[str, float]:
 
 def _max_accel(cfg: Config, grid: Grid) -> float:
     """Largest |dx2/dt| over the grid box corners, a mesh period and F_s in +-5 std."""
-    from .model.gear import gear_accel_array
-
     flt = cfg.noise_filter()
     fs_max = FS_SPAN_STD * math.sqrt(flt.variance) if flt.n_states else 0.0
-    tp = 2 * math.pi / cfg.model.Omega_h
+    tp = cfg.gear().t_p
     t, x1, x2, fs = np.meshgrid(np.linspace(0, tp, N_PHASE), [grid["x1"].min, grid["x1"].max],
                                 [grid["x2"].min, 0.0, grid["x2"].max], [-fs_max, 0.0, fs_max],
                                 indexing="ij")
@@ -207,8 +207,8 @@ def _case_c_realignment(cfg: Config, grid: Grid) -> list[str]:
     121 nodes, realigning after 156, met it at period 21)."""
     if cfg.model.case != "C" or not cfg.time.stationary or "x3" not in grid.names:
         return []
-    gp = cfg.gear().params()
-    t_p = 2.0 * math.pi / gp.Omega_h
+    gear = cfg.gear()
+    gp, t_p = gear.params(), gear.t_p
     turns = gp.lam * grid["x3"].h * t_p * cfg.time.max_periods / (2.0 * math.pi)
     if turns <= 1.0:  # realigned at most once by the cap (or no noise: never)
         return []

@@ -16,8 +16,10 @@ import numpy as np
 import xarray as xr
 
 from . import __version__
+from .checkpoint import write_atomic
 from .config import Config
 from .grid import Grid
+from .model.physical import derived_attrs
 
 _LONG_NAMES = {
     "x1": ("q, dynamic minus static transmission error / half backlash", "1"),
@@ -70,15 +72,13 @@ def make_result(
         gearpi_version=__version__,
         case=cfg.model.case,
         noise=cfg.noise.preset if cfg.noise.preset not in (None, "none") else cfg.noise.kind,
-        t_p=2.0 * np.pi / cfg.model.Omega_h,
+        t_p=cfg.gear().t_p,
         t_p_units="1",  # the mesh period in the units of time (ms in physical units)
         threads=os.cpu_count() or 1,
         machine=platform.machine(),
         python=platform.python_version(),
     )
     if cfg.physical is not None:  # the derived SI numbers next to the dimensionless ones
-        from .model.physical import derived_attrs
-
         ds.attrs.update(derived_attrs(cfg.physical.build()))
     for k, v in (attrs or {}).items():
         ds.attrs[k] = v
@@ -94,8 +94,6 @@ def write_result(ds: xr.Dataset, path: str | Path) -> Path:
     into a full file system itself failed inside a destructor (no clean exception) in one try
     and crashed the process (segfault) in another (16 KiB tmpfs, issue 8)."""
     import dask
-
-    from .checkpoint import write_atomic
 
     path = Path(path)
     # with a dask.distributed client active xarray would guard the write with a distributed

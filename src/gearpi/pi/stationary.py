@@ -1,0 +1,59 @@
+"""PI to the periodic steady state, ``[time] end = "stationary"`` (:mod:`gearpi.stationary`:
+the criterion, the saved period and the result's convergence record)."""
+
+from __future__ import annotations
+
+import xarray as xr
+
+from ..analysis import l1_distance
+from ..config import Config
+from ..grid import Grid
+from ..stationary import Convergence, final_period, phase_index, refuse_checkpoint
+from .solver import PIEngine
+
+
+def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | None = None,
+                        checkpoint=None, grid: Grid | None = None) -> xr.Dataset:
+    """PI to the periodic steady state (:mod:`gearpi.stationary`). The engine runs its normal
+    loop over the candidate saves of :meth:`Config.save_times`; its ``on_save`` hook compares
+    each period sample with the previous one, keeps only the last ``save_phases + 1`` saves
+    and stops the run when :class:`~gearpi.stationary.Convergence` says so.
+
+    Parameters
+    ----------
+    cfg : Config
+        The run, with ``[time] end = "stationary"``.
+    progress, pullback, grid
+        As :func:`gearpi.pi.solve_pi`.
+    checkpoint : Checkpointer, optional
+        Only one without a folder (the stop-on-signal control and the per-step guard): the
+        convergence history is not part of the engine's state.
+
+    Returns
+    -------
+    xarray.Dataset
+        The final mesh period (1 or ``save_phases + 1`` save times) with the convergence
+        record (``stationary_*`` variables over ``period`` and attributes).
+
+    Raises
+    ------
+    CheckpointRefused
+        A checkpoint with a folder.
+    """
+    refuse_checkpoint(checkpoint)
+    eng = PIEngine(cfg, pullback, grid)
+    conv = Convergence.of(cfg, "pi")
+    k, t_p = cfg.time.save_phases, cfg.gear().t_p
+    x1, x2 = eng.grid["x1"].nodes, eng.grid["x2"].nodes
+
+    def on_save(saved_t: list, saved: list) -> bool:
+        stop = False
+        j = phase_index(saved_t[-1], t_p, k)
+        if j > 0 and j % k == 0:  # a period sample; the previous one is k saves back
+            stop = conv.check(l1_distance(saved[-1][1], saved[-1 - k][1], x1, x2),
+                              saved[-1][2])
+        del saved_t[: -(k + 1)], saved[: -(k + 1)]
+        return stop
+
+    ds = eng.run(progress, checkpoint, on_save=on_save)
+    return conv.annotate(final_period(ds, k))
