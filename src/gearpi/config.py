@@ -279,6 +279,25 @@ class MCSConfig(_Section):
     chunk_size: Annotated[int, Field(ge=1)] = 65_536
 
 
+class FirstPassageConfig(_Section):
+    """First-passage reliability (:mod:`gearpi.first_passage`, docs/first-passage.md):
+    ``event = "contact_loss"`` (x1 crossing 1 downwards), ``"back_impact"`` (x1 reaching -1),
+    ``"below"`` (x1 < ``level``) or ``"above"`` (x1 > ``level``)."""
+
+    event: Literal["contact_loss", "back_impact", "below", "above"]
+    level: float | None = None
+
+    @model_validator(mode="after")
+    def _level(self):
+        if self.event in ("below", "above") and self.level is None:
+            rel = "<" if self.event == "below" else ">"
+            raise ValueError(f"event = {self.event!r} needs level = a number (x1 {rel} level)")
+        if self.event in ("contact_loss", "back_impact") and self.level is not None:
+            raise ValueError(f"event = {self.event!r} has its own level; leave level out "
+                             "(or use event = 'below'/'above')")
+        return self
+
+
 class PhysicalConfig(_Section):
     """Physical gear data in SI units (paper Appendix, eqs. A5-A11; docs/physical.md), an
     alternative to the dimensionless ``[model]`` numbers: when present, the derived ``zeta,
@@ -479,6 +498,7 @@ class Config(_Section):
     pi: PIConfig = PIConfig()
     mcs: MCSConfig = MCSConfig()
     physical: PhysicalConfig | None = None
+    first_passage: FirstPassageConfig | None = None
 
     @model_validator(mode="before")
     @classmethod
@@ -505,6 +525,9 @@ class Config(_Section):
                 "inside the cosine of cases C and D is undefined; use case A or B, or a filter"
             )
         self._resolvable_times()
+        if self.first_passage is not None and self.time.stationary:
+            raise ValueError("first_passage with time.end = 'stationary': not supported yet; "
+                             "give a numeric time.end")
         if self.physical is not None:  # valid SI input that looks like a unit mistake
             import warnings
 

@@ -23,6 +23,7 @@ import numpy as np
 from numba.typed import List as TypedList
 
 from ..config import Config
+from ..first_passage import event_code
 from ..grid import Grid
 from ..model.gear import GearParams
 from ..reliability import BACKSIDE_LEVEL, CONTACT_LEVEL
@@ -74,6 +75,8 @@ class Plan(NamedTuple):
     mark_save: np.ndarray  # (n_marks,) int64
     mark_sign: np.ndarray  # (n_marks,) int64
     window: np.ndarray  # (n_save, 2): model times (start, end) of each crossing window
+    #: first passage (issue 18): (event code, level) of gearpi.first_passage; code 0: none
+    fp: np.ndarray = np.zeros(2)
 
     @property
     def d(self) -> int:
@@ -108,6 +111,8 @@ class Tally:
     cross_x_sq: np.ndarray
     size: np.ndarray  # (n_chunks,) samples per chunk of a part; () total of a merged tally
     next_chunk: int = 0
+    #: paths per first-passage step index (n_steps + 1,), (0,) without [first_passage]
+    fp_count: np.ndarray | None = None
 
     @classmethod
     def zeros(cls, plan: Plan, n_chunks: int | None = None) -> Tally:
@@ -127,6 +132,8 @@ class Tally:
             np.zeros((s, 2, plan.n_lev)),
             np.zeros((s, 2, ne)),
             np.zeros(lead, np.int64),
+            fp_count=np.zeros(lead + ((plan.consts.shape[0] + 1) if plan.fp[0] else 0,),
+                              np.int64),
         )
 
     #: the integer count arrays (summed over chunks in any order, exactly)
@@ -149,6 +156,8 @@ class Tally:
             c = np.cumsum(part.cross[j], axis=-1)[..., :n_lev].astype(float)
             self.cross_sq += c * c / part.size[j]
             self.cross_x_sq += part.cross_x[j].astype(float) ** 2 / part.size[j]
+        if self.fp_count is not None and part.fp_count is not None:
+            self.fp_count += part.fp_count.sum(axis=0)
         self.size = self.size + part.size.sum()
         self.next_chunk += part.sums.shape[0]
 
@@ -183,7 +192,7 @@ def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
                      plan.lev, plan.n_lev, plan.extra, plan.mark_ptr, plan.mark_save,
                      plan.mark_sign, states, offsets, fresh, part.marg, part.joint,
                      part.outside, part.sums, part.sums2, part.above, part.above_x,
-                     part.cross, part.cross_x)
+                     part.cross, part.cross_x, plan.fp, part.fp_count)
     return part
 
 
@@ -293,7 +302,7 @@ def make_plan(cfg: Config, grid: Grid, step_times=None, *, times=None, save=None
                 gp.case <= 1, lo, inv_h, nbin, len(save), int(cfg.mcs.seed),
                 int(cfg.mcs.n_samples), int(cfg.mcs.chunk_size),
                 np.array([x1.nodes[0], 1.0 / x1.h]), x1.n, np.array(EXTRA_LEVELS),
-                mark_ptr, mark_save, mark_sign, window)
+                mark_ptr, mark_save, mark_sign, window, np.array(event_code(cfg)))
     return plan, times, dt
 
 

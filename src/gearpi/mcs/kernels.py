@@ -42,6 +42,7 @@ import numpy as np
 from ..model.gear import loading, mesh_stiffness_piece, white_noise_variance
 from ..model.noise import van_loan
 from ..model.sde import rk4_gear_stages
+from .fp_kernels import fp_start, fp_update
 
 SCHEME_RKM, SCHEME_REFERENCE = 0, 1
 SCHEMES = ("rkm", "reference")
@@ -387,7 +388,7 @@ def _apply_marks(i, mark_ptr, mark_save, mark_sign, bc, bx, cross, cross_x):
 def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
                    lo, inv_h, nbin, lev, n_lev, extra, mark_ptr, mark_save, mark_sign,
                    state, fresh, marg, joint, outside, sums, sums2, above, above_x, cross,
-                   cross_x):
+                   cross_x, fp, fp_count):
     """Simulate ``n`` samples with generator ``rng``; add their histograms, moment sums and
     counts.
 
@@ -407,6 +408,8 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
     (:func:`_record_levels`), ``cross`` (n_save, 2, n_lev + 1) (difference arrays),
     ``cross_x`` (n_save, 2, n_extra) (:func:`_count_crossings`), all int64. The random stream
     is consumed in a fixed order, so the result depends only on ``rng``'s state and ``n``.
+    First passage (issue 18, :mod:`.fp_kernels`): ``fp`` (2,) event code and level,
+    ``fp_count`` (n_steps + 1,) int64 paths per first-passage step index (added to).
     """
     d = 2 + nf
     n_steps = consts.shape[0]
@@ -424,6 +427,8 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
     W = np.zeros((6, BLOCK))
     x = np.empty(4)
     idx = np.zeros(4, dtype=np.int64)
+    alive = np.zeros(BLOCK, dtype=np.bool_)
+    armed = np.zeros(BLOCK, dtype=np.bool_)
     for start in range(0, n, BLOCK):
         m = min(BLOCK, n - start)
         if carry and not fresh:
@@ -444,6 +449,7 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
             J[i] = level_index(X1[i], a0, lh, n_lev)
         bc[:] = 0
         bx[:] = 0
+        fp_start(m, X1, fp, alive, armed, fp_count)
         if save_at[0] >= 0:
             for i in range(m):
                 x[0], x[1], x[2], x[3] = X1[i], X2[i], Z0[i], Z1[i]
@@ -459,6 +465,7 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
                     for j in range(n_post):
                         W[3 + j, i] = rng.standard_normal()
             advance_block(c, m, X1, X2, Z0, Z1, W, gp, scheme, lin)
+            fp_update(k + 1, m, X1, fp, alive, armed, fp_count)
             _count_crossings(m, X1, XP, J, a0, lh, n_lev, extra, bc, bx)
             _apply_marks(k + 1, mark_ptr, mark_save, mark_sign, bc, bx, cross, cross_x)
             s = save_at[k + 1]
@@ -477,7 +484,7 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
 def simulate_batch(gens, sizes, consts, save_at, init, gp, nf, out, scheme, lin,
                    lo, inv_h, nbin, lev, n_lev, extra, mark_ptr, mark_save, mark_sign,
                    states, offsets, fresh, marg, joint, outside, sums, sums2, above, above_x,
-                   cross, cross_x):
+                   cross, cross_x, fp, fp_count):
     """:func:`simulate_chunk` for chunk ``j`` of the batch with ``gens[j]`` (a typed list of
     ``numpy.random.Generator``) into slot ``j`` of every output (leading axis: chunk).
     ``states`` (sum of sizes, 4) with chunk ``j`` in rows ``offsets[j]:offsets[j + 1]``, or
@@ -488,4 +495,4 @@ def simulate_batch(gens, sizes, consts, save_at, init, gp, nf, out, scheme, lin,
         simulate_chunk(gens[j], sizes[j], consts, save_at, init, gp, nf, out, scheme, lin,
                        lo, inv_h, nbin, lev, n_lev, extra, mark_ptr, mark_save, mark_sign,
                        st, fresh, marg[j], joint[j], outside[j], sums[j], sums2[j], above[j],
-                       above_x[j], cross[j], cross_x[j])
+                       above_x[j], cross[j], cross_x[j], fp, fp_count[j])

@@ -75,7 +75,7 @@ def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
     return ds
 
 
-_TALLY_FIELDS = (*Tally.PER_SAVE, "size")
+_TALLY_FIELDS = (*Tally.PER_SAVE, "size", "fp_count")
 
 
 def _tally_state(tally: Tally, wall: float) -> tuple[dict, dict]:
@@ -199,6 +199,11 @@ def assemble(cfg: Config, grid: Grid, plan: Plan, tally: Tally, times, dt,
         ds[name].attrs["description"] = ("crossings per path per unit model time, averaged "
                                           "over (crossing_window_start, time]")
     ds.attrs["counting"] = COUNTING_NOTE
+    if plan.fp[0]:  # [first_passage] (issue 18)
+        from ..first_passage import add_to_result, mcs_survival
+
+        fp_vars, fp_coords = mcs_survival(times, tally.fp_count, n)
+        ds = add_to_result(ds, cfg, fp_vars, fp_coords, tally.fp_count[0] / n)
     return ds
 
 

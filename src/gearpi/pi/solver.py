@@ -39,6 +39,8 @@ from ..config import Config
 from ..grid import Axis, Grid, resolve_grid
 from ..io import make_result
 from ..model.gear import backlash_array, white_noise_variance
+from .absorb import add_to_result as fp_result
+from .absorb import pi_setup
 from .box import bin_average_matrix, next_box, outside_mass
 from .kernel import Kernel1D, gaussian_kernel
 from .pullback import MODE_BACKWARD, MODE_EVENT, MODE_NEWTON, pullback, step_constants
@@ -306,6 +308,8 @@ class PIEngine:
                                           "box_x1_min", "box_x1_max", "box_x2_min",
                                           "box_x2_max")}
         self.timing = {"x": 0.0, "z": 0.0, "other": 0.0}
+        #: the absorbing event region of [first_passage] (issue 18), None without it
+        self.fp = pi_setup(self)
 
     # -- operators on the state ------------------------------------------------------------
     def z_step(self, t: float, h: float) -> dict:
@@ -395,15 +399,23 @@ class PIEngine:
     def finish_step(self, t1: float, dt: float, m_before: float, losses: dict) -> None:
         """Clip negatives, renormalise to ``m_before - losses``, record the step."""
         t0 = time.perf_counter()
+        # [first_passage]: the event region's probability, removed before the clipping so
+        # that its interpolation ripples count with their sign (pi.absorb)
+        absorbed = 0.0 if self.fp is None else self.fp(self.p, self.box[0], self.red.w["x1"],
+                                                       self.red.w["x2"], self.red.wz)
         m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"], self.red.w["x2"],
                                               self.red.wz)
+        m_raw += absorbed
         loss = sum(losses.values())
         target = m_before - loss
         self.p *= target / m_raw
+        absorbed *= target / m_raw
         h = self.history
         h["t"].append(t1)
         h["dt"].append(dt)
-        h["mass"].append(target)
+        h["mass"].append(target - absorbed)
+        if self.fp is not None:
+            h["first_passage"].append(absorbed)
         h["loss"].append(loss)
         h["defect"].append(m_raw / target - 1.0)
         h["clipped_mass"].append(clipped)
@@ -612,8 +624,9 @@ class PIEngine:
         }
         for f in self.faces:
             attrs[f"loss_{f}"] = float(np.sum(h[f"loss_{f}"]))
-        return make_result(self.cfg, "pi", self.grid, saved_t, marg, joint, mass,
-                           data_vars=data_vars, attrs=attrs)
+        ds = make_result(self.cfg, "pi", self.grid, saved_t, marg, joint, mass,
+                         data_vars=data_vars, attrs=attrs)
+        return ds if self.fp is None else fp_result(self.fp, ds, self.cfg, h)
 
 
 def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,

@@ -1,0 +1,160 @@
+"""First-passage reliability (issue 18): event definitions, survival, density and hazard.
+
+The event of ``[first_passage]`` is detected on **the chain's state at the step ends**: the
+first-passage time is
+
+.. math::  T = \\min\\{t_k : x_1(t_k) \\in E\\},
+
+``t_k`` the step times of the chain (:mod:`gearpi.model.sde`; ``t_0 = 0``), ``E`` the event
+region of x1. PI and MCS apply this one rule: PI removes the density in ``E`` after every step
+(:mod:`gearpi.pi.absorb`), MCS marks each path at the first step end in ``E``
+(:mod:`gearpi.mcs.fp_kernels`). Why at the step ends: the chain is defined there (a step is
+``Z(dt/2) X(dt) Z(dt/2)`` and ``Z`` does not move x1, so x1 at the step end is x1 after the
+gear step, whatever the merged half steps); an interpolated crossing inside the step would
+need each path's pair of states, which a density method does not have. A crossing and
+re-crossing inside one step is missed by both alike (x1 is C^1, ``x1' = x2``: the missed
+excursions are O(dt^2) in depth).
+
+Events (``E`` and the arming condition):
+
+- ``"below"``: ``x1 < level``; ``"above"``: ``x1 > level``; ``"back_impact"``: ``x1 < -1``;
+- ``"contact_loss"``: x1 crossing 1 downwards: a path is *armed* at the first step end with
+  ``x1 > 1`` (at once if it starts there) and the event is its first later step end with
+  ``x1 <= 1``. PI carries one density and so supports it only when the initial PDF has
+  (numerically) no mass at ``x1 <= 1`` (every path armed at t = 0).
+
+A path that starts in ``E`` has ``T = 0``: ``S(0) = P(x_1(0) \\notin E)``.
+
+Estimators on the step times ``t_k`` (``fp_time``), with ``S_k = P(T > t_k)``:
+
+- survival ``S(t) = P(T > t)``;
+- first-passage density ``f(t_k) = (S_{k-1} - S_k) / (t_k - t_{k-1})``, the step's
+  ``-dS/dt`` (NaN at ``t_0``: the atom ``1 - S(0)`` is the attribute ``fp_initial``);
+- hazard ``h(t_k) = f(t_k) / S_{k-1}``, the event rate among the survivors of the step's start
+  (``h = f / S``).
+
+MCS: ``S_k = 1 - D_k / n`` with ``D_k`` the paths whose event came at or before ``t_k`` (no
+censoring: the Kaplan-Meier estimate is this fraction), bands the Wilson score interval at
+:data:`CONFIDENCE` (binomial ``n``); hazard bands the Wilson interval of the step's ``d_k``
+events among its ``r_k = n - D_{k-1}`` paths at risk, divided by the step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .reliability import BACKSIDE_LEVEL, CONTACT_LEVEL
+
+#: event codes of the kernels (0: no first-passage bookkeeping)
+FP_NONE, FP_BELOW, FP_ABOVE, FP_CONTACT = 0, 1, 2, 3
+#: two-sided confidence of the MCS bands
+CONFIDENCE = 0.95
+#: PI: initial mass at x1 <= 1 under which every path counts as armed for contact_loss
+CONTACT_ARMED_TOL = 1e-9
+
+
+def event_code(cfg) -> tuple[int, float]:
+    """``(code, level)`` of ``cfg.first_passage`` (``(FP_NONE, nan)`` when absent)."""
+    fp = cfg.first_passage
+    if fp is None:
+        return FP_NONE, math.nan
+    if fp.event == "contact_loss":
+        return FP_CONTACT, CONTACT_LEVEL
+    if fp.event == "back_impact":
+        return FP_BELOW, BACKSIDE_LEVEL
+    return (FP_BELOW if fp.event == "below" else FP_ABOVE), float(fp.level)
+
+
+def event_label(cfg) -> str:
+    """A one-line description of the event, e.g. ``"x1 < -1 (back_impact)"``."""
+    code, a = event_code(cfg)
+    if code == FP_CONTACT:
+        return f"x1 crossing {a:g} downwards (contact_loss)"
+    return f"x1 {'<' if code == FP_BELOW else '>'} {a:g} ({cfg.first_passage.event})"
+
+
+def wilson_interval(k, n, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray]:
+    """Wilson score interval of a binomial proportion ``k / n`` (arrays broadcast): bounds
+    ``(c -+ w)`` with ``c = (p + z^2 / 2n) / (1 + z^2 / n)``,
+    ``w = z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n)``, ``z`` the normal quantile
+    of ``(1 + confidence) / 2``. NaN where ``n = 0``."""
+    from scipy.stats import norm
+
+    k, n = np.asarray(k, dtype=float), np.asarray(n, dtype=float)
+    z = float(norm.ppf(0.5 * (1.0 + confidence)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = k / n
+        d = 1.0 + z * z / n
+        c = (p + z * z / (2 * n)) / d
+        w = z * np.sqrt(np.maximum(p * (1 - p) / n + z * z / (4 * n * n), 0.0)) / d
+    return np.clip(c - w, 0.0, 1.0), np.clip(c + w, 0.0, 1.0)
+
+
+def _density_hazard(times: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    dt = np.diff(times)
+    f = np.concatenate([[np.nan], (s[:-1] - s[1:]) / dt])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        h = np.concatenate([[np.nan], f[1:] / s[:-1]])
+    return f, h
+
+
+_ATTRS = {
+    "survival": ("P(T > t): no first passage by the step time", "1"),
+    "first_passage_density": ("first-passage density -dS/dt over the step ending at fp_time",
+                              "1/time"),
+    "hazard": ("hazard f / S: event rate among the survivors of the step's start", "1/time"),
+}
+
+
+def _vars(times, s, extra: dict) -> tuple[dict, dict]:
+    f, h = _density_hazard(times, s)
+    out = {"survival": (("fp_time",), s), "first_passage_density": (("fp_time",), f),
+           "hazard": (("fp_time",), h), **extra}
+    return out, {"fp_time": np.asarray(times, dtype=float)}
+
+
+def pi_survival(times, initial_absorbed: float, absorbed) -> tuple[dict, dict]:
+    """PI's variables ``(data_vars, coords)`` over ``fp_time`` = (0, step times) (n + 1,):
+    ``S_0 = 1 - initial_absorbed``, ``S_k = S_{k-1} - absorbed_k`` (the probability removed
+    from the event region at step k, ``step_first_passage``). Probability lost through the
+    grid's faces is not an event: it counts as surviving (``step_loss`` gives it)."""
+    s = (1.0 - initial_absorbed) - np.concatenate([[0.0], np.cumsum(absorbed)])
+    return _vars(times, s, {})
+
+
+def mcs_survival(times, counts, n: int, confidence: float = CONFIDENCE) -> tuple[dict, dict]:
+    """MCS's variables ``(data_vars, coords)`` over ``fp_time`` (n_steps + 1,) from
+    ``counts[k]``, the paths whose first passage is at ``t_k`` (int, (n_steps + 1,)), of
+    ``n`` paths: survival, density, hazard and their Wilson bands (module docstring)."""
+    counts = np.asarray(counts, dtype=np.int64)
+    done = np.cumsum(counts)
+    s = 1.0 - done / n
+    s_lo, s_hi = wilson_interval(n - done, n, confidence)
+    at_risk = n - np.concatenate([[0], done[:-1]])
+    q_lo, q_hi = wilson_interval(counts, at_risk, confidence)
+    dt = np.concatenate([[np.nan], np.diff(times)])
+    extra = {"survival_lower": (("fp_time",), s_lo), "survival_upper": (("fp_time",), s_hi),
+             "hazard_lower": (("fp_time",), q_lo / dt), "hazard_upper": (("fp_time",), q_hi / dt),
+             "first_passage_count": (("fp_time",), counts)}
+    return _vars(times, s, extra)
+
+
+def add_to_result(ds, cfg, data_vars: dict, coords: dict, initial: float):
+    """Put the first-passage variables into the result ``ds`` (in place, returned), with
+    their attributes and ``fp_event``, ``fp_rule``, ``fp_initial`` (= 1 - S(0))."""
+    ds = ds.assign_coords(coords)
+    ds["fp_time"].attrs.update(long_name="step times of the first-passage variables (model "
+                                         "time)", units="1")
+    for name, (dims, values) in data_vars.items():
+        ds[name] = (dims, np.asarray(values))
+    for name, (long_name, units) in _ATTRS.items():
+        ds[name].attrs.update(long_name=long_name, units=units)
+    for name in ("survival_lower", "survival_upper", "hazard_lower", "hazard_upper"):
+        if name in ds:
+            ds[name].attrs.update(long_name=f"Wilson {CONFIDENCE:.0%} bound of "
+                                            f"{name.split('_')[0]}")
+    ds.attrs.update(fp_event=event_label(cfg), fp_initial=float(initial),
+                    fp_rule="event at the first step end with x1 in the event region")
+    return ds
