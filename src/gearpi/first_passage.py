@@ -89,7 +89,9 @@ def wilson_interval(k, n, confidence: float = CONFIDENCE) -> tuple[np.ndarray, n
         d = 1.0 + z * z / n
         c = (p + z * z / (2 * n)) / d
         w = z * np.sqrt(np.maximum(p * (1 - p) / n + z * z / (4 * n * n), 0.0)) / d
-    return np.clip(c - w, 0.0, 1.0), np.clip(c + w, 0.0, 1.0)
+    lo = np.where(k <= 0, 0.0, np.clip(c - w, 0.0, 1.0))  # exact ends (no rounding residue)
+    hi = np.where(k >= n, 1.0, np.clip(c + w, 0.0, 1.0))
+    return np.where(n > 0, lo, np.nan), np.where(n > 0, hi, np.nan)
 
 
 def _density_hazard(times: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
