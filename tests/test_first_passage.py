@@ -238,3 +238,24 @@ def test_case_a_back_impact_10tp_1e6_paths():
     assert lo <= s_pi <= hi, rows[0]
     for k, s_pi, s_mc, lo, hi in rows:
         assert abs(s_pi - s_mc) < 0.01 * s_mc, (k, s_pi, s_mc, lo, hi)
+
+
+def test_plot_survival_and_hazard(tmp_path):
+    """`gearpi plot` writes the survival/hazard figure beside the PDF figure when the result
+    has them (and not otherwise); the panels take ``ax``."""
+    from typer.testing import CliRunner
+
+    from gearpi.cli import app
+    from gearpi.io import write_result
+    from gearpi.plot_first_passage import fig_first_passage, survival_panel
+
+    ds = solve(_mcs_cfg("first_passage.event='above'", "first_passage.level=0.8"), "mcs",
+               progress=False)
+    fig, axes = fig_first_passage(ds)
+    assert len(axes) == 2 and axes[0].get_ylabel().startswith("survival")
+    survival_panel(ds, ax=axes[0], log=True)
+    path = write_result(ds, tmp_path / "fp.nc")
+    out = tmp_path / "fig.png"
+    res = CliRunner().invoke(app, ["plot", str(path), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert out.is_file() and (tmp_path / "fig_survival.png").stat().st_size > 1000

@@ -376,6 +376,11 @@ def plot(
     except UnitsError as err:
         fail(str(err))
     typer.echo(f"wrote {save(fig, output)}")
+    if "survival" in ds:  # [first_passage] (issue 18): survival and hazard, a second file
+        from .plot_first_passage import fig_first_passage
+
+        fp_out = output.with_name(f"{output.stem}_survival{output.suffix or '.png'}")
+        typer.echo(f"wrote {save(fig_first_passage(ds)[0], fp_out)}")
 
 
 @app.command()

@@ -1,0 +1,88 @@
+"""Figures of the first-passage results (issue 18): survival and hazard over time.
+
+Each function takes a result with ``survival(fp_time)`` (:mod:`gearpi.first_passage`) and
+``ax=None`` (a new Agg figure when None) and returns ``(fig, ax)``; time in mesh periods.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .plot import MCS_STYLE, PI_STYLE, new_axes
+
+
+def _periods(ds) -> np.ndarray:
+    """``fp_time`` in mesh periods (``fp_time`` stays in model time in a physical-units
+    file; ``t_p`` there is in ms, hence the model-units ``t_p``)."""
+    from .units import to_dimensionless
+
+    return ds["fp_time"].values / float(to_dimensionless(ds).attrs["t_p"])
+
+
+def _style(ds) -> dict:
+    method = ds.attrs.get("method", "pi")
+    line = {"color": MCS_STYLE["color"], "lw": 1.2} if method == "mcs" else PI_STYLE
+    return {**line, "label": method.upper()}
+
+
+def survival_panel(ds, ax=None, log: bool = False):
+    """Survival ``S(t) = P(T > t)`` of ``ds`` (MCS: with its Wilson band) on ``ax``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result with ``survival(fp_time)`` (``fp_time`` in model time, ``t_p`` attribute).
+    ax : matplotlib.axes.Axes, optional
+        Where to draw (default: a new figure).
+    log : bool
+        Logarithmic survival axis.
+
+    Returns
+    -------
+    fig, ax
+    """
+    fig, ax = new_axes(ax=ax)
+    t = _periods(ds)
+    ax.plot(t, ds["survival"].values, **_style(ds))
+    if "survival_lower" in ds:
+        ax.fill_between(t, ds["survival_lower"].values, ds["survival_upper"].values,
+                        color="0.6", alpha=0.3, lw=0, label="95 % band")
+    if log:
+        ax.set_yscale("log")
+    ax.set_xlabel("$t / t_p$")
+    ax.set_ylabel("survival $S(t) = P(T > t)$")
+    ax.set_title(ds.attrs.get("fp_event", ""), fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return fig, ax
+
+
+def hazard_panel(ds, ax=None):
+    """Hazard ``h(t) = f(t) / S(t)`` per mesh period (``t_p h``) of ``ds`` on ``ax``
+    (parameters as :func:`survival_panel`, without ``log``)."""
+    fig, ax = new_axes(ax=ax)
+    t = _periods(ds)
+    t_p = float(ds["fp_time"].values[-1] / t[-1]) if t[-1] > 0 else 1.0
+    ax.plot(t[1:], t_p * ds["hazard"].values[1:], **_style(ds))
+    if "hazard_lower" in ds:
+        ax.fill_between(t[1:], t_p * ds["hazard_lower"].values[1:],
+                        t_p * ds["hazard_upper"].values[1:], color="0.6", alpha=0.3, lw=0,
+                        label="95 % band")
+    ax.set_xlabel("$t / t_p$")
+    ax.set_ylabel("hazard $t_p\\, h(t)$ (events per period)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return fig, ax
+
+
+def fig_first_passage(ds):
+    """Survival (left) and hazard (right) of one result; returns ``(fig, axes)`` (2,)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9.0, 3.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
+    survival_panel(ds, ax=axes[0])
+    hazard_panel(ds, ax=axes[1])
+    return fig, axes
