@@ -62,6 +62,7 @@ nav:
       - The model: model.md
       - The methods: methods.md
       - The result file: results.md
+      - First passage: first-passage.md
       - Physical units: physical.md
       - Reproducing the paper: paper.md
   - Gallery:

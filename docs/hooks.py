@@ -94,6 +94,9 @@ MEANINGS = {
     "physical.noise_torque_psd": "or its one-sided PSD level",
     "physical.noise_bandwidth": "half-power bandwidth (first order: the corner frequency)",
     "physical.noise_centre": "second order: the PSD's peak frequency",
+    "first_passage.event": "contact_loss (x1 crossing 1 downwards), back_impact (x1 < -1), "
+                           "below (x1 < level) or above (x1 > level); docs/first-passage.md",
+    "first_passage.level": "the level a of below/above",
 }
 
 
