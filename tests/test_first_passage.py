@@ -259,3 +259,34 @@ def test_plot_survival_and_hazard(tmp_path):
     res = CliRunner().invoke(app, ["plot", str(path), "-o", str(out)])
     assert res.exit_code == 0, res.output
     assert out.is_file() and (tmp_path / "fig_survival.png").stat().st_size > 1000
+
+
+def test_sweep_stacks_survival_at_the_end(tmp_path):
+    """`run_sweep` over Omega_h stacks each point's survival at its end time (MCS with its
+    band), equal to the point's own result."""
+    import tomllib
+
+    from gearpi.sweep import Param, run_sweep
+
+    base = tomllib.loads(PAPER_TOML.read_text())
+    base["model"]["backlash"] = {"enabled": False}
+    base["model"]["stiffness"] = {"kind": "constant"}
+    base["time"] = {"end": 0.5}
+    base["grid"] = {"x1": {"n": 41}, "x2": {"n": 31}, "x3": {"n": 11}}
+    base["mcs"] = {"scheme": "rkm", "n_samples": 2000, "seed": 2}
+    base["first_passage"] = {"event": "above", "level": 0.8}
+    rep = run_sweep(base, [Param("model.Omega_h", (0.6, 0.9))], tmp_path / "sw.nc",
+                    method="mcs", workers=0, progress=False)
+    ds = rep.dataset
+    assert ds["survival_end"].dims == ("Omega_h",) and bool(ds.point_ok.all())
+    assert np.all(ds.survival_end_lower <= ds.survival_end)
+    assert np.all(ds.survival_end <= ds.survival_end_upper)
+    one = solve(_cfg_from(base, 0.9), "mcs", progress=False)
+    assert float(ds.survival_end.sel(Omega_h=0.9)) == float(one.survival[-1])
+
+
+def _cfg_from(base, omega):
+    from gearpi.config import config_from_dict
+
+    data = {**base, "model": {**base["model"], "Omega_h": omega}}
+    return config_from_dict(data)

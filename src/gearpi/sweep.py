@@ -424,6 +424,7 @@ def _stack_vars(ds, points, results, oks, dims, shape):
         ds[name] = (tuple(dims) + vdims, data)
         ds[name].attrs.update(var.attrs)
     ds = ds.assign_coords({k: v for k, v in shared.items() if k in ds.dims})
+    ds = _stack_survival(ds, points, results, oks, dims, shape)  # [first_passage], issue 18
     if "time" in ds:
         ds["time"].attrs.update(long_name="model time of the save", units="1")
     ds["t_p"] = (tuple(dims), np.full(shape, np.nan))
@@ -431,4 +432,21 @@ def _stack_vars(ds, points, results, oks, dims, shape):
         if pt.index in results:
             ds["t_p"][pt.index] = 2.0 * np.pi / pt.cfg.model.Omega_h
     ds["t_p"].attrs.update(long_name="mesh period 2 pi / Omega_h", units="1")
+    return ds
+
+
+def _stack_survival(ds, points, results, oks, dims, shape):
+    """[first_passage] results: the survival at each point's end time, ``survival_end``
+    (and MCS's band, ``survival_end_lower/upper``): the step times differ between points,
+    so the end value is stacked, not the curve."""
+    for name in ("survival", "survival_lower", "survival_upper"):
+        if not all(name in r for r in oks):
+            continue
+        data = np.full(shape, np.nan)
+        for pt in points:
+            if pt.index in results:
+                data[pt.index] = float(results[pt.index][name].values[-1])
+        out = name.replace("survival", "survival_end")
+        ds[out] = (tuple(dims), data)
+        ds[out].attrs.update(long_name=f"{name} at the point's end time", units="1")
     return ds
