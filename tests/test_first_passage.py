@@ -171,6 +171,20 @@ def _within_band(pi, mc, periods, t_p):
     return out
 
 
+def _pi_in_mcs_band(cfg, periods, confidence=0.99):
+    """Solve ``cfg`` by PI and MCS; assert PI's survival inside MCS's Wilson band (of the
+    counted survivors) at ``periods`` (mesh periods); returns the PI result."""
+    pi = solve(cfg, "pi", progress=False)
+    mc = solve(cfg, "mcs", progress=False)
+    n = cfg.mcs.n_samples
+    alive = n - np.cumsum(mc.first_passage_count.values)
+    for k, s_pi, s_mc, _, _ in _within_band(pi, mc, periods, cfg.gear().t_p):
+        j = int(np.argmin(np.abs(mc.fp_time.values - k * cfg.gear().t_p)))
+        lo, hi = wilson_interval(alive[j], n, confidence)
+        assert lo <= s_pi <= hi, (k, s_pi, s_mc, lo, hi)
+    return pi
+
+
 def test_linear_level_crossing_pi_vs_mcs():
     """Linear model (no backlash, constant stiffness, F_ah = 0), first passage of x1 above
     a = 1, two initial std above the initial mean (and 1.4 above the static equilibrium 0.3)
@@ -186,14 +200,7 @@ def test_linear_level_crossing_pi_vs_mcs():
     cfg = linear_cfg(*LINEAR, "time.end=2", "grid.x1.n=241", "grid.x2.n=161",
                      "grid.x3.n=15", 'mcs.scheme="rkm"', "mcs.n_samples=20000", "mcs.seed=3",
                      "first_passage.event='above'", "first_passage.level=1.0")
-    pi = solve(cfg, "pi", progress=False)
-    mc = solve(cfg, "mcs", progress=False)
-    from gearpi.first_passage import wilson_interval as wi
-
-    n = 20000
-    for k, s_pi, s_mc, _, _ in _within_band(pi, mc, (0.5, 1.0, 2.0), cfg.gear().t_p):
-        lo, hi = wi(round(s_mc * n), n, 0.99)
-        assert lo <= s_pi <= hi, (k, s_pi, s_mc, lo, hi)
+    pi = _pi_in_mcs_band(cfg, (0.5, 1.0, 2.0))
     assert 0.7 < float(pi.survival[-1]) < 0.9  # the event is neither certain nor rare
 
 
@@ -207,14 +214,7 @@ def test_case_a_back_impact_pi_vs_mcs():
     cfg = load_config(PAPER_TOML, ["time.end=3", "grid.x1.n=241", "grid.x2.n=181",
                                    "grid.x3.n=15", 'mcs.scheme="rkm"', "mcs.n_samples=20000",
                                    "mcs.seed=5", "first_passage.event='back_impact'"])
-    pi = solve(cfg, "pi", progress=False)
-    mc = solve(cfg, "mcs", progress=False)
-    from gearpi.first_passage import wilson_interval as wi
-
-    n = 20000
-    for k, s_pi, s_mc, _, _ in _within_band(pi, mc, (1.0, 2.0, 3.0), cfg.gear().t_p):
-        lo, hi = wi(round(s_mc * n), n, 0.99)
-        assert lo <= s_pi <= hi, (k, s_pi, s_mc, lo, hi)
+    pi = _pi_in_mcs_band(cfg, (1.0, 2.0, 3.0))
     assert float(pi.survival[-1]) < 0.95  # impacts do happen within 3 t_p
 
 
