@@ -290,3 +290,21 @@ def _cfg_from(base, omega):
 
     data = {**base, "model": {**base["model"], "Omega_h": omega}}
     return config_from_dict(data)
+
+
+def test_cli_run_refuses_pi_contact_loss_in_one_line(tmp_path):
+    """`gearpi run` with PI and contact_loss from the paper's initial PDF (mostly x1 < 1):
+    exit code 2 and one line naming the key, not an internal error."""
+    from typer.testing import CliRunner
+
+    from gearpi.cli import app
+
+    res = CliRunner().invoke(app, ["run", str(PAPER_TOML), "-o", str(tmp_path / "r.nc"),
+                                   "--quiet", "--set", "time.end=0.1", "--set",
+                                   "grid.x1.n=41", "--set", "grid.x2.n=31", "--set",
+                                   "grid.x3.n=11", "--set",
+                                   "first_passage.event='contact_loss'"])
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert any("first_passage.event = 'contact_loss'" in ln for ln in lines), res.output
+    assert "internal error" not in res.output

@@ -199,6 +199,8 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
         fail(f"{err}{kept}", 3)
     except Interrupted as err:
         fail(str(err), err.exit_code)
+    except ConfigError as err:  # input refused by an engine (e.g. PI's contact_loss)
+        fail(str(err))
     except Exception as err:  # a bug, not the user's input: still one line, not a traceback
         if os.environ.get("GEARPI_TRACEBACK"):
             raise
