@@ -308,3 +308,37 @@ def test_cli_run_refuses_pi_contact_loss_in_one_line(tmp_path):
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
     assert any("first_passage.event = 'contact_loss'" in ln for ln in lines), res.output
     assert "internal error" not in res.output
+
+
+class _StopAt(Exception):
+    resumable = True  # the checkpointer saves the state before it propagates
+
+
+@pytest.mark.parametrize("method", ["pi", "mcs"])
+def test_checkpoint_resume_keeps_the_first_passages(tmp_path, method):
+    """A run stopped mid-way (PI: at step 20 by a resumable guard error; MCS: after its
+    chunks, then resumed from the complete tally) resumes to the identical survival."""
+    from gearpi import checkpoint as C
+
+    cfg = _mcs_cfg("first_passage.event='above'", "first_passage.level=0.8",
+                   "time.end=0.5")
+    ref = solve(cfg, method, progress=False)
+
+    def ck():
+        return C.Checkpointer(tmp_path, cfg.to_toml(), method, every=C.Every(steps=1),
+                              resume=True)
+
+    first = ck()
+    if method == "pi":
+        def guard(stats):
+            if stats["step"] == 20:
+                raise _StopAt
+
+        first.guard = guard
+        with pytest.raises(_StopAt):
+            solve(cfg, method, progress=False, checkpoint=first)
+    else:
+        solve(cfg, method, progress=False, checkpoint=first)
+    assert first.exists()
+    again = solve(cfg, method, progress=False, checkpoint=ck())
+    np.testing.assert_array_equal(again.survival.values, ref.survival.values)
