@@ -104,9 +104,10 @@ def _density_hazard(times: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.nd
 
 _ATTRS = {
     "survival": ("P(T > t): no first passage by the step time", "1"),
-    "first_passage_density": ("first-passage density -dS/dt over the step ending at fp_time",
-                              "1/time"),
-    "hazard": ("hazard f / S: event rate among the survivors of the step's start", "1/time"),
+    "first_passage_density": ("first-passage density -dS/dt over the step ending at fp_time, "
+                              "per unit model time", "1"),
+    "hazard": ("hazard f / S: event rate among the survivors of the step's start, per unit "
+               "model time", "1"),
 }
 
 
