@@ -177,8 +177,8 @@ def _solve_guarded(cfg, method: str, ck, allow_loss: bool, **options):
         with ck.signals(), warnings.catch_warnings():
             warnings.simplefilter("ignore", StationaryWarning)  # printed below, one line
             ds = solve(cfg, method, checkpoint=ck, allow_loss=allow_loss, log=log, **options)
-    except ConfigError as err:  # an axis given in part whose defaults do not fit it
-        fail(str(err))
+    except ConfigError as err:  # input refused where it is resolved: an axis given in part
+        fail(str(err))          # whose defaults do not fit it, PI's contact_loss, ...
     except CheckpointRefused as err:
         fail(str(err))
     except CheckpointError as err:
@@ -364,6 +364,11 @@ def plot(
     except UnitsError as err:
         fail(str(err))
     typer.echo(f"wrote {save(fig, output)}")
+    if "survival" in ds:  # [first_passage] (issue 18): survival and hazard, a second file
+        from .plot_first_passage import fig_first_passage
+
+        fp_out = output.with_name(f"{output.stem}_survival{output.suffix or '.png'}")
+        typer.echo(f"wrote {save(fig_first_passage(ds)[0], fp_out)}")
 
 
 @app.command()
