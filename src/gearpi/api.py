@@ -62,7 +62,8 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
         result also holds the same measures counted from its paths, ``*_counted``).
     checkpoint : Checkpointer, optional
         Checkpoint and stop-on-signal control (:mod:`gearpi.checkpoint`); default: one
-        without a folder, which only carries the per-step guard.
+        without a folder, which only carries the per-step guard. A ``guard`` already set on
+        it runs after the loss guard at every step.
     allow_loss : bool
         Accept a loss above :data:`gearpi.guards.LOSS_HARD` through a face (a warning instead
         of a refusal).
@@ -100,7 +101,16 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     notes = resolution_warnings(cfg, grid) if method == "pi" else []
     for line in notes:
         log(line)
-    checkpoint.guard = StepGuard(grid, t_p=cfg.gear().t_p, allow=allow_loss)
+    step_guard, own = StepGuard(grid, t_p=cfg.gear().t_p, allow=allow_loss), checkpoint.guard
+    if own is None:
+        checkpoint.guard = step_guard
+    else:  # a guard the caller set on its checkpoint runs after the loss guard, not instead
+
+        def both(stats: dict) -> None:
+            step_guard(stats)
+            own(stats)
+
+        checkpoint.guard = both
     ds = ENGINES[method, cfg.time.stationary](cfg, progress=progress, checkpoint=checkpoint,
                                               grid=grid, **options)
     check_finite_result(ds)
