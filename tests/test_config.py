@@ -166,13 +166,13 @@ def test_case_c_steps_follow_the_phase_rule():
     phase error per step within the bound (it fails for ``n - 100``), and grows with the
     filter's speed and the end time: 10 t_p gives the steps measured accurate against the
     reference MCS in BENCHMARKS.md (F2: t_p/400, F3: t_p/2000)."""
-    from gearpi.model import filter_preset
-    from gearpi.model.sde import (
+    from gearpi.defaults import (
         CASE_C_PHASE_MAX,
         CASE_C_STEP_DIVISOR,
         case_c_phase_per_step,
         case_c_steps_per_period,
     )
+    from gearpi.model import filter_preset
 
     t_p = 2.0 * math.pi / 0.65
     got = {}

@@ -27,10 +27,10 @@ from pydantic import (
     model_validator,
 )
 
+from .defaults import case_c_steps_per_period
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
 from .model.presets import FILTER_PRESETS
-from .model.sde import case_c_steps_per_period
 from .tolerances import SAME_INSTANT_RTOL
 
 #: relative tolerance under which two instants of a schedule are taken as one
@@ -445,7 +445,7 @@ def _phase_case_defaults(data: dict) -> dict:
     ``box_tail`` (and in case C ``dt``), where not given, get the defaults measured for them (a
     new dict; invalid sections are left to the field validation).
 
-    - case C, ``dt = t_p / n``, ``n`` from :func:`~gearpi.model.sde.case_c_steps_per_period`:
+    - case C, ``dt = t_p / n``, ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period`:
       the load's phase ``lambda t F_s`` moves by at most ``CASE_C_PHASE_MAX`` per step at the
       end time (t_p/100 for F1, t_p/400 for F2, t_p/2000 for F3 at 10 t_p);
     - ``adapt_box = true``. Case C: as ``lambda t`` grows the phase noise washes the harmonic

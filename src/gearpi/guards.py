@@ -26,6 +26,7 @@ from .defaults import (  # the measured thresholds (the section of each: gearpi.
     LOSS_WARN,
     MAX_DEFAULT_NODES_BOX,
     NODES_PER_NOISE_STD,
+    case_c_phase_per_step,
     case_c_steps_per_period,
 )
 from .grid import (
@@ -37,7 +38,6 @@ from .grid import (
     response_noise_std,
 )
 from .model.gear import gear_accel_array, white_noise_variance
-from .model.sde import case_c_phase_per_step
 
 #: filter axes: the filter output is sampled to +-5 stationary std for the drift bound (the
 #: default filter axis span, gearpi.grid.FILTER_HALF_WIDTH_STD)

@@ -25,8 +25,6 @@ Z(h1 + h2)`` exactly) and its error is second order: 0.08 % at ``dt = t_p/100``,
 
 from __future__ import annotations
 
-import math
-
 import numba as nb
 
 from .gear import backlash, loading, mesh_stiffness_piece
@@ -68,48 +66,3 @@ def gear_rk4_step(t, dt, x1, x2, fs, gp):
         mesh_stiffness_piece(t, tm, gp), mesh_stiffness_piece(tm, tm, gp),
         mesh_stiffness_piece(t1, tm, gp), gp.zeta, gp.backlash,
     )
-
-
-#: case C's load ``cos((Omega_h + lambda F_s) t)`` moves its phase by ``lambda t dF_s`` when F_s
-#: moves, and the chain freezes F_s over a step, whose change has std ~``sqrt(2 Q_dt)``: above
-#: this phase error per step at the end time (:func:`case_c_phase_per_step`) the chain was
-#: measured inaccurate. Against the reference MCS at 10 t_p (BENCHMARKS.md): F2 at
-#: dt = t_p/100 (2.9 rad) L1 0.058, at t_p/400 (1.5 rad) 0.012, the sampling noise; F3 against
-#: a reference at h = t_p/2500: t_p/200 (4.2 rad) 0.131, t_p/400 (3.2) 0.044, t_p/800 (2.3)
-#: 0.017, t_p/2000 (1.5) 0.012 (the sampling noise of the two histograms: 0.011).
-CASE_C_PHASE_MAX = 1.5
-
-
-def case_c_phase_per_step(flt, lam: float, t: float, dt: float) -> float:
-    """``lambda t sqrt(2 Q_dt)`` (rad): the case C chain's phase error in one step of ``dt``
-    (model time) at time ``t``; ``Q_dt`` is the filter output's transition variance
-    (:meth:`~gearpi.model.noise.NoiseFilter.transition`), 0 without a filter state."""
-    if flt.n_states == 0:
-        return 0.0
-    _, Q = flt.transition(dt)
-    return lam * t * math.sqrt(2.0 * max(Q[flt.out, flt.out], 0.0))
-
-
-#: case C's default step is ``t_p / n`` with ``n`` a multiple of this (the general default is
-#: ``t_p / 100``)
-CASE_C_STEP_DIVISOR = 100
-
-
-def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float) -> int:
-    """The smallest multiple ``n`` of :data:`CASE_C_STEP_DIVISOR` whose step ``t_p / n`` keeps
-    :func:`case_c_phase_per_step` at ``t_end`` within :data:`CASE_C_PHASE_MAX` (bisection: the
-    phase grows with the step). ``Q_dt <= g^2 dt`` (``g`` the noise's gain on F_s) gives an
-    upper bound to start from."""
-    def ok(n):
-        return case_c_phase_per_step(flt, lam, t_end, t_p / n) <= CASE_C_PHASE_MAX
-
-    lo = 1
-    if ok(lo * CASE_C_STEP_DIVISOR):
-        return CASE_C_STEP_DIVISOR
-    g2 = float(flt.diffusion_vector[flt.out]) ** 2
-    dt_safe = (CASE_C_PHASE_MAX / (lam * t_end)) ** 2 / (2.0 * g2)
-    hi = math.ceil(t_p / dt_safe / CASE_C_STEP_DIVISOR)
-    while hi - lo > 1:  # ok(hi), not ok(lo)
-        mid = (lo + hi) // 2
-        lo, hi = (lo, mid) if ok(mid * CASE_C_STEP_DIVISOR) else (mid, hi)
-    return hi * CASE_C_STEP_DIVISOR
