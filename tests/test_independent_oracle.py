@@ -116,11 +116,16 @@ def test_oracle_matches_the_exact_linear_moments():
             assert abs(res[f"var_{ax}"][k] - var) <= Z_MAX * var * math.sqrt(2.0 / n)
 
 
+@pytest.fixture(scope="module")
+def oracle_10_periods():
+    """The oracle's C-F2 run to 10 t_p at t_p/1000, 2e5 paths, made once for the module."""
+    return simulate("C", 200_000, 1000, [1, 10], alpha=1.0, seed=9, x1=X1, x2=X2)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme, step", [("reference", "mcs.dt=0.001"),
                                           ("rkm", "pi.dt=0.0025")])
-def test_case_c_mcs_matches_independent_oracle_at_10_periods(scheme, step):
+def test_case_c_mcs_matches_independent_oracle_at_10_periods(scheme, step, oracle_10_periods):
     """10 t_p, the case issue 20 was about: 2e5 paths each (pair noise in x1 ~0.009)."""
     n = 200_000
-    orc = simulate("C", n, 1000, [1, 10], alpha=1.0, seed=9, x1=X1, x2=X2)
-    _check(_gearpi("C", scheme, 10, n, step), orc, n, n)
+    _check(_gearpi("C", scheme, 10, n, step), oracle_10_periods, n, n)
