@@ -124,8 +124,12 @@ def oracle_10_periods():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme, step", [("reference", "mcs.dt=0.001"),
-                                          ("rkm", "pi.dt=0.0025")])
+                                          ("rkm", "pi.dt=0.001")])
 def test_case_c_mcs_matches_independent_oracle_at_10_periods(scheme, step, oracle_10_periods):
-    """10 t_p, the case issue 20 was about: 2e5 paths each (pair noise in x1 ~0.009)."""
+    """10 t_p, the case issue 20 was about: 2e5 paths each (pair noise in x1 ~0.009). The chain
+    runs at t_p/1000: at case C-F2's default t_p/400 its own step bias shows at 10 t_p (x1 L1
+    0.0159 against a pair noise of 0.0136, BENCHMARKS.md "Case C against an independent
+    oracle"; here x2 0.0122 against 1.4 x 0.0086), which is the chain's error, not the
+    model's that this test is for."""
     n = 200_000
     _check(_gearpi("C", scheme, 10, n, step), oracle_10_periods, n, n)
