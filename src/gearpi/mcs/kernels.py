@@ -384,6 +384,42 @@ def _apply_marks(i, mark_ptr, mark_save, mark_sign, bc, bx, cross, cross_x):
                 cross_x[s, r, e] += g * bx[r, e]
 
 
+@nb.njit(cache=True, inline="always")
+def _draw_initial(rng, m, init, nf, X1, X2, Z0, Z1):
+    """Samples ``0 .. m-1`` from the initial law (``init``: see :func:`simulate_chunk`), the
+    normals drawn sample by sample: x1, x2, then the filter's."""
+    for i in range(m):
+        X1[i] = init[0] + init[2] * rng.standard_normal()
+        X2[i] = init[1] + init[3] * rng.standard_normal()
+        if nf > 0:
+            u0 = rng.standard_normal()
+            u1 = rng.standard_normal() if nf == 2 else 0.0
+            Z0[i] = init[4] * u0 + init[5] * u1
+            Z1[i] = init[6] * u0 + init[7] * u1
+
+
+@nb.njit(cache=True, inline="always")
+def _draw_normals(rng, m, n_pre, n_post, W):
+    """One step's standard normals of samples ``0 .. m-1``, sample by sample: ``n_pre`` into
+    ``W[0:n_pre]``, then ``n_post`` (0 unless a trailing half step) into ``W[3:3 + n_post]``."""
+    for i in range(m):
+        for j in range(n_pre):
+            W[j, i] = rng.standard_normal()
+        for j in range(n_post):
+            W[3 + j, i] = rng.standard_normal()
+
+
+@nb.njit(cache=True, inline="always")
+def _record_block(s, m, X1, X2, Z0, Z1, x, d, lo, inv_h, nbin, idx, marg, joint, outside, sums,
+                  sums2, a0, lh, n_lev, extra, above, above_x):
+    """:func:`_record` and :func:`_record_levels` of samples ``0 .. m-1`` at save index ``s``
+    (``x``: (4,) scratch)."""
+    for i in range(m):
+        x[0], x[1], x[2], x[3] = X1[i], X2[i], Z0[i], Z1[i]
+        _record(s, x, d, lo, inv_h, nbin, idx, marg, joint, outside, sums, sums2)
+        _record_levels(s, X1[i], a0, lh, n_lev, extra, above, above_x)
+
+
 @nb.njit(cache=True, nogil=True)
 def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
                    lo, inv_h, nbin, lev, n_lev, extra, mark_ptr, mark_save, mark_sign,
@@ -436,14 +472,7 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
                 X1[i], X2[i] = state[start + i, 0], state[start + i, 1]
                 Z0[i], Z1[i] = state[start + i, 2], state[start + i, 3]
         else:
-            for i in range(m):
-                X1[i] = init[0] + init[2] * rng.standard_normal()
-                X2[i] = init[1] + init[3] * rng.standard_normal()
-                if nf > 0:
-                    u0 = rng.standard_normal()
-                    u1 = rng.standard_normal() if nf == 2 else 0.0
-                    Z0[i] = init[4] * u0 + init[5] * u1
-                    Z1[i] = init[6] * u0 + init[7] * u1
+            _draw_initial(rng, m, init, nf, X1, X2, Z0, Z1)
         for i in range(m):
             XP[i] = X1[i]
             J[i] = level_index(X1[i], a0, lh, n_lev)
@@ -451,29 +480,20 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
         bx[:] = 0
         fp_start(m, X1, fp, alive, armed, fp_count)
         if save_at[0] >= 0:
-            for i in range(m):
-                x[0], x[1], x[2], x[3] = X1[i], X2[i], Z0[i], Z1[i]
-                _record(save_at[0], x, d, lo, inv_h, nbin, idx, marg, joint, outside, sums, sums2)
-                _record_levels(save_at[0], X1[i], a0, lh, n_lev, extra, above, above_x)
+            _record_block(save_at[0], m, X1, X2, Z0, Z1, x, d, lo, inv_h, nbin, idx, marg, joint,
+                          outside, sums, sums2, a0, lh, n_lev, extra, above, above_x)
         for k in range(n_steps):
             c = consts[k]
             post = c[C_POST] != 0.0
-            for i in range(m):
-                for j in range(n_pre):
-                    W[j, i] = rng.standard_normal()
-                if post:
-                    for j in range(n_post):
-                        W[3 + j, i] = rng.standard_normal()
+            _draw_normals(rng, m, n_pre, n_post if post else 0, W)
             advance_block(c, m, X1, X2, Z0, Z1, W, gp, scheme, lin)
             fp_update(k + 1, m, X1, fp, alive, armed, fp_count)
             _count_crossings(m, X1, XP, J, a0, lh, n_lev, extra, bc, bx)
             _apply_marks(k + 1, mark_ptr, mark_save, mark_sign, bc, bx, cross, cross_x)
             s = save_at[k + 1]
             if s >= 0:
-                for i in range(m):
-                    x[0], x[1], x[2], x[3] = X1[i], X2[i], Z0[i], Z1[i]
-                    _record(s, x, d, lo, inv_h, nbin, idx, marg, joint, outside, sums, sums2)
-                    _record_levels(s, X1[i], a0, lh, n_lev, extra, above, above_x)
+                _record_block(s, m, X1, X2, Z0, Z1, x, d, lo, inv_h, nbin, idx, marg, joint,
+                              outside, sums, sums2, a0, lh, n_lev, extra, above, above_x)
         if carry:
             for i in range(m):
                 state[start + i, 0], state[start + i, 1] = X1[i], X2[i]
