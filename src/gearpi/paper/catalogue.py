@@ -53,8 +53,12 @@ class Level:
                 f"time {self.stationary_end} t_p, basins {self.basins[0]}x{self.basins[1]}")
 
 
+#: the quick set (``make run``) is a demonstration on coarse grids, some of which lose more than
+#: the guard's limit through a face: those runs are kept, with the loss as their status's
+#: warning in the log and the report, rather than refused (the default job must finish)
 QUICK = Level("quick", (56, 41, 15), (41, 31, 11, 11), 0.02, 20_000, 0.005, 20, True, (31, 21),
-              note="coarse grids and few samples: the whole set in minutes")
+              note="coarse grids and few samples: the whole set in minutes",
+              allow_loss=True)
 FULL = Level("full", (241, 161, 31), (101, 71, 21, 21), 0.01, 1_000_000, 0.002, 50, False,
              (61, 41), note="gearpi's default 3D grid, a 4D grid of 3.2 million nodes, 10^6 "
              "MCS samples")
