@@ -102,17 +102,17 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     for line in notes:
         log(line)
     step_guard, own = StepGuard(grid, t_p=cfg.gear().t_p, allow=allow_loss), checkpoint.guard
-    if own is None:
-        checkpoint.guard = step_guard
-    else:  # a guard the caller set on its checkpoint runs after the loss guard, not instead
 
-        def both(stats: dict) -> None:
-            step_guard(stats)
-            own(stats)
+    def both(stats: dict) -> None:  # a guard the caller set runs after the loss guard
+        step_guard(stats)
+        own(stats)
 
-        checkpoint.guard = both
-    ds = ENGINES[method, cfg.time.stationary](cfg, progress=progress, checkpoint=checkpoint,
-                                              grid=grid, **options)
+    checkpoint.guard = step_guard if own is None else both
+    try:
+        ds = ENGINES[method, cfg.time.stationary](cfg, progress=progress,
+                                                  checkpoint=checkpoint, grid=grid, **options)
+    finally:  # the caller's checkpoint as it was: a second solve with it guards once again
+        checkpoint.guard = own
     check_finite_result(ds)
     losses = face_losses(ds)
     loss_lines = loss_messages(losses, grid, allow=allow_loss)
