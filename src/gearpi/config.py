@@ -253,13 +253,18 @@ class PIConfig(_Section):
     RK4 gear step by one backward RK4 step or by Newton on the forward step; ``spline_order``
     is the degree of the B-splines interpolating in (x1, x2) (3 or 5); ``adapt_box``: the
     (x1, x2) grid follows the PDF's support inside the ``[grid]`` box, dropping at most
-    ``box_tail`` of mass per side and axis when it shrinks (:mod:`gearpi.pi.box`)."""
+    ``box_tail`` of mass per side and axis when it shrinks (:mod:`gearpi.pi.box`);
+    ``active_threshold``: compute only on the tiles of (x1, x2) nodes holding more than
+    this fraction of the mass and those within one step's reach of them, the mass of the
+    others booked as the loss ``dropped`` (:mod:`gearpi.pi.active`; None or 0: the dense
+    engine)."""
 
     stepping: Literal["fixed", "adaptive", "event"] = "fixed"
     pullback: Literal["backward", "newton"] = "backward"
     spline_order: Literal[3, 5] = 5
     adapt_box: bool = False
     box_tail: Annotated[float, Field(gt=0.0, lt=1e-3)] = 1e-9
+    active_threshold: Annotated[float, Field(ge=0.0, lt=1e-2)] | None = None
     dt: Pos = 0.01
     dt_max: Pos = 0.02
     dt_min: Pos = 0.002

@@ -49,6 +49,8 @@ def checkpoint_state(eng, t, t1, mass, losses, n_steps, saved_t, saved, wall0):
         arrays[f"saved_{n}"] = np.array([s[0][n] for s in saved]).reshape(k, eng.grid[n].n)
     for key, values in eng.history.items():
         arrays[f"history_{key}"] = np.asarray(values)
+    if eng.active is not None:  # the tiles where p may be nonzero (pi.active)
+        arrays["active_mask"] = eng.active.pm
     cache = kernel_cache(eng.zop)
     for j, value in enumerate(cache.values()):
         for f, a in enumerate(value if isinstance(value, tuple) else (value,)):
@@ -80,6 +82,8 @@ def restore(eng, state, saved_t, saved):
                         for a, (lo, hi) in zip(eng.domain, meta["box"], strict=True)))
     for key in eng.history:
         eng.history[key] = arrays[f"history_{key}"].tolist()
+    if eng.active is not None:
+        eng.active.restored(arrays["active_mask"])
     cache = kernel_cache(eng.zop)
     cache.clear()
     for j, key in enumerate(meta["kernel_keys"]):

@@ -41,6 +41,7 @@ from ..model.gear import backlash_array, white_noise_variance
 from ..tolerances import SAME_INSTANT_RTOL
 from .absorb import add_to_result as fp_result
 from .absorb import pi_setup
+from .active import ActiveSet
 from .box import next_box
 from .checkpointing import checkpoint_state, restore
 from .kernel import gaussian_kernel
@@ -287,7 +288,11 @@ class PIEngine:
         self.p /= self.red.mass(self.p)
         self.q = np.empty_like(self.p)
         self.coef = new_coefficients(S, a1.n, a2.n)
-        self.faces = ("x1_lo", "x1_hi", "x2_lo", "x2_hi", *self.zop.faces)
+        #: the active set (issue 17, :mod:`.active`); None: the dense engine
+        self.active = (ActiveSet(self, cfg.pi.active_threshold) if cfg.pi.active_threshold
+                       else None)
+        self.faces = ("x1_lo", "x1_hi", "x2_lo", "x2_hi", *self.zop.faces,
+                      *(("dropped",) if self.active else ()))
         #: the configured (x1, x2) axes: the domain, and the grid of the saved PDFs
         self.domain = (a1, a2)
         #: the axes the density lives on now (the domain unless ``[pi] adapt_box``)
@@ -298,6 +303,8 @@ class PIEngine:
                                           "clipped_nodes", *(f"loss_{f}" for f in self.faces),
                                           "box_x1_min", "box_x1_max", "box_x2_min",
                                           "box_x2_max")}
+        if self.active:
+            self.history["active_nodes"] = []
         self.timing = {"x": 0.0, "z": 0.0, "other": 0.0}
         #: the absorbing event region of [first_passage] (issue 18), None without it
         self.fp = pi_setup(self)
@@ -305,7 +312,10 @@ class PIEngine:
     # -- operators on the state ------------------------------------------------------------
     def z_step(self, t: float, h: float) -> dict:
         t0 = time.perf_counter()
-        losses = self.zop.apply(t, h, self.p, self.q, self.red.slice_mass(self.p))
+        if self.active:
+            losses = self.active.z_step(self, t, h)
+        else:
+            losses = self.zop.apply(t, h, self.p, self.q, self.red.slice_mass(self.p))
         self.p, self.q = self.q, self.p
         self.timing["z"] += time.perf_counter() - t0
         return losses
@@ -320,9 +330,13 @@ class PIEngine:
         losses = advective_losses(self, dt, Lf, kf, new)
         if new != old:
             merge_losses(losses, trim_losses(self, new))
-        prefilter_slices(self.p, self.coef, self.f1, self.f2)
-        pullback(self.coef, self.q, box_spec(old), box_spec(new), t, dt, self.fs, Lb, kb, Lf,
-                 kf, self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order)
+        if self.active:
+            self.active.x_step(self, t, dt, Lb, kb, Lf, kf, old, new)
+        else:
+            prefilter_slices(self.p, self.coef, self.f1, self.f2)
+            pullback(self.coef, self.q, box_spec(old), box_spec(new), t, dt, self.fs, Lb, kb,
+                     Lf, kf, self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode,
+                     self.order)
         self.p, self.q = self.q, self.p
         self.set_box(new)
         self.timing["x"] += time.perf_counter() - t0
@@ -335,6 +349,8 @@ class PIEngine:
             self.zop.set_box(*box)
 
     def native_marginals(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.active:
+            return self.active.marginals(self)
         j = self.red.joint(self.p)
         return j @ self.red.w["x2"], self.red.w["x1"] @ j
 
@@ -361,12 +377,21 @@ class PIEngine:
         # that its interpolation ripples count with their sign (pi.absorb)
         absorbed = 0.0 if self.fp is None else self.fp(self.p, self.box[0], self.red.w["x1"],
                                                        self.red.w["x2"], self.red.wz)
-        m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"], self.red.w["x2"],
-                                              self.red.wz)
-        m_raw += absorbed
+        if self.active:
+            # the tiles below the threshold are dropped: a loss with its name (pi.active)
+            m_raw, clipped, n_neg, dropped, _ = self.active.finish(self)
+            losses["dropped"] = dropped
+            m_raw += absorbed - dropped
+        else:
+            m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"],
+                                                  self.red.w["x2"], self.red.wz)
+            m_raw += absorbed
         loss = sum(losses.values())
         target = m_before - loss
-        self.p *= target / m_raw
+        if self.active:
+            self.active.scale(self, target / m_raw)
+        else:
+            self.p *= target / m_raw
         absorbed *= target / m_raw
         h = self.history
         h["t"].append(t1)
@@ -380,6 +405,8 @@ class PIEngine:
         h["clipped_nodes"].append(int(n_neg))
         for f in self.faces:
             h[f"loss_{f}"].append(losses.get(f, 0.0))
+        if self.active:
+            h["active_nodes"].append(self.active.nodes)
         for a in self.box:
             h[f"box_{a.name}_min"].append(a.min)
             h[f"box_{a.name}_max"].append(a.max)
@@ -397,8 +424,9 @@ class PIEngine:
 
     def _show(self, bar, t1: float, n_steps: int, mass: float, elapsed: float) -> None:
         bar.n = round(t1 / self.cfg.time_scale, 6)
+        extra = {} if self.active is None else {"active": f"{self.active.nodes:,}"}
         bar.set_postfix(steps_s=f"{n_steps / max(elapsed, 1e-9):.0f}", mass=f"{mass:.8f}",
-                        refresh=False)
+                        **extra, refresh=False)
         bar.update(0)
 
     @_single_threaded_blas

@@ -1,0 +1,470 @@
+"""The active set of a PI run (issue 17): compute only where the probability is.
+
+The density stays stored densely, ``p[s, i1, i2]`` (S, n1, n2), but is split into tiles of
+:data:`TILE` x :data:`TILE` (x1, x2) nodes per slice, and a boolean tile mask ``M[s, b1, b2]``
+(S, B1, B2), ``B = ceil(n / TILE)``, says where ``p`` may be nonzero: outside the mask ``p``
+is exactly 0. Every operator then works on the masked tiles only:
+
+- after each step (:meth:`ActiveSet.finish`), a tile is *holding* if its probability
+  ``m_t = w_z(s) sum_{i in t} w_1(i1) w_2(i2) p_i`` exceeds ``threshold * sum_t m_t``; the
+  tiles kept are the holding ones dilated by one step's reach (:func:`dilate`), the others
+  are zeroed and their mass is booked as the loss ``dropped`` (``step_loss_dropped``,
+  checked by the loss guard like a face): nothing is renormalised away silently;
+- the gear step (:func:`pullback_active`) computes the destination tiles within one step's
+  reach of the kept ones (transport ``dt max|x2|`` along x1, ``dt max|dx2/dt|`` plus the
+  white-noise spread along x2, as :mod:`gearpi.pi.box` bounds them, times
+  :data:`REACH_SAFETY`, plus :data:`EVAL_HALO` nodes of the spline's support); the others
+  are exactly 0;
+- the spline prefilter (:func:`prefilter_rects`) solves each slice's interpolation problem
+  on the bounding rectangle of its kept tiles widened by :data:`PREFILTER_HALO` nodes, with
+  the dense engine's zero padding at the rectangle's edges: the B-spline coefficients of
+  data that vanish beyond the tiles decay like 0.27^k (cubic) or 0.43^k (quintic) with the
+  distance k in nodes, so the halo bounds the difference to the full-slice prefilter at
+  ``rho^halo`` times the density at the edge tiles (which are below the threshold);
+- ``Z`` (the filter kernel) acts on the (i1, i2) columns of the tiles active in any slice,
+  gathered into one (S, n_columns) product;
+- clipping, tile masses and marginals run over the masked tiles only.
+
+Dense storage, active-set compute: memory is that of the dense engine (under 2 GiB for the
+paper's grids); the work per step scales with the active nodes. Every kernel works per
+slice or per (slice, tile row) with results reduced in a fixed order, so the result does not
+depend on the thread count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ..model.gear import backlash_region
+from .pullback import MODE_EVENT, MODE_NEWTON, _newton_inverse, event_inverse, rk4_frozen
+from .spline import PAD, PAD_LO, spline_cells, spline_gather
+
+#: tile edge in nodes (x1 and x2)
+TILE = 16
+#: nodes beyond the spline's support where the destination of a pullback can still read a
+#: coefficient of the kept tiles: the quintic B-spline reads cells j-2 .. j+3
+EVAL_HALO = 3
+#: the reach bounds (:mod:`gearpi.pi.box`) bound the drift at the box's corners; RK4's
+#: stages sample the drift off the path by O(dt^2): 25 % slack on the reach
+REACH_SAFETY = 1.25
+#: nodes of zero data around a slice's kept tiles in its prefilter rectangle: cubic
+#: 0.268^24 = 5e-14, quintic 0.431^40 = 2e-15 (decay rates of the B-spline prefilters)
+PREFILTER_HALO = {3: 24, 5: 40}
+
+
+# -- masks ------------------------------------------------------------------------------------
+def n_tiles(n: int) -> int:
+    return (n + TILE - 1) // TILE
+
+
+def geometry(a1, a2) -> np.ndarray:
+    """``(x1min, h1, n1, x2min, h2, n2)`` of a box ``(x1 axis, x2 axis)`` for :func:`dilate`."""
+    return np.array([a1.min, a1.h, a1.n, a2.min, a2.h, a2.n], dtype=float)
+
+
+@nb.njit(cache=True, inline="always")
+def _node_range(lo, hi, xmin, h, n, halo):
+    """Node indices ``[i0, i1]`` of an axis (``xmin``, ``h``, ``n``) within ``halo`` nodes of
+    the interval ``[lo, hi]``, clamped; ``i0 > i1`` when none."""
+    i0 = math.floor((lo - xmin) / h) - halo
+    i1 = math.ceil((hi - xmin) / h) + halo
+    return max(i0, 0), min(i1, int(n) - 1)
+
+
+@nb.njit(cache=True, parallel=True)
+def dilate(src, gs, gd, T, r1, r2, halo, out):
+    """``out[s, a, b]`` = some tile of ``src[s]`` (on the box ``gs``) lies within ``r1`` (x1)
+    and ``r2`` (x2) of tile ``(a, b)`` of the box ``gd``, widened by ``halo`` nodes of ``gs``.
+
+    ``src`` (S, B1s, B2s) bool, ``out`` (S, B1d, B2d) bool; ``gs``, ``gd`` from
+    :func:`geometry`; ``T`` the tile edge in nodes; ``r1``, ``r2`` in model units. Exact for
+    any two boxes (the adaptive box moves between steps) through per-slice 2D prefix counts
+    of ``src``: O(tiles) per slice."""
+    S, B1s, B2s = src.shape
+    B1d, B2d = out.shape[1], out.shape[2]
+    x1min, h1, n1, x2min, h2, n2 = gs[0], gs[1], gs[2], gs[3], gs[4], gs[5]
+    y1min, k1, m1, y2min, k2, m2 = gd[0], gd[1], int(gd[2]), gd[3], gd[4], int(gd[5])
+    # per destination tile row / column: the source tile range it reaches (same every slice)
+    a_lo, a_hi = np.empty(B1d, np.int64), np.empty(B1d, np.int64)
+    for a in range(B1d):
+        lo = y1min + a * T * k1 - r1
+        hi = y1min + (min((a + 1) * T, m1) - 1) * k1 + r1
+        i0, i1 = _node_range(lo, hi, x1min, h1, n1, halo)
+        a_lo[a], a_hi[a] = i0 // T, (i1 // T if i1 >= i0 else -1)
+    b_lo, b_hi = np.empty(B2d, np.int64), np.empty(B2d, np.int64)
+    for b in range(B2d):
+        lo = y2min + b * T * k2 - r2
+        hi = y2min + (min((b + 1) * T, m2) - 1) * k2 + r2
+        j0, j1 = _node_range(lo, hi, x2min, h2, n2, halo)
+        b_lo[b], b_hi[b] = j0 // T, (j1 // T if j1 >= j0 else -1)
+    for s in nb.prange(S):
+        c = np.zeros((B1s + 1, B2s + 1), np.int64)
+        for a in range(B1s):
+            for b in range(B2s):
+                c[a + 1, b + 1] = (c[a, b + 1] + c[a + 1, b] - c[a, b]
+                                   + (1 if src[s, a, b] else 0))
+        for a in range(B1d):
+            for b in range(B2d):
+                u0, u1, v0, v1 = a_lo[a], a_hi[a], b_lo[b], b_hi[b]
+                if u1 < u0 or v1 < v0:
+                    out[s, a, b] = False
+                else:
+                    out[s, a, b] = (c[u1 + 1, v1 + 1] - c[u0, v1 + 1] - c[u1 + 1, v0]
+                                    + c[u0, v0]) > 0
+
+
+def rectangles(mask: np.ndarray, n1: int, n2: int, halo: int) -> np.ndarray:
+    """Node rectangles ``[r0, r1) x [c0, c1)`` (S, 4) int64 of each slice's tiles in ``mask``
+    (S, B1, B2), widened by ``halo`` nodes and clamped to the slice; ``r1 = r0`` for a slice
+    without tiles."""
+    rows, cols = mask.any(axis=2), mask.any(axis=1)
+    has = rows.any(axis=1)
+    B1, B2 = mask.shape[1:]
+    r0 = np.where(has, rows.argmax(axis=1), 0) * TILE - halo
+    r1 = (B1 - np.where(has, rows[:, ::-1].argmax(axis=1), B1)) * TILE + halo
+    c0 = np.where(has, cols.argmax(axis=1), 0) * TILE - halo
+    c1 = (B2 - np.where(has, cols[:, ::-1].argmax(axis=1), B2)) * TILE + halo
+    out = np.stack([np.clip(r0, 0, n1), np.clip(r1, 0, n1), np.clip(c0, 0, n2),
+                    np.clip(c1, 0, n2)], axis=1).astype(np.int64)
+    out[~has] = 0
+    return out
+
+
+def tile_nodes(mask: np.ndarray, n1: int, n2: int) -> int:
+    """Nodes in the tiles of ``mask`` (S, B1, B2) (edge tiles are partial)."""
+    t1 = np.minimum(TILE, n1 - TILE * np.arange(mask.shape[1]))
+    t2 = np.minimum(TILE, n2 - TILE * np.arange(mask.shape[2]))
+    return int(np.einsum("sab,a,b->", mask.astype(np.int64), t1, t2))
+
+
+def column_index(cols: np.ndarray, n1: int, n2: int) -> np.ndarray:
+    """Flat (i1 n2 + i2) indices, ascending, of the nodes of the tiles ``cols`` (B1, B2)."""
+    b1, b2 = np.nonzero(cols)
+    if b1.size == 0:
+        return np.zeros(0, np.int64)
+    node = np.zeros((n1, n2), bool)
+    for a, b in zip(b1, b2, strict=True):  # tiles, not nodes (the loop is over B1 B2 at most)
+        node[a * TILE:(a + 1) * TILE, b * TILE:(b + 1) * TILE] = True
+    return np.flatnonzero(node)
+
+
+# -- the prefilter on rectangles -------------------------------------------------------------
+@nb.njit(cache=True)
+def _prefilter_rect(p, c, f1, f2, r1, r2, a0, a1, b0, b1):
+    """:func:`gearpi.pi.spline._prefilter_one` on the node rectangle ``[a0, a1) x [b0, b1)``
+    of the slice ``p`` (n1, n2) into its padded coefficients ``c``, zero data and zero
+    coefficients outside (the rectangle's interpolation problem with the engine's zero
+    padding; the LU factors of its size-m systems are the leading m columns of ``f1``,
+    ``f2``: no pivoting)."""
+    o = PAD_LO
+    c[a0:a1 + PAD, b0:b1 + PAD] = 0.0
+    m1, m2 = a1 - a0, b1 - b0
+    for i in range(m1):
+        l1, l2 = f1[0, i], f1[1, i]
+        R = o + a0 + i
+        ci, cm1, cm2 = c[R], c[R - 1], c[R - 2]
+        pi = p[a0 + i]
+        for j in range(b0, b1):
+            ci[o + j] = pi[j] - l1 * cm1[o + j] - l2 * cm2[o + j]
+    for i in range(m1 - 1, -1, -1):
+        u1, u2, ru = f1[3, i], f1[4, i], r1[i]
+        R = o + a0 + i
+        ci, cp1, cp2 = c[R], c[R + 1], c[R + 2]
+        for j in range(b0, b1):
+            ci[o + j] = (ci[o + j] - u1 * cp1[o + j] - u2 * cp2[o + j]) * ru
+    for i0 in range(a0, a1, 32):  # rows side by side, as the dense prefilter
+        i1 = min(i0 + 32, a1)
+        for j in range(m2):
+            l1, l2 = f2[0, j], f2[1, j]
+            J = o + b0 + j
+            for i in range(i0, i1):
+                row = c[o + i]
+                row[J] = row[J] - l1 * row[J - 1] - l2 * row[J - 2]
+        for j in range(m2 - 1, -1, -1):
+            u1, u2, ru = f2[3, j], f2[4, j], r2[j]
+            J = o + b0 + j
+            for i in range(i0, i1):
+                row = c[o + i]
+                row[J] = (row[J] - u1 * row[J + 1] - u2 * row[J + 2]) * ru
+
+
+@nb.njit(cache=True, parallel=True)
+def prefilter_rects(p, coef, f1, f2, rects, old):
+    """Spline coefficients of every slice on its rectangle ``rects[s] = (r0, r1, c0, c1)``
+    (:func:`rectangles`); the coefficients of the previous rectangles ``old`` (S, 4) are
+    zeroed first, so ``coef`` is zero outside the new ones. Parallel over slices."""
+    r1, r2 = 1.0 / f1[2], 1.0 / f2[2]
+    for s in nb.prange(p.shape[0]):
+        a0, a1, b0, b1 = old[s, 0], old[s, 1], old[s, 2], old[s, 3]
+        if a1 > a0 and b1 > b0:
+            coef[s, a0:a1 + PAD, b0:b1 + PAD] = 0.0
+        a0, a1, b0, b1 = rects[s, 0], rects[s, 1], rects[s, 2], rects[s, 3]
+        if a1 > a0 and b1 > b0:
+            _prefilter_rect(p[s], coef[s], f1, f2, r1, r2, a0, a1, b0, b1)
+
+
+# -- the pullback on tiles ---------------------------------------------------------------------
+@nb.njit(cache=True, parallel=True)
+def pullback_active(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order,
+                    cmask, zmask):
+    """:func:`gearpi.pi.pullback.pullback` on the destination tiles ``cmask`` (S, B1, B2)
+    only (runs of adjacent tiles of a row as one segment, the same per-node arithmetic);
+    tiles in ``zmask`` and not in ``cmask`` are set to 0, the rest of ``q`` is left as it is
+    (the caller's mask says it is 0). Parallel over (slice, tile row)."""
+    S, m1, m2 = q.shape
+    n1, n2 = coef.shape[1] - PAD, coef.shape[2] - PAD
+    w = coef.shape[2]
+    bl = gp.backlash
+    x1min, h1, x2min, h2 = src[0], src[1], src[2], src[3]
+    y1min, k1, y2min, k2 = dst[0], dst[1], dst[2], dst[3]
+    ih1, ih2 = 1.0 / h1, 1.0 / h2
+    zeta2 = 2.0 * gp.zeta
+    B1, B2 = cmask.shape[1], cmask.shape[2]
+    T = TILE
+    for task in nb.prange(S * B1):
+        s = task // B1
+        a = task % B1
+        r_lo, r_hi = a * T, min((a + 1) * T, m1)
+        u1, u2 = np.empty(m2), np.empty(m2)
+        off = np.empty(m2, np.uint64)
+        wa, wb = np.empty((6, m2)), np.empty((6, m2))
+        lb = Lb[s]
+        lf = Lf[s]
+        b = 0
+        while b < B2:
+            if not cmask[s, a, b]:
+                if zmask[s, a, b]:
+                    q[s, r_lo:r_hi, b * T:min((b + 1) * T, m2)] = 0.0
+                b += 1
+                continue
+            e = b
+            while e < B2 and cmask[s, a, e]:
+                e += 1
+            j0, j1 = b * T, min(e * T, m2)
+            L = j1 - j0
+            for i1 in range(r_lo, r_hi):
+                y1 = y1min + i1 * k1
+                if mode == MODE_EVENT:
+                    r0 = backlash_region(y1)
+                    for k in range(L):
+                        y2 = y2min + (j0 + k) * k2
+                        x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+                        if bl and backlash_region(x1) != r0:
+                            x1, x2 = event_inverse(t + dt, dt, y1, y2, fs[s], gp)
+                        u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+                elif mode == MODE_NEWTON:
+                    for k in range(L):
+                        y2 = y2min + (j0 + k) * k2
+                        x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+                        x1, x2 = _newton_inverse(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
+                        u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+                else:
+                    for k in range(L):
+                        y2 = y2min + (j0 + k) * k2
+                        x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+                        u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+                spline_cells(u1[:L], u2[:L], n1, n2, w, order, jac, off, wa, wb)
+                spline_gather(coef[s].reshape(-1), w, order, off, wa, wb, q[s, i1, j0:j1])
+            b = e
+
+
+# -- tile reductions ----------------------------------------------------------------------
+@nb.njit(cache=True, parallel=True)
+def clip_tiles(p, mask, w1, w2, wz, tm, tneg, tcnt):
+    """Clip the negatives of ``p`` on the tiles of ``mask`` (S, B1, B2); per tile its mass
+    after clipping ``tm``, the clipped mass ``tneg`` (>= 0) and count ``tcnt`` (0 off the
+    mask). Strict IEEE, per tile: the same for any thread count."""
+    S, n1, n2 = p.shape
+    B1, B2 = mask.shape[1], mask.shape[2]
+    T = TILE
+    for task in nb.prange(S * B1):
+        s = task // B1
+        a = task % B1
+        for b in range(B2):
+            if not mask[s, a, b]:
+                tm[s, a, b], tneg[s, a, b], tcnt[s, a, b] = 0.0, 0.0, 0
+                continue
+            m, g, k = 0.0, 0.0, 0
+            for i in range(a * T, min((a + 1) * T, n1)):
+                row = p[s, i]
+                acc, nacc = 0.0, 0.0
+                for j in range(b * T, min((b + 1) * T, n2)):
+                    v = row[j]
+                    if v < 0.0:
+                        nacc += w2[j] * v
+                        k += 1
+                        row[j] = 0.0
+                    else:
+                        acc += w2[j] * v
+                m += w1[i] * acc
+                g += w1[i] * nacc
+            tm[s, a, b], tneg[s, a, b], tcnt[s, a, b] = wz[s] * m, -wz[s] * g, k
+
+
+@nb.njit(cache=True, parallel=True)
+def scale_tiles(p, keep, drop, factor):
+    """``p *= factor`` on the tiles of ``keep``; 0 on those of ``drop`` (S, B1, B2)."""
+    S, n1, n2 = p.shape
+    B1, B2 = keep.shape[1], keep.shape[2]
+    T = TILE
+    for task in nb.prange(S * B1):
+        s = task // B1
+        a = task % B1
+        for b in range(B2):
+            if keep[s, a, b] or drop[s, a, b]:
+                f = factor if keep[s, a, b] else 0.0
+                for i in range(a * T, min((a + 1) * T, n1)):
+                    for j in range(b * T, min((b + 1) * T, n2)):
+                        p[s, i, j] *= f
+
+
+@nb.njit(cache=True, parallel=True)
+def marginals_tiles(p, mask, wz, w1, w2, m1, part2):
+    """x1 marginal ``m1`` (n1,) and per tile row partial x2 marginals ``part2`` (B1, n2) of
+    ``p`` over the tiles of ``mask`` (``m2 = part2.sum(0)``, in a fixed order)."""
+    S, n1, n2 = p.shape
+    B1, B2 = mask.shape[1], mask.shape[2]
+    T = TILE
+    for a in nb.prange(B1):
+        part2[a, :] = 0.0
+        for i in range(a * T, min((a + 1) * T, n1)):
+            m1[i] = 0.0
+        for s in range(S):
+            for b in range(B2):
+                if not mask[s, a, b]:
+                    continue
+                for i in range(a * T, min((a + 1) * T, n1)):
+                    row = p[s, i]
+                    acc = 0.0
+                    for j in range(b * T, min((b + 1) * T, n2)):
+                        acc += w2[j] * row[j]
+                        part2[a, j] += wz[s] * w1[i] * row[j]
+                    m1[i] += wz[s] * acc
+
+
+def _spec(box) -> np.ndarray:
+    """``(x1min, h1, x2min, h2)`` of a box (:func:`gearpi.pi.solver.box_spec`)."""
+    return np.array([box[0].min, box[0].h, box[1].min, box[1].h])
+
+
+# -- the engine's state ---------------------------------------------------------------------
+class ActiveSet:
+    """The tile masks of one PI run (:class:`gearpi.pi.solver.PIEngine` with ``[pi]
+    active_threshold``) and the active versions of its operators.
+
+    ``pm`` (S, B1, B2): tiles where the density ``p`` may be nonzero (part of a checkpoint);
+    ``qm``: the same for the engine's second buffer ``q``; ``rect`` (S, 4): the prefilter's
+    rectangles of the last step (its coefficients are zero outside them); ``nodes``: nodes
+    the last gear step computed."""
+
+    def __init__(self, eng, threshold: float):
+        S, n1, n2 = eng.p.shape
+        self.threshold = float(threshold)
+        self.n1, self.n2 = n1, n2
+        shape = (S, n_tiles(n1), n_tiles(n2))
+        self.pm = np.ones(shape, bool)
+        self.qm = np.ones(shape, bool)
+        self.none = np.zeros(shape, bool)
+        self.rect = np.zeros((S, 4), np.int64)  # the coefficients start zero
+        self.halo = PREFILTER_HALO[eng.order]
+        self.reach = (0.0, 0.0)
+        self.nodes = tile_nodes(self.pm, n1, n2)
+        self.white = eng.flt.n_states == 0
+
+    def restored(self, mask: np.ndarray) -> None:
+        """Back to a checkpoint's mask ``pm``: the other buffer and the coefficients are
+        treated as dirty everywhere (zeroed where not computed: no value changes)."""
+        self.pm = np.ascontiguousarray(mask, dtype=bool)
+        self.qm = np.ones_like(self.pm)
+        self.rect[:] = (0, self.n1, 0, self.n2)
+
+    def set_reach(self, eng, t, dt, Lf, kf, old, new) -> None:
+        """One step's reach ``(r1, r2)`` (model units) over the boxes ``old`` and ``new``:
+        ``r2 = dt max|dx2/dt| + 8 std(white noise)``, ``r1 = dt (max|x2| + r2)``, the drift
+        bounded as :meth:`~gearpi.pi.solver.PIEngine._next_box` does, times
+        :data:`REACH_SAFETY`."""
+        from ..model.gear import backlash_array, white_noise_variance
+        from .box import NOISE_STDS
+
+        gp = eng.gp
+        lo1, hi1 = min(old[0].min, new[0].min), max(old[0].max, new[0].max)
+        v = max(abs(old[1].min), abs(old[1].max), abs(new[1].min), abs(new[1].max))
+        f = float(max(abs(backlash_array(np.array([lo1, hi1]), gp.backlash))))
+        acc = float(np.abs(Lf).max()) + 2.0 * gp.zeta * v + float(kf.max()) * f
+        noise = (math.sqrt(max(white_noise_variance(t, dt, gp), 0.0)) if self.white
+                 else 0.0)
+        r2 = REACH_SAFETY * (dt * acc + NOISE_STDS * noise)
+        self.reach = (REACH_SAFETY * dt * (v + r2), r2)
+
+    def x_step(self, eng, t, dt, Lb, kb, Lf, kf, old, new) -> None:
+        """Prefilter on the rectangles and pull back the destination tiles within one step's
+        reach of ``pm``, from ``eng.p`` into ``eng.q`` (the caller swaps them)."""
+        self.set_reach(eng, t, dt, Lf, kf, old, new)
+        cm = np.empty(self.pm.shape, bool)
+        dilate(self.pm, geometry(*old), geometry(*new), TILE, self.reach[0], self.reach[1],
+               EVAL_HALO, cm)
+        rect = rectangles(self.pm, self.n1, self.n2, self.halo)
+        prefilter_rects(eng.p, eng.coef, eng.f1, eng.f2, rect, self.rect)
+        self.rect = rect
+        pullback_active(eng.coef, eng.q, _spec(old), _spec(new), t, dt, eng.fs, Lb, kb,
+                        Lf, kf, eng.gp, math.exp(2.0 * eng.gp.zeta * dt), eng.mode, eng.order,
+                        cm, self.qm)
+        self.pm, self.qm = cm, self.pm
+        self.nodes = tile_nodes(cm, self.n1, self.n2)
+
+    def z_step(self, eng, t, h) -> dict:
+        """``Z(h)`` from ``eng.p`` into ``eng.q`` on the (i1, i2) columns of the tiles active
+        in any slice (white noise: on the x1 rows of the active tiles, the kernel spreading
+        along x2); returns the losses."""
+        S = eng.p.shape[0]
+        if self.white:
+            rows = self.pm.any(axis=2)  # (1, B1)
+            losses = eng.zop.apply(t, h, eng.p, eng.q, None)
+            new = np.broadcast_to(rows[:, :, None], self.pm.shape).copy()
+        else:
+            cols = self.pm.any(axis=0)
+            node = np.repeat(np.repeat(cols, TILE, 0), TILE, 1)[:self.n1, :self.n2]
+            idx = np.flatnonzero(node)
+            src = np.take(eng.p.reshape(S, -1), idx, axis=1)
+            dst = np.empty_like(src)
+            losses = eng.zop.apply(t, h, src[:, None, :], dst[:, None, :],
+                                   src @ eng.red.w12[idx])
+            new = np.broadcast_to(cols[None], self.pm.shape).copy()
+            scale_tiles(eng.q, self.none, self.qm & ~new, 0.0)
+            eng.q.reshape(S, -1)[:, idx] = dst
+        self.pm, self.qm = new, self.pm
+        return losses
+
+    def finish(self, eng) -> tuple[float, float, int, float, np.ndarray]:
+        """Clip the negatives on ``pm``, find the holding tiles and the kept ones (holding,
+        dilated by one step's reach); returns ``(mass after clipping, clipped mass, clipped
+        nodes, dropped mass, tile masses)``. The caller then calls :meth:`scale`."""
+        p = eng.p
+        tm, tneg = np.empty(self.pm.shape), np.empty(self.pm.shape)
+        tcnt = np.empty(self.pm.shape, np.int64)
+        w = eng.red.w
+        clip_tiles(p, self.pm, w["x1"], w["x2"], eng.red.wz, tm, tneg, tcnt)
+        m_raw = float(tm.sum())
+        holding = tm > self.threshold * m_raw
+        keep = np.empty_like(holding)
+        g = geometry(*eng.box)
+        dilate(holding, g, g, TILE, self.reach[0], self.reach[1], 0, keep)
+        keep &= self.pm
+        self.drop = self.pm & ~keep
+        self.pm = keep
+        return m_raw, float(tneg.sum()), int(tcnt.sum()), float(tm[self.drop].sum()), tm
+
+    def scale(self, eng, factor: float) -> None:
+        """``p *= factor`` on the kept tiles, 0 on the dropped ones (:meth:`finish`)."""
+        scale_tiles(eng.p, self.pm, self.drop, factor)
+
+    def marginals(self, eng) -> tuple[np.ndarray, np.ndarray]:
+        """The (x1, x2) marginals of ``eng.p`` on its box's nodes, from the active tiles."""
+        m1 = np.empty(self.n1)
+        part = np.empty((self.pm.shape[1], self.n2))
+        marginals_tiles(eng.p, self.pm, eng.red.wz, eng.red.w["x1"], eng.red.w["x2"], m1,
+                        part)
+        return m1, part.sum(axis=0)
