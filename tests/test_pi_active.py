@@ -11,7 +11,7 @@ import pytest
 from conftest import PAPER_TOML, linear_cfg
 from gearpi.config import load_config
 from gearpi.pi import PIEngine, solve_pi
-from gearpi.pi.active import TILE, ActiveSet, dilate, geometry, prefilter_rects, rectangles
+from gearpi.pi.active import TILE, dilate, geometry, prefilter_rects, rectangles
 from gearpi.pi.spline import band_factors, new_coefficients, prefilter_slices
 from test_pi import LINEAR_GRID, l1_to_exact
 
