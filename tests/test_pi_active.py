@@ -61,7 +61,7 @@ def test_active_differs_from_dense_by_the_dropped_mass_only(case):
     (rho^halo ~ 1e-14 relative a step). A threshold large enough that something is dropped;
     the drop must also not be nil (the bound would be vacuous)."""
     sets = ["time.end=1.5", "time.save=[0.5, 1.0, 1.5]", *CASES[case]]
-    dense, act = _pair(sets, 1e-7)
+    dense, act = _pair(sets, 1e-6)
     dropped = np.cumsum(act["step_loss_dropped"].values)
     t_step = act["step_t"].values
     drop_at = np.interp(act.time.values, np.concatenate([[0.0], t_step]),
@@ -82,7 +82,7 @@ def test_mass_plus_all_losses_is_one_and_the_density_holds_that_mass():
     eng = PIEngine(cfg)
     ds = eng.run(progress=False)
     lost = sum(float(ds[f"step_loss_{f}"].sum()) for f in eng.faces)
-    assert float(ds["step_loss_dropped"].sum()) > 1e-6  # something was dropped
+    assert float(ds["step_loss_dropped"].sum()) > 1e-7  # something was dropped
     assert abs(eng.red.mass(eng.p) - eng.history["mass"][-1]) < 1e-12
     assert abs(eng.history["mass"][-1] + lost - 1.0) < 1e-12
     # and p is exactly zero outside the active tiles

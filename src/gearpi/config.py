@@ -254,10 +254,10 @@ class PIConfig(_Section):
     is the degree of the B-splines interpolating in (x1, x2) (3 or 5); ``adapt_box``: the
     (x1, x2) grid follows the PDF's support inside the ``[grid]`` box, dropping at most
     ``box_tail`` of mass per side and axis when it shrinks (:mod:`gearpi.pi.box`);
-    ``active_threshold``: compute only on the tiles of (x1, x2) nodes holding more than
-    this fraction of the mass and those within one step's reach of them, the mass of the
-    others booked as the loss ``dropped`` (:mod:`gearpi.pi.active`; None or 0: the dense
-    engine)."""
+    ``active_threshold``: compute only on tiles of (x1, x2) nodes: each step drops the
+    smallest tiles holding together at most this fraction of the mass, unless within one
+    step's reach of a tile kept, and books their mass as the loss ``dropped``
+    (:mod:`gearpi.pi.active`; None or 0: the dense engine)."""
 
     stepping: Literal["fixed", "adaptive", "event"] = "fixed"
     pullback: Literal["backward", "newton"] = "backward"

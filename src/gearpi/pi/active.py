@@ -5,11 +5,15 @@ The density stays stored densely, ``p[s, i1, i2]`` (S, n1, n2), but is split int
 (S, B1, B2), ``B = ceil(n / TILE)``, says where ``p`` may be nonzero: outside the mask ``p``
 is exactly 0. Every operator then works on the masked tiles only:
 
-- after each step (:meth:`ActiveSet.finish`), a tile is *holding* if its probability
-  ``m_t = w_z(s) sum_{i in t} w_1(i1) w_2(i2) p_i`` exceeds ``threshold * sum_t m_t``; the
-  tiles kept are the holding ones dilated by one step's reach (:func:`dilate`), the others
-  are zeroed and their mass is booked as the loss ``dropped`` (``step_loss_dropped``,
-  checked by the loss guard like a face): nothing is renormalised away silently;
+- after each step (:meth:`ActiveSet.finish`), with the tile masses
+  ``m_t = w_z(s) sum_{i in t} w_1(i1) w_2(i2) p_i`` and ``M = sum_t m_t``, the smallest
+  tiles holding together at most ``threshold * M`` are the candidates to drop
+  (:func:`drop_cutoff`), the others are *holding*; the tiles kept are the holding ones
+  dilated by one step's reach (:func:`dilate`), the others are zeroed and their mass is
+  booked as the loss ``dropped`` (``step_loss_dropped``, checked by the loss guard like a
+  face): nothing is renormalised away silently, and a step drops at most
+  ``threshold`` of the mass (a threshold per tile would drop up to ``threshold`` times the
+  number of tiles, 1e5 of them in case D: measured 9e-4 over 1 t_p at 1e-7 a tile);
 - the gear step (:func:`pullback_active`) computes the destination tiles within one step's
   reach of the kept ones (transport ``dt max|x2|`` along x1, ``dt max|dx2/dt|`` plus the
   white-noise spread along x2, as :mod:`gearpi.pi.box` bounds them, times
@@ -21,8 +25,11 @@ is exactly 0. Every operator then works on the masked tiles only:
   data that vanish beyond the tiles decay like 0.27^k (cubic) or 0.43^k (quintic) with the
   distance k in nodes, so the halo bounds the difference to the full-slice prefilter at
   ``rho^halo`` times the density at the edge tiles (which are below the threshold);
-- ``Z`` (the filter kernel) acts on the (i1, i2) columns of the tiles active in any slice,
-  gathered into one (S, n_columns) product;
+- ``Z`` (the filter kernel): first order, per (x1, x2) tile, the kernel's columns of the
+  slices active on the tile and its rows they reach (entries above :data:`KERNEL_CUT` of
+  the largest), one small product each (:func:`z_tiles`): the mask stays per slice;
+  second order (4D), on the (i1, i2) columns of the tiles active in any slice, gathered
+  into one (S, n_columns) product; white noise (2D), on the x1 rows of the active tiles;
 - clipping, tile masses and marginals run over the masked tiles only.
 
 Dense storage, active-set compute: memory is that of the dense engine (under 2 GiB for the
@@ -114,6 +121,15 @@ def dilate(src, gs, gd, T, r1, r2, halo, out):
                 else:
                     out[s, a, b] = (c[u1 + 1, v1 + 1] - c[u0, v1 + 1] - c[u1 + 1, v0]
                                     + c[u0, v0]) > 0
+
+
+def drop_cutoff(masses: np.ndarray, budget: float) -> float:
+    """The largest tile mass ``c`` such that the tiles of mass <= ``c`` hold at most
+    ``budget`` together (the smallest tiles first; -1 when even the smallest holds more):
+    tiles above ``c`` are the holding ones. Sorting makes it independent of the order."""
+    m = np.sort(masses, kind="stable")
+    k = int(np.searchsorted(np.cumsum(m), budget, side="right"))
+    return float(m[k - 1]) if k > 0 else -1.0
 
 
 def rectangles(mask: np.ndarray, n1: int, n2: int, halo: int) -> np.ndarray:
@@ -271,6 +287,87 @@ def pullback_active(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode,
             b = e
 
 
+# -- Z on tiles -----------------------------------------------------------------------------
+#: kernel entries below this fraction of the largest are not applied (first-order filter):
+#: what they would move is below 1e-18 of a column's mass, under double rounding of the sum
+KERNEL_CUT = 1e-18
+
+
+def kernel_band(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per source slice j, the first and last target slice ``(lo[j], hi[j])`` where
+    ``|K[:, j]| > KERNEL_CUT max|K|`` (int64 (S,) each)."""
+    big = np.abs(K) > KERNEL_CUT * np.abs(K).max()
+    S = K.shape[0]
+    lo = np.where(big.any(axis=0), big.argmax(axis=0), 0)
+    hi = np.where(big.any(axis=0), S - 1 - big[::-1].argmax(axis=0), -1)
+    return lo.astype(np.int64), hi.astype(np.int64)
+
+
+@nb.njit(cache=True, parallel=True)
+def z_tiles(K, olo, ohi, p, q, pm, qm, newm, w1, w2, tsm):
+    """``q[:, tile] = K[rows, cols] @ p[cols, tile]`` per (x1, x2) tile: ``cols`` the range
+    of the slices active on the tile in ``pm``, ``rows`` the targets their kernel columns
+    reach (``olo``, ``ohi``: :func:`kernel_band`). ``newm`` (S, B1, B2) receives the
+    targets; tiles of ``q`` in ``qm`` and not targets are zeroed; ``tsm[s, a, b]`` the
+    tile's trapezoid mass in slice s before (for the face bookkeeping). One small BLAS
+    product per tile (single-threaded BLAS inside the engine: the same bits for any thread
+    count)."""
+    S, n1, n2 = p.shape
+    B1, B2 = pm.shape[1], pm.shape[2]
+    T = TILE
+    for task in nb.prange(B1 * B2):
+        a = task // B2
+        b = task % B2
+        r0, r1 = a * T, min((a + 1) * T, n1)
+        c0, c1 = b * T, min((b + 1) * T, n2)
+        lo, hi = S, -1
+        for s in range(S):
+            tsm[s, a, b] = 0.0
+            if pm[s, a, b]:
+                lo = min(lo, s)
+                hi = max(hi, s)
+        if hi < lo:
+            for s in range(S):
+                newm[s, a, b] = False
+                if qm[s, a, b]:
+                    q[s, r0:r1, c0:c1] = 0.0
+            continue
+        t_lo, t_hi = S, -1
+        for s in range(lo, hi + 1):
+            if olo[s] <= ohi[s]:
+                t_lo = min(t_lo, olo[s])
+                t_hi = max(t_hi, ohi[s])
+        nt = (r1 - r0) * (c1 - c0)
+        X = np.empty((hi - lo + 1, nt))
+        for s in range(lo, hi + 1):
+            k = 0
+            m = 0.0
+            for i in range(r0, r1):
+                acc = 0.0
+                for j in range(c0, c1):
+                    v = p[s, i, j]
+                    X[s - lo, k] = v
+                    acc += w2[j] * v
+                    k += 1
+                m += w1[i] * acc
+            tsm[s, a, b] = m
+        if t_hi < t_lo:  # nothing reaches a slice (an empty kernel): all zero
+            t_lo, t_hi = lo, lo - 1
+        Ks = np.ascontiguousarray(K[t_lo:t_hi + 1, lo:hi + 1])
+        Y = np.dot(Ks, X) if t_hi >= t_lo else np.zeros((0, nt))
+        for s in range(S):
+            inside = t_lo <= s <= t_hi
+            newm[s, a, b] = inside
+            if inside:
+                k = 0
+                for i in range(r0, r1):
+                    for j in range(c0, c1):
+                        q[s, i, j] = Y[s - t_lo, k]
+                        k += 1
+            elif qm[s, a, b]:
+                q[s, r0:r1, c0:c1] = 0.0
+
+
 # -- tile reductions ----------------------------------------------------------------------
 @nb.njit(cache=True, parallel=True)
 def clip_tiles(p, mask, w1, w2, wz, tm, tneg, tcnt):
@@ -373,6 +470,7 @@ class ActiveSet:
         self.reach = (0.0, 0.0)
         self.nodes = tile_nodes(self.pm, n1, n2)
         self.white = eng.flt.n_states == 0
+        self.band = None  # (kernel, lo, hi) of the last first-order Z
 
     def restored(self, mask: np.ndarray) -> None:
         """Back to a checkpoint's mask ``pm``: the other buffer and the coefficients are
@@ -424,7 +522,17 @@ class ActiveSet:
             rows = self.pm.any(axis=2)  # (1, B1)
             losses = eng.zop.apply(t, h, eng.p, eng.q, None)
             new = np.broadcast_to(rows[:, :, None], self.pm.shape).copy()
-        else:
+        elif eng.flt.n_states == 1:  # banded in the filter slices: per tile
+            k = eng.zop.kernel(h)
+            if self.band is None or self.band[0] is not k:
+                self.band = (k, *kernel_band(k.K))
+            new = np.empty_like(self.pm)
+            tsm = np.empty(self.pm.shape)
+            z_tiles(k.K, self.band[1], self.band[2], eng.p, eng.q, self.pm, self.qm, new,
+                    eng.red.w["x1"], eng.red.w["x2"], tsm)
+            sm = tsm.sum(axis=(1, 2))
+            losses = {"x3_lo": float(k.lo @ sm), "x3_hi": float(k.hi @ sm)}
+        else:  # 4D: the columns active in any slice, gathered
             cols = self.pm.any(axis=0)
             node = np.repeat(np.repeat(cols, TILE, 0), TILE, 1)[:self.n1, :self.n2]
             idx = np.flatnonzero(node)
@@ -448,7 +556,7 @@ class ActiveSet:
         w = eng.red.w
         clip_tiles(p, self.pm, w["x1"], w["x2"], eng.red.wz, tm, tneg, tcnt)
         m_raw = float(tm.sum())
-        holding = tm > self.threshold * m_raw
+        holding = tm > drop_cutoff(tm[self.pm], self.threshold * m_raw)
         keep = np.empty_like(holding)
         g = geometry(*eng.box)
         dilate(holding, g, g, TILE, self.reach[0], self.reach[1], 0, keep)

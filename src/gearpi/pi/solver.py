@@ -137,12 +137,16 @@ class FirstOrderZ:
         self.kernels = _CachedKernels()
         self.faces = ("x3_lo", "x3_hi")
 
-    def apply(self, t, h, src, dst, slice_mass):
+    def kernel(self, h):
+        """The :class:`~gearpi.pi.kernel.Kernel1D` of ``Z(h)`` (cached)."""
         def build():
             Phi, Q = self.flt.transition(h)
             return gaussian_kernel(self.z, Phi[0, 0], Q[0, 0])
 
-        k = self.kernels.get(round(h, KERNEL_KEY_DIGITS), build)
+        return self.kernels.get(round(h, KERNEL_KEY_DIGITS), build)
+
+    def apply(self, t, h, src, dst, slice_mass):
+        k = self.kernel(h)
         np.matmul(k.K, src.reshape(src.shape[0], -1), out=dst.reshape(dst.shape[0], -1))
         return {"x3_lo": float(k.lo @ slice_mass), "x3_hi": float(k.hi @ slice_mass)}
 
