@@ -240,3 +240,40 @@ def test_dilate_reaches_exactly_the_tiles_within_the_distance():
                     if out[s, a, b]:  # and nothing beyond the reach plus one node
                         assert hit, (s, a, b)
 
+
+
+def test_forward_tiles_contain_the_rk4_image_of_every_node():
+    """Every node of a source tile, moved by the chain's RK4 gear step (case D, backlash on,
+    the widest slice loadings of an F1 grid), lands in a marked destination tile, or more
+    than the support halo outside the destination box; a moved box too."""
+    from gearpi.grid import Axis
+    from gearpi.model.sde import gear_rk4_step
+    from gearpi.pi.active import forward_tiles
+    from gearpi.pi.pullback import step_constants
+
+    cfg = load_config(PAPER_TOML, ["model.case='D'", "noise.preset='F1'"])
+    gp = cfg.gear().params()
+    fs = np.array([-4.0, 0.0, 3.5])
+    rng = np.random.default_rng(11)
+    old = (Axis("x1", -2.5, 2.85, 161), Axis("x2", -1.7, 1.5, 129))
+    for new, t, dt in ((old, 3.3, 0.1), ((Axis("x1", -2.0, 2.5, 150),
+                                          Axis("x2", -1.5, 1.4, 120)), 7.9, 0.2)):
+        src = rng.random((3, 11, 9)) < 0.15
+        _, _, Lf, kf = step_constants(t, dt, fs, gp)
+        out = np.empty((3, -(-new[0].n // TILE), -(-new[1].n // TILE)), bool)
+        forward_tiles(src, geometry(*old), geometry(*new), TILE, dt, Lf.min(axis=1),
+                      Lf.max(axis=1), kf.min(), kf.max(), 2 * gp.zeta, gp.backlash, 0.0, 0,
+                      out)
+        n_in = 0
+        for s, a, b in zip(*np.nonzero(src), strict=True):
+            i = np.arange(a * TILE, min((a + 1) * TILE, old[0].n))
+            j = np.arange(b * TILE, min((b + 1) * TILE, old[1].n))
+            x1, x2 = np.meshgrid(old[0].nodes[i], old[1].nodes[j], indexing="ij")
+            for u, v in zip(x1.ravel(), x2.ravel(), strict=True):
+                y1, y2 = gear_rk4_step(t, dt, u, v, fs[s], gp)
+                k1 = int(round((y1 - new[0].min) / new[0].h))
+                k2 = int(round((y2 - new[1].min) / new[1].h))
+                if 0 <= k1 < new[0].n and 0 <= k2 < new[1].n:
+                    n_in += 1
+                    assert out[s, k1 // TILE, k2 // TILE], (s, u, v, y1, y2)
+        assert n_in > 1000

@@ -9,16 +9,16 @@ is exactly 0. Every operator then works on the masked tiles only:
   ``m_t = w_z(s) sum_{i in t} w_1(i1) w_2(i2) p_i`` and ``M = sum_t m_t``, the smallest
   tiles holding together at most ``threshold * M`` are the candidates to drop
   (:func:`drop_cutoff`), the others are *holding*; the tiles kept are the holding ones
-  dilated by one step's reach (:func:`dilate`), the others are zeroed and their mass is
+  and their ring of adjacent tiles (:func:`dilate`), the others are zeroed and their mass is
   booked as the loss ``dropped`` (``step_loss_dropped``, checked by the loss guard like a
   face): nothing is renormalised away silently, and a step drops at most
   ``threshold`` of the mass (a threshold per tile would drop up to ``threshold`` times the
   number of tiles, 1e5 of them in case D: measured 9e-4 over 1 t_p at 1e-7 a tile);
-- the gear step (:func:`pullback_active`) computes the destination tiles within one step's
-  reach of the kept ones (transport ``dt max|x2|`` along x1, ``dt max|dx2/dt|`` plus the
-  white-noise spread along x2, as :mod:`gearpi.pi.box` bounds them, times
-  :data:`REACH_SAFETY`, plus :data:`EVAL_HALO` nodes of the spline's support); the others
-  are exactly 0;
+- the gear step (:func:`pullback_active`) computes the destination tiles one step can
+  carry the kept tiles' mass into (:func:`forward_tiles`: per tile, the displacement
+  ``dt x2`` along x1 and ``dt dx2/dt`` plus the white-noise spread along x2 bounded over
+  the tile, times :data:`REACH_SAFETY`, plus :data:`EVAL_HALO` nodes of the spline's
+  support); the others are exactly 0;
 - the spline prefilter (:func:`prefilter_rects`) solves each slice's interpolation problem
   on the bounding rectangle of its kept tiles widened by :data:`PREFILTER_HALO` nodes, with
   the dense engine's zero padding at the rectangle's edges: the B-spline coefficients of
@@ -45,7 +45,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..model.gear import backlash_region
+from ..model.gear import backlash, backlash_region
 from .pullback import MODE_EVENT, MODE_NEWTON, _newton_inverse, event_inverse, rk4_frozen
 from .spline import PAD, PAD_LO, spline_cells, spline_gather
 
@@ -54,9 +54,12 @@ TILE = 16
 #: nodes beyond the spline's support where the destination of a pullback can still read a
 #: coefficient of the kept tiles: the quintic B-spline reads cells j-2 .. j+3
 EVAL_HALO = 3
-#: the reach bounds (:mod:`gearpi.pi.box`) bound the drift at the box's corners; RK4's
-#: stages sample the drift off the path by O(dt^2): 25 % slack on the reach
+#: slack on one step's displacement bounds (:func:`forward_tiles`): RK4's stages sample the
+#: drift off the path by O(dt^2), the bounds are first order in the path's motion
 REACH_SAFETY = 1.25
+#: nodes around the holding tiles that are kept: 1 keeps the ring of adjacent tiles (the
+#: neighbour halo of GBEES-like active-cell solvers)
+KEEP_RING = 1
 #: nodes of zero data around a slice's kept tiles in its prefilter rectangle: cubic
 #: 0.268^24 = 5e-14, quintic 0.431^40 = 2e-15 (decay rates of the B-spline prefilters)
 PREFILTER_HALO = {3: 24, 5: 40}
@@ -121,6 +124,51 @@ def dilate(src, gs, gd, T, r1, r2, halo, out):
                 else:
                     out[s, a, b] = (c[u1 + 1, v1 + 1] - c[u0, v1 + 1] - c[u1 + 1, v0]
                                     + c[u0, v0]) > 0
+
+
+@nb.njit(cache=True, parallel=True)
+def forward_tiles(src, gs, gd, T, dt, Lmin, Lmax, kmin, kmax, zeta2, bl, noise, halo, out):
+    """``out[s]``: the tiles of the box ``gd`` that one gear step of length ``dt`` can carry
+    mass of the tiles ``src[s]`` (on the box ``gs``) into, widened by ``halo`` nodes of
+    ``gs`` (the spline's support) and the white noise's spread ``noise`` along x2.
+
+    Per source tile, the drift ``(x2, L - zeta2 x2 - k f(x1))`` is bounded over the tile
+    (``Lmin[s]``, ``Lmax[s]``: the slice's stage loadings; ``kmin``, ``kmax``: the step's
+    stiffness; f monotone), plus what the path's own motion during the step adds (x2 moves
+    by <= dt A, x1 by <= dt V, f has slope <= 1), the displacement interval widened by
+    :data:`REACH_SAFETY`. A per-tile image: the uniform bound of :mod:`gearpi.pi.box` (the
+    drift at the box's corners) reached 2-4 tiles around every tile in case D."""
+    S, B1s, B2s = src.shape
+    x1min, h1, n1, x2min, h2, n2 = gs[0], gs[1], int(gs[2]), gs[3], gs[4], int(gs[5])
+    y1min, k1, m1, y2min, k2, m2 = gd[0], gd[1], gd[2], gd[3], gd[4], gd[5]
+    widen = REACH_SAFETY - 1.0
+    for s in nb.prange(S):
+        out[s] = False
+        for a in range(B1s):
+            x1lo = x1min + a * T * h1
+            x1hi = x1min + (min((a + 1) * T, n1) - 1) * h1
+            flo, fhi = backlash(x1lo, bl), backlash(x1hi, bl)
+            kf0 = min(kmin * flo, kmin * fhi, kmax * flo, kmax * fhi)
+            kf1 = max(kmin * flo, kmin * fhi, kmax * flo, kmax * fhi)
+            for b in range(B2s):
+                if not src[s, a, b]:
+                    continue
+                x2lo = x2min + b * T * h2
+                x2hi = x2min + (min((b + 1) * T, n2) - 1) * h2
+                amin = Lmin[s] - zeta2 * x2hi - kf1
+                amax = Lmax[s] - zeta2 * x2lo - kf0
+                A = max(abs(amin), abs(amax))
+                V = max(abs(x2lo), abs(x2hi)) + dt * A
+                da = kmax * dt * V + zeta2 * dt * A
+                d1lo, d1hi = dt * (x2lo - dt * (A + da)), dt * (x2hi + dt * (A + da))
+                d2lo, d2hi = dt * (amin - da) - noise, dt * (amax + da) + noise
+                w1 = widen * max(abs(d1lo), abs(d1hi)) + halo * h1
+                w2 = widen * max(abs(d2lo), abs(d2hi)) + halo * h2
+                i0, i1 = _node_range(x1lo + d1lo - w1, x1hi + d1hi + w1, y1min, k1, m1, 0)
+                j0, j1 = _node_range(x2lo + d2lo - w2, x2hi + d2hi + w2, y2min, k2, m2, 0)
+                if i1 < i0 or j1 < j0:
+                    continue
+                out[s, i0 // T:i1 // T + 1, j0 // T:j1 // T + 1] = True
 
 
 def drop_cutoff(masses: np.ndarray, budget: float) -> float:
@@ -467,7 +515,6 @@ class ActiveSet:
         self.none = np.zeros(shape, bool)
         self.rect = np.zeros((S, 4), np.int64)  # the coefficients start zero
         self.halo = PREFILTER_HALO[eng.order]
-        self.reach = (0.0, 0.0)
         self.nodes = tile_nodes(self.pm, n1, n2)
         self.white = eng.flt.n_states == 0
         self.band = None  # (kernel, lo, hi) of the last first-order Z
@@ -479,31 +526,19 @@ class ActiveSet:
         self.qm = np.ones_like(self.pm)
         self.rect[:] = (0, self.n1, 0, self.n2)
 
-    def set_reach(self, eng, t, dt, Lf, kf, old, new) -> None:
-        """One step's reach ``(r1, r2)`` (model units) over the boxes ``old`` and ``new``:
-        ``r2 = dt max|dx2/dt| + 8 std(white noise)``, ``r1 = dt (max|x2| + r2)``, the drift
-        bounded as :meth:`~gearpi.pi.solver.PIEngine._next_box` does, times
-        :data:`REACH_SAFETY`."""
-        from ..model.gear import backlash_array, white_noise_variance
-        from .box import NOISE_STDS
-
-        gp = eng.gp
-        lo1, hi1 = min(old[0].min, new[0].min), max(old[0].max, new[0].max)
-        v = max(abs(old[1].min), abs(old[1].max), abs(new[1].min), abs(new[1].max))
-        f = float(max(abs(backlash_array(np.array([lo1, hi1]), gp.backlash))))
-        acc = float(np.abs(Lf).max()) + 2.0 * gp.zeta * v + float(kf.max()) * f
-        noise = (math.sqrt(max(white_noise_variance(t, dt, gp), 0.0)) if self.white
-                 else 0.0)
-        r2 = REACH_SAFETY * (dt * acc + NOISE_STDS * noise)
-        self.reach = (REACH_SAFETY * dt * (v + r2), r2)
-
     def x_step(self, eng, t, dt, Lb, kb, Lf, kf, old, new) -> None:
         """Prefilter on the rectangles and pull back the destination tiles within one step's
         reach of ``pm``, from ``eng.p`` into ``eng.q`` (the caller swaps them)."""
-        self.set_reach(eng, t, dt, Lf, kf, old, new)
+        noise = 0.0
+        if self.white:
+            from ..model.gear import white_noise_variance
+            from .box import NOISE_STDS
+
+            noise = NOISE_STDS * math.sqrt(max(white_noise_variance(t, dt, eng.gp), 0.0))
         cm = np.empty(self.pm.shape, bool)
-        dilate(self.pm, geometry(*old), geometry(*new), TILE, self.reach[0], self.reach[1],
-               EVAL_HALO, cm)
+        forward_tiles(self.pm, geometry(*old), geometry(*new), TILE, dt, Lf.min(axis=1),
+                      Lf.max(axis=1), float(kf.min()), float(kf.max()), 2.0 * eng.gp.zeta,
+                      eng.gp.backlash, noise, EVAL_HALO, cm)
         rect = rectangles(self.pm, self.n1, self.n2, self.halo)
         prefilter_rects(eng.p, eng.coef, eng.f1, eng.f2, rect, self.rect)
         self.rect = rect
@@ -559,7 +594,7 @@ class ActiveSet:
         holding = tm > drop_cutoff(tm[self.pm], self.threshold * m_raw)
         keep = np.empty_like(holding)
         g = geometry(*eng.box)
-        dilate(holding, g, g, TILE, self.reach[0], self.reach[1], 0, keep)
+        dilate(holding, g, g, TILE, 0.0, 0.0, KEEP_RING, keep)
         keep &= self.pm
         self.drop = self.pm & ~keep
         self.pm = keep
