@@ -277,3 +277,12 @@ def test_forward_tiles_contain_the_rk4_image_of_every_node():
                     n_in += 1
                     assert out[s, k1 // TILE, k2 // TILE], (s, u, v, y1, y2)
         assert n_in > 1000
+
+
+def test_the_loss_guard_names_the_threshold_for_dropped_mass():
+    from gearpi.grid import resolve_grid
+    from gearpi.guards import GuardError, loss_messages
+
+    grid = resolve_grid(load_config(PAPER_TOML))
+    with pytest.raises(GuardError, match="active_threshold"):
+        loss_messages({"dropped": 0.02, "x1_lo": 0.0}, grid)

@@ -67,7 +67,10 @@ class GuardError(RuntimeError):
 
 def _face_key(face: str, grid: Grid) -> str:
     """``"x1_hi"`` -> ``"grid.x1.max (now 3.5)"``; the 4D filter box (face ``"x3x4"``, one
-    loss for the whole (x3, x4) boundary) -> both filter axes."""
+    loss for the whole (x3, x4) boundary) -> both filter axes; the active set's dropped tiles
+    (``"dropped"``, not a face) -> its threshold."""
+    if face == "dropped":
+        return "lower pi.active_threshold (or none: the dense engine)"
     if "_" not in face:
         return " and ".join(f"grid.{a}.min/max (now {grid[a].min:.4g}/{grid[a].max:.4g})"
                             for a in ("x3", "x4") if a in grid.names)
@@ -96,12 +99,21 @@ def loss_messages(losses: dict[str, float], grid: Grid, *, allow: bool = False,
     bad = sorted(((v, f) for f, v in losses.items() if v > warn), reverse=True)
     if bad and bad[0][0] > hard and not allow:
         v, f = bad[0]
-        raise GuardError(f"loss error: {v:.3g} of the probability left the grid through face "
-                         f"{f} (> {hard:g}); widen {_face_key(f, grid)}, or pass --allow-loss "
+        raise GuardError(f"loss error: {v:.3g} of the probability {_left(f)} (> {hard:g}); "
+                         f"{_fix(f)}{_face_key(f, grid)}, or pass --allow-loss "
                          "to accept a result that misses this mass",
                          {"face": f, "loss": v, "limit": hard})
-    return [f"warning: {v:.3g} of the probability left the grid through face {f} "
-            f"(> {warn:g}); widen {_face_key(f, grid)}" for v, f in bad]
+    return [f"warning: {v:.3g} of the probability {_left(f)} (> {warn:g}); "
+            f"{_fix(f)}{_face_key(f, grid)}" for v, f in bad]
+
+
+def _left(face: str) -> str:
+    return ("was dropped with the active set's tiles" if face == "dropped"
+            else f"left the grid through face {face}")
+
+
+def _fix(face: str) -> str:
+    return "" if face == "dropped" else "widen "
 
 
 def check_finite_step(mass: float, defect: float, step: int, t: float, t_p: float) -> None:
