@@ -82,6 +82,11 @@ def main() -> None:
               f"| {td:.0f} | {ta:.0f} | {td / ta:.2f} | {pd / 2**20:.0f} / {pa / 2**20:.0f} "
               f"| {drop:.1e} | {l1(dense, act, 'x1'):.1e} | {l1(dense, act, 'x2'):.1e} |",
               flush=True)
+        print("#   active: x {time_x_step_s:.1f} s (masks {time_active_masks_s:.1f}, prefilter "
+              "{time_active_prefilter_s:.1f}, pullback {time_active_pullback_s:.1f}), z "
+              "{time_z_step_s:.1f} s; dense: x {dx:.1f} s, z {dz:.1f} s".format(
+                  **act.attrs, dx=dense.attrs["time_x_step_s"], dz=dense.attrs["time_z_step_s"]),
+              flush=True)
     print(f"# load at end: {os.getloadavg()}; ru_maxrss "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10:.0f} MiB")
 

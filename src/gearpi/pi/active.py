@@ -41,13 +41,14 @@ depend on the thread count.
 from __future__ import annotations
 
 import math
+import time
 
 import numba as nb
 import numpy as np
 
 from ..model.gear import backlash, backlash_region
 from .pullback import MODE_EVENT, MODE_NEWTON, _newton_inverse, event_inverse, rk4_frozen
-from .spline import PAD, PAD_LO, spline_cells, spline_gather
+from .spline import PAD, PAD_LO, PREFILTER_ROWS, spline_cells, spline_gather
 
 #: tile edge in nodes (x1 and x2)
 TILE = 16
@@ -239,20 +240,22 @@ def _prefilter_rect(p, c, f1, f2, r1, r2, a0, a1, b0, b1):
         ci, cp1, cp2 = c[R], c[R + 1], c[R + 2]
         for j in range(b0, b1):
             ci[o + j] = (ci[o + j] - u1 * cp1[o + j] - u2 * cp2[o + j]) * ru
-    for i0 in range(a0, a1, 32):  # rows side by side, as the dense prefilter
-        i1 = min(i0 + 32, a1)
+    # along x2: rows side by side on flat unsigned indices, as the dense prefilter
+    cf = c.reshape(-1)
+    w = c.shape[1]
+    one, two = np.uint64(1), np.uint64(2)
+    for i0 in range(a0, a1, PREFILTER_ROWS):
+        i1 = min(i0 + PREFILTER_ROWS, a1)
         for j in range(m2):
             l1, l2 = f2[0, j], f2[1, j]
-            J = o + b0 + j
             for i in range(i0, i1):
-                row = c[o + i]
-                row[J] = row[J] - l1 * row[J - 1] - l2 * row[J - 2]
+                k = np.uint64((o + i) * w + o + b0 + j)
+                cf[k] = cf[k] - l1 * cf[k - one] - l2 * cf[k - two]
         for j in range(m2 - 1, -1, -1):
             u1, u2, ru = f2[3, j], f2[4, j], r2[j]
-            J = o + b0 + j
             for i in range(i0, i1):
-                row = c[o + i]
-                row[J] = (row[J] - u1 * row[J + 1] - u2 * row[J + 2]) * ru
+                k = np.uint64((o + i) * w + o + b0 + j)
+                cf[k] = (cf[k] - u1 * cf[k + one] - u2 * cf[k + two]) * ru
 
 
 @nb.njit(cache=True, parallel=True)
@@ -518,6 +521,8 @@ class ActiveSet:
         self.nodes = tile_nodes(self.pm, n1, n2)
         self.white = eng.flt.n_states == 0
         self.band = None  # (kernel, lo, hi) of the last first-order Z
+        #: seconds in the gear step's parts (diagnostics: benchmarks/bench_active.py)
+        self.timing = {"masks": 0.0, "prefilter": 0.0, "pullback": 0.0}
 
     def restored(self, mask: np.ndarray) -> None:
         """Back to a checkpoint's mask ``pm``: the other buffer and the coefficients are
@@ -535,18 +540,24 @@ class ActiveSet:
             from .box import NOISE_STDS
 
             noise = NOISE_STDS * math.sqrt(max(white_noise_variance(t, dt, eng.gp), 0.0))
+        t0 = time.perf_counter()
         cm = np.empty(self.pm.shape, bool)
         forward_tiles(self.pm, geometry(*old), geometry(*new), TILE, dt, Lf.min(axis=1),
                       Lf.max(axis=1), float(kf.min()), float(kf.max()), 2.0 * eng.gp.zeta,
                       eng.gp.backlash, noise, EVAL_HALO, cm)
         rect = rectangles(self.pm, self.n1, self.n2, self.halo)
+        t1 = time.perf_counter()
         prefilter_rects(eng.p, eng.coef, eng.f1, eng.f2, rect, self.rect)
         self.rect = rect
+        t2 = time.perf_counter()
         pullback_active(eng.coef, eng.q, _spec(old), _spec(new), t, dt, eng.fs, Lb, kb,
                         Lf, kf, eng.gp, math.exp(2.0 * eng.gp.zeta * dt), eng.mode, eng.order,
                         cm, self.qm)
         self.pm, self.qm = cm, self.pm
         self.nodes = tile_nodes(cm, self.n1, self.n2)
+        t3 = time.perf_counter()
+        for key, dt_ in (("masks", t1 - t0), ("prefilter", t2 - t1), ("pullback", t3 - t2)):
+            self.timing[key] += dt_
 
     def z_step(self, eng, t, h) -> dict:
         """``Z(h)`` from ``eng.p`` into ``eng.q`` on the (i1, i2) columns of the tiles active

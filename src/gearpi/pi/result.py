@@ -88,5 +88,9 @@ def assemble(eng, saved_t, saved, n_steps: int, wall: float) -> xr.Dataset:
     }
     for f in eng.faces:
         attrs[f"loss_{f}"] = float(np.sum(h[f"loss_{f}"]))
+    if eng.active is not None:  # the active set (pi.active): its threshold and part timings
+        attrs["active_threshold"] = eng.active.threshold
+        for key, v in eng.active.timing.items():
+            attrs[f"time_active_{key}_s"] = v
     return make_result(eng.cfg, "pi", eng.grid, saved_t, marg, joint, mass,
                        data_vars=data_vars, attrs=attrs)
