@@ -593,9 +593,10 @@ class ActiveSet:
         return losses
 
     def finish(self, eng) -> tuple[float, float, int, float, np.ndarray]:
-        """Clip the negatives on ``pm``, find the holding tiles and the kept ones (holding,
-        dilated by one step's reach); returns ``(mass after clipping, clipped mass, clipped
-        nodes, dropped mass, tile masses)``. The caller then calls :meth:`scale`."""
+        """Clip the negatives on ``pm``, find the holding tiles (:func:`drop_cutoff`) and the
+        kept ones (holding, and their ring of adjacent tiles); returns ``(mass after
+        clipping, clipped mass, clipped nodes, dropped mass, tile masses)``. The caller
+        then calls :meth:`scale`."""
         p = eng.p
         tm, tneg = np.empty(self.pm.shape), np.empty(self.pm.shape)
         tcnt = np.empty(self.pm.shape, np.int64)
