@@ -23,10 +23,10 @@ from conftest import PAPER_TOML, linear_cfg
 from gearpi import reliability as R
 from gearpi.config import load_config
 from gearpi.exact import chain_moments, gaussian_moments
-from gearpi.grid import resolve_grid
 from gearpi.mcs import make_plan, solve_mcs
 from gearpi.mcs.engine import EXTRA_LEVELS, chunk_generator, run_chunks
 from gearpi.mcs.solve import counted_measures
+from gearpi.problem import Problem
 
 Z_MAX = 4.5
 T_MAX = 5.0
@@ -48,15 +48,16 @@ def test_kernel_counts_are_the_counts_of_the_paths():
     equality."""
     cfg = load_config(PAPER_TOML, ['mcs.scheme="reference"', "mcs.dt=0.01", "mcs.n_samples=200",
                                    "time.end=1.5", "time.save=[0.7, 1.5]", "mcs.seed=3"])
-    grid = resolve_grid(cfg)
-    plan, times, dt = make_plan(cfg, grid)
+    problem = Problem.from_config(cfg)
+    grid = problem.grid
+    plan, times, dt = make_plan(problem)
     assert plan.n_chunks == 1 and plan.n_samples <= 256
     whole = run_chunks(plan, 0, 1)
     # the same paths, one step at a time: first the initial draw (a segment of no step)
     gen, states = chunk_generator(plan.seed, 0), np.empty((200, 4))
     x = []
     for i in range(times.size):
-        seg, _, _ = make_plan(cfg, grid, times=times[max(i - 1, 0) : i + 1], save=[times[i]],
+        seg, _, _ = make_plan(problem, times=times[max(i - 1, 0) : i + 1], save=[times[i]],
                               dt=dt)
         run_chunks(seg, 0, 1, gens=[gen], states=states, fresh=i == 0)
         x.append(states[:, 0].copy())
@@ -143,8 +144,9 @@ def test_counted_crossing_rates_match_rice():
     cfg = linear_cfg('mcs.scheme="rkm"', f"mcs.n_samples={n}",
                      f"mcs.chunk_size={n // N_CHUNKS}", "mcs.seed=4", "time.end=1.5",
                      "time.save=[0.5, 1.5]")
-    grid = resolve_grid(cfg)
-    plan, _, _ = make_plan(cfg, grid)
+    problem = Problem.from_config(cfg)
+    grid = problem.grid
+    plan, _, _ = make_plan(problem)
     assert plan.n_chunks == N_CHUNKS
     part = run_chunks(plan, 0, N_CHUNKS)
     length = plan.window[:, 1] - plan.window[:, 0]

@@ -25,6 +25,7 @@ from gearpi.grid import resolve_grid
 from gearpi.mcs import chunk_generator, make_plan, memory_estimate, solve_mcs
 from gearpi.mcs import kernels as K
 from gearpi.model.sde import gear_rk4_step
+from gearpi.problem import Problem
 from gearpi.schedule import fixed_schedule
 
 Z_MAX = 4.5
@@ -116,7 +117,7 @@ def _kernel_moments(cfg):
     P' = G P G^T + H H^T. Deterministic: no sampling noise."""
     from gearpi.exact import initial_moments
 
-    plan, times, _ = make_plan(cfg, resolve_grid(cfg))
+    plan, times, _ = make_plan(Problem.from_config(cfg))
 
     def f(c, s, w):
         if plan.scheme == K.SCHEME_RKM:
@@ -181,7 +182,7 @@ def test_rkm_moments_are_the_exact_moments_of_the_chain(name):
     cfg = linear_cfg("mcs.n_samples=100000", 'mcs.scheme="rkm"', "time.end=2",
                      "time.save=[1, 2]", *NOISES[name])
     ds = run(cfg)
-    plan, times, _ = make_plan(cfg, resolve_grid(cfg))
+    plan, times, _ = make_plan(Problem.from_config(cfg))
     m, P = chain_moments(cfg, times)
     idx = [int(np.argmin(np.abs(times - s))) for s in cfg.save_times()]
     z = _moment_z(ds, m[idx], P[idx])
@@ -351,7 +352,7 @@ def test_memory_does_not_grow_with_n_samples():
     peaks = []
     for n in (8192, 65536):
         cfg = cfg_of(f"mcs.n_samples={n}", "mcs.chunk_size=2048", "time.end=0.1")
-        plan, _, _ = make_plan(cfg, resolve_grid(cfg))
+        plan, _, _ = make_plan(Problem.from_config(cfg))
         peaks.append(memory_estimate(plan, 2))
         run(cfg)  # compile / warm up outside the trace
         tracemalloc.start()
@@ -362,17 +363,19 @@ def test_memory_does_not_grow_with_n_samples():
     assert peaks[3] < 1.2 * peaks[1]
     # 1e8 samples of the paper's 3D case with 10 save times: well under 1 GiB
     cfg = cfg_of("mcs.n_samples=100000000", "time.save=[1,2,3,4,5,6,7,8,9,10]")
-    assert memory_estimate(make_plan(cfg, resolve_grid(cfg))[0], 2) < 2**30
+    assert memory_estimate(make_plan(Problem.from_config(cfg))[0], 2) < 2**30
 
 
 def test_reference_sub_step_default_is_pi_dt_over_10_down_to_t_p_over_4000():
     """The reference scheme's default sub-step: PI dt / 10, but no finer than t_p / 4000 (case
     C's default PI step for F3 at 10 t_p is t_p/2000); ``[mcs] dt`` overrides both."""
-    from gearpi.mcs.engine import REFERENCE_MAX_STEPS, step_times_for
+    from gearpi.defaults import REFERENCE_MAX_STEPS
+    from gearpi.mcs.engine import step_times_for
 
     t_p = 2 * math.pi / 0.65
     for sets, want in (([], t_p / 1000), (["model.case='C'", "noise.preset='F3'"],
                                           t_p / REFERENCE_MAX_STEPS),
                        (["model.case='C'", "noise.preset='F3'", "mcs.dt=0.0001"], t_p / 10000)):
-        _, dt = step_times_for(load_config(PAPER_TOML, sets))
-        assert dt == pytest.approx(want), sets
+        problem = Problem.from_config(load_config(PAPER_TOML, sets))
+        _, dt = step_times_for(problem)
+        assert dt == pytest.approx(want) == problem.mcs.dt, sets

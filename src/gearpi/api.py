@@ -19,7 +19,6 @@ import xarray as xr
 
 from .checkpoint import Checkpointer
 from .config import Config
-from .grid import resolve_grid
 from .guards import (
     GuardError,
     StepGuard,
@@ -32,6 +31,7 @@ from .mcs import solve_mcs
 from .mcs.stationary import solve_mcs_stationary
 from .pi import solve_pi
 from .pi.stationary import solve_pi_stationary
+from .problem import Problem
 from .reliability import add_reliability
 
 METHODS = ("pi", "mcs")
@@ -94,14 +94,15 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     log = log or (lambda line: None)
-    grid = resolve_grid(cfg)
+    problem = Problem.from_config(cfg)  # the engines see the problem, never the config
+    grid = problem.grid
     if checkpoint is None:
         checkpoint = Checkpointer(None, cfg.to_toml(), method)
     resumed = checkpoint.resume and checkpoint.exists()
     notes = resolution_warnings(cfg, grid) if method == "pi" else []
     for line in notes:
         log(line)
-    step_guard, own = StepGuard(grid, t_p=cfg.gear().t_p, allow=allow_loss), checkpoint.guard
+    step_guard, own = StepGuard(grid, t_p=problem.t_p, allow=allow_loss), checkpoint.guard
 
     def both(stats: dict) -> None:  # a guard the caller set runs after the loss guard
         step_guard(stats)
@@ -109,8 +110,8 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
 
     checkpoint.guard = step_guard if own is None else both
     try:
-        ds = ENGINES[method, cfg.time.stationary](cfg, progress=progress,
-                                                  checkpoint=checkpoint, grid=grid, **options)
+        ds = ENGINES[method, problem.stationary](problem, progress=progress,
+                                                 checkpoint=checkpoint, **options)
     finally:  # the caller's checkpoint as it was: a second solve with it guards once again
         checkpoint.guard = own
     check_finite_result(ds)

@@ -27,7 +27,7 @@ from pydantic import (
     model_validator,
 )
 
-from .defaults import case_c_steps_per_period
+from .defaults import PHASE_CASE_PI_DEFAULTS, case_c_steps_per_period
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
 from .model.presets import FILTER_PRESETS
@@ -435,32 +435,13 @@ def _fill_stiffness(raw, eps: float) -> dict:
     return st
 
 
-#: the ``[pi]`` defaults of the phase-noise cases C and D besides case C's ``dt``
-#: (:func:`_phase_case_defaults`)
-PHASE_CASE_PI_DEFAULTS = {"adapt_box": True, "box_tail": 1e-6}
-
-
 def _phase_case_defaults(data: dict) -> dict:
     """Cases C and D with a filter and a numeric ``[time] end``: ``[pi] adapt_box`` and
-    ``box_tail`` (and in case C ``dt``), where not given, get the defaults measured for them (a
-    new dict; invalid sections are left to the field validation).
-
-    - case C, ``dt = t_p / n``, ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period`:
-      the load's phase ``lambda t F_s`` moves by at most ``CASE_C_PHASE_MAX`` per step at the
-      end time (t_p/100 for F1, t_p/400 for F2, t_p/2000 for F3 at 10 t_p);
-    - ``adapt_box = true``. Case C: as ``lambda t`` grows the phase noise washes the harmonic
-      load out and the response contracts onto the no-impact equilibrium, far narrower than
-      the default grid resolves (C-F3 at 10 t_p, dt = t_p/800: L1 against its own chain 0.27
-      on the fixed 241 x 161 box, 0.0098 with the adaptive one). Case D: the phase noise is
-      weak (``F_ah lambda F_s``), the PDF runs along thin filaments onto two near-singular
-      attractors; with the box the error falls steeply with the node count (D-F2: 0.16, 0.039,
-      0.0115, 0.0072 on 361, 541, 721, 1081 x1 nodes; on the fixed box 0.25 and 0.16 on 361 and
-      541). BENCHMARKS.md;
-    - ``box_tail = 1e-6``: the positive remainder of the clipped spline ringing spreads about a
-      node per step, and over the 20000 steps of C-F3 at t_p/2000 it filled the 1e-9 tails of
-      the whole domain, so the box never shrank (L1 0.44 against the reference MCS); with 1e-6
-      it follows the PDF (0.0064, at the sampling noise; the run's mass at the end is 5e-5
-      lower than with 1e-9). D-F2 on 361 x 241: 0.152 with 1e-6, 0.185 with 1e-9.
+    ``box_tail`` (and in case C ``dt``), where not given, get the rules measured for them (a
+    new dict; invalid sections are left to the field validation): case C's ``dt = t_p / n``
+    with ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period`, and
+    :data:`~gearpi.defaults.PHASE_CASE_PI_DEFAULTS` (the measurements: docs/methods.md,
+    "Cases C and D: defaults of their own").
     """
     pi = _explicit(data.get("pi", {}))
     if all(k in pi for k in ("dt", *PHASE_CASE_PI_DEFAULTS)):

@@ -1,9 +1,8 @@
 """The measured defaults of gearpi, one section per case (issue 16): the grid's node-count
 and box rules and the guards' thresholds, each with the study it comes from (BENCHMARKS.md,
 the section named). The grid (:mod:`gearpi.grid`) and the guards (:mod:`gearpi.guards`) take
-them from here, and so do the [pi] defaults of case C (its step rule, below). Rules measured
-elsewhere and not yet moved: the [pi] defaults of cases C and D (:mod:`gearpi.config`), the
-MCS reference scheme's sub-step (:mod:`gearpi.mcs.engine`).
+them from here, and so do the [pi] defaults of cases C and D (:mod:`gearpi.config`) and the
+MCS reference scheme's default step (:mod:`gearpi.problem`).
 """
 
 from __future__ import annotations
@@ -32,6 +31,9 @@ __all__ = [
     "CASE_C_STEP_DIVISOR",
     "case_c_phase_per_step",
     "case_c_steps_per_period",
+    "PHASE_CASE_PI_DEFAULTS",
+    "REFERENCE_REFINEMENT",
+    "REFERENCE_MAX_STEPS",
 ]
 
 
@@ -73,9 +75,20 @@ MAX_DEFAULT_N_BOX = {"x1": 2001, "x2": 1201}
 #: for 10 t_p at t_p/100 on 2 cores)
 MAX_DEFAULT_NODES_BOX = 25_000_000
 
+# -- Cases C and D: the [pi] defaults ------------------------------------------------------------
+# Measured in BENCHMARKS.md, "Session 4: case C's own defaults (step rule, adaptive box); case D"
+# and "Session 5: case D's defaults"; the figures: docs/methods.md, "The defaults of cases C and
+# D". gearpi.config fills them in where a case C or D run with a filter and a numeric end does
+# not give them.
+#: ``[pi]`` defaults of the phase-noise cases C and D (besides case C's ``dt``,
+#: :func:`case_c_steps_per_period`): the adaptive box, which follows the PDF as case C's
+#: response contracts onto the no-impact equilibrium and case D's onto thin filaments; and a
+#: box tail of 1e-6, above the clipped spline ringing that filled the 1e-9 tails over C-F3's
+#: 20000 steps
+PHASE_CASE_PI_DEFAULTS = {"adapt_box": True, "box_tail": 1e-6}
+
 # -- Case C ---------------------------------------------------------------------------------------
-# Measured in BENCHMARKS.md, "Session 4: case C's own defaults (step rule, adaptive box); case D";
-# the [pi] defaults the step rule sets are gearpi.config's (PHASE_CASE_PI_DEFAULTS).
+# Measured in BENCHMARKS.md, "Session 4: case C's own defaults (step rule, adaptive box); case D".
 #: case C: default x3 nodes so that the loading phases (Omega_h + lambda x3) t of neighbouring
 #: nodes differ by at most this at the end (rad): C-F1 at t_p/400 missed the target with 1.6
 #: (31 nodes, L1 0.028) and met it with 0.8 (61 nodes, 0.0091); BENCHMARKS
@@ -140,6 +153,16 @@ def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float) -> int:
 CASE_D_SHIFT_PER_NODE = 0.23
 #: the fewest default x3 nodes in case D (the fewest measured: 11, +-5 std at 1 std spacing)
 MIN_N3_CASE_D = 11
+
+# -- MCS: the reference scheme's default step ------------------------------------------------------
+# Measured in BENCHMARKS.md, "Case C against an independent oracle (issue 20, session 6)" and
+# the reference scheme's convergence rows of "Session 4".
+#: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
+REFERENCE_REFINEMENT = 10
+#: ... but no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
+#: otherwise make it t_p/20000): the hardest case measured, C-F3 at 10 t_p, is converged at
+#: t_p/1000 to within the sampling noise (L1 0.013 from t_p/2500, noise of the pair 0.011)
+REFERENCE_MAX_STEPS = 4000
 
 # -- Guards: probability loss, kernel and flow resolution -----------------------------------------
 # Measured in BENCHMARKS.md, "Accuracy: linear model against the exact Gaussian", "4D (second-order

@@ -21,43 +21,43 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .config import Config
-from .grid import resolve_grid
 from .io import make_result
 from .model.gear import mesh_stiffness_piece, white_noise_gain, white_noise_variance
 from .model.sde import gear_rk4_step
+from .problem import Problem, as_problem
 from .schedule import breakpoints
 
 #: tolerances of the moment-ODE integration (DOP853): far below any method's error
 RTOL, ATOL = 1e-11, 1e-13
 
 
-def _require_linear(cfg: Config) -> None:
-    if cfg.model.backlash.enabled:
+def _require_linear(problem: Problem) -> None:
+    if problem.gear.backlash:
         raise ValueError("exact moments need the linear model: set model.backlash.enabled = false")
-    if cfg.model.case not in ("A", "B"):
-        raise ValueError(f"exact moments exist for cases A and B only, not {cfg.model.case!r}")
+    if problem.case not in ("A", "B"):
+        raise ValueError(f"exact moments exist for cases A and B only, not {problem.case!r}")
 
 
-def initial_moments(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+def initial_moments(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     """Mean (d,) and covariance (d, d) at t = 0: eq. (20) for (x1, x2), filter stationary."""
-    flt = cfg.noise_filter()
+    problem = as_problem(problem)
+    flt = problem.noise
     d = 2 + flt.n_states
     m = np.zeros(d)
-    m[:2] = cfg.initial.mean
+    m[:2] = problem.initial_mean
     P = np.zeros((d, d))
-    P[0, 0], P[1, 1] = (s**2 for s in cfg.initial.std)
+    P[0, 0], P[1, 1] = (s**2 for s in problem.initial_std)
     P[2:, 2:] = flt.stationary_covariance()
     return m, P
 
 
 def linear_system(
-    cfg: Config, t: float, tref: float | None = None
+    problem: Problem, t: float, tref: float | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``M(t)`` (d, d), ``a(t)`` (d,), ``B(t)`` (d,) of the linear SDE at time ``t`` (stiffness
     on the piece containing ``tref``, default ``t``)."""
-    gp = cfg.gear().params()
-    flt = cfg.noise_filter()
+    gp = problem.gear.params()
+    flt = problem.noise
     nf = flt.n_states
     d = 2 + nf
     cosw = math.cos(gp.Omega_h * t)
@@ -78,19 +78,20 @@ def linear_system(
     return M, a, B
 
 
-def gaussian_moments(cfg: Config, times) -> tuple[np.ndarray, np.ndarray]:
+def gaussian_moments(problem: Problem, times) -> tuple[np.ndarray, np.ndarray]:
     """Exact mean (n_t, d) and covariance (n_t, d, d) at model ``times`` (sorted, >= 0)."""
-    _require_linear(cfg)
+    problem = as_problem(problem)
+    _require_linear(problem)
     times = np.asarray(times, dtype=float)
-    m, P = initial_moments(cfg)
+    m, P = initial_moments(problem)
     d = m.size
 
     def rhs(t, y, tref):
-        M, a, B = linear_system(cfg, t, tref)
+        M, a, B = linear_system(problem, t, tref)
         Pm = y[d:].reshape(d, d)
         return np.concatenate([M @ y[:d] + a, (M @ Pm + Pm @ M.T + np.outer(B, B)).ravel()])
 
-    stops = np.union1d(breakpoints(cfg, float(times.max(initial=0.0))), times)
+    stops = np.union1d(breakpoints(problem, float(times.max(initial=0.0))), times)
     y = np.concatenate([m, P.ravel()])
     out_m, out_P = np.empty((times.size, d)), np.empty((times.size, d, d))
     for t0, t1 in zip(stops[:-1], stops[1:], strict=True):
@@ -109,36 +110,37 @@ def _store(times, t, y, d, out_m, out_P):
         out_P[i] = 0.5 * (y[d:].reshape(d, d) + y[d:].reshape(d, d).T)
 
 
-def chain_moments(cfg: Config, step_times) -> tuple[np.ndarray, np.ndarray]:
+def chain_moments(problem: Problem, step_times) -> tuple[np.ndarray, np.ndarray]:
     """Exact mean (n, d) and covariance (n, d, d) of THE discrete chain of
     :mod:`gearpi.model.sde` (Strang: ``Z(dt/2) X(dt) Z(dt/2)``) at ``step_times``."""
-    _require_linear(cfg)
+    problem = as_problem(problem)
+    _require_linear(problem)
     step_times = np.asarray(step_times, dtype=float)
-    gp = cfg.gear().params()
-    flt = cfg.noise_filter()
+    gp = problem.gear.params()
+    flt = problem.noise
     d = 2 + flt.n_states
-    m, P = initial_moments(cfg)
+    m, P = initial_moments(problem)
     out_m, out_P = [m], [P]
     for t, t1 in zip(step_times[:-1], step_times[1:], strict=True):
         dt = t1 - t
         G, g = _affine_gear_step(t, dt, gp, flt.out, d)
-        m, P = _z_half_step(cfg, t, 0.5 * dt, m, P)
+        m, P = _z_half_step(problem, t, 0.5 * dt, m, P)
         m, P = G @ m + g, G @ P @ G.T
-        m, P = _z_half_step(cfg, t + 0.5 * dt, 0.5 * dt, m, P)
+        m, P = _z_half_step(problem, t + 0.5 * dt, 0.5 * dt, m, P)
         out_m.append(m)
         out_P.append(0.5 * (P + P.T))
     return np.array(out_m), np.array(out_P)
 
 
-def _z_half_step(cfg, t, h, m, P):
+def _z_half_step(problem, t, h, m, P):
     """Moments after ``Z(h)`` from ``t``: exact filter transition, or white noise on x2."""
-    flt = cfg.noise_filter()
+    flt = problem.noise
     d = m.size
     G, noise = np.eye(d), np.zeros((d, d))
     if flt.n_states:
         G[2:, 2:], noise[2:, 2:] = flt.transition(h)
     else:
-        noise[1, 1] = white_noise_variance(t, h, cfg.gear().params())
+        noise[1, 1] = white_noise_variance(t, h, problem.gear.params())
     return G @ m, G @ P @ G.T + noise
 
 
@@ -155,14 +157,31 @@ def _affine_gear_step(t, dt, gp, out, d):
     return G, g
 
 
-def solve_exact(cfg: Config):
-    """The linear model's exact Gaussian PDFs (every marginal and the joint (x1, x2)) on the
-    grid of ``cfg`` at its save times, as a result Dataset of the contract (method "exact")."""
+def solve_exact(problem: Problem):
+    """The linear model's exact Gaussian PDFs (every marginal and the joint (x1, x2)).
+
+    Parameters
+    ----------
+    problem : Problem
+        The run (a Config is turned into one): linear (backlash disabled), case A or B.
+
+    Returns
+    -------
+    xarray.Dataset
+        The PDFs on the problem's grid at its save times, a result of the contract
+        (:func:`gearpi.io.make_result`, method "exact"), model units.
+
+    Raises
+    ------
+    ValueError
+        Backlash enabled, or case C or D.
+    """
     from scipy.stats import multivariate_normal
 
-    grid = resolve_grid(cfg)
-    times = cfg.save_times()
-    mean, cov = gaussian_moments(cfg, times)
+    problem = as_problem(problem)
+    grid = problem.grid
+    times = list(problem.save_times)
+    mean, cov = gaussian_moments(problem, times)
     marg = {ax.name: np.stack([gaussian_marginal_pdf(m[i], c[i, i], ax.nodes)
                                for m, c in zip(mean, cov, strict=True)])
             for i, ax in enumerate(grid.axes)}
@@ -170,7 +189,7 @@ def solve_exact(cfg: Config):
     joint = np.stack([multivariate_normal(m[:2], c[:2, :2]).pdf(g)
                       for m, c in zip(mean, cov, strict=True)])
     mass = np.trapezoid(marg["x1"], grid["x1"].nodes, axis=-1)
-    return make_result(cfg, "exact", grid, times, marg, joint, mass)
+    return make_result(problem, "exact", grid, times, marg, joint, mass)
 
 
 def gaussian_marginal_pdf(mean: float, var: float, x) -> np.ndarray:

@@ -55,9 +55,10 @@ CONFIDENCE = 0.95
 CONTACT_ARMED_TOL = 1e-9
 
 
-def event_code(cfg) -> tuple[int, float]:
-    """``(code, level)`` of ``cfg.first_passage`` (``(FP_NONE, nan)`` when absent)."""
-    fp = cfg.first_passage
+def event_code(problem) -> tuple[int, float]:
+    """``(code, level)`` of ``problem.first_passage`` (a :class:`~gearpi.problem.Problem`'s;
+    ``(FP_NONE, nan)`` when absent)."""
+    fp = problem.first_passage
     if fp is None:
         return FP_NONE, math.nan
     if fp.event == "contact_loss":
@@ -67,12 +68,12 @@ def event_code(cfg) -> tuple[int, float]:
     return (FP_BELOW if fp.event == "below" else FP_ABOVE), float(fp.level)
 
 
-def event_label(cfg) -> str:
+def event_label(problem) -> str:
     """A one-line description of the event, e.g. ``"x1 < -1 (back_impact)"``."""
-    code, a = event_code(cfg)
+    code, a = event_code(problem)
     if code == FP_CONTACT:
         return f"x1 crossing {a:g} downwards (contact_loss)"
-    return f"x1 {'<' if code == FP_BELOW else '>'} {a:g} ({cfg.first_passage.event})"
+    return f"x1 {'<' if code == FP_BELOW else '>'} {a:g} ({problem.first_passage.event})"
 
 
 def wilson_interval(k, n, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray]:
@@ -144,7 +145,7 @@ def mcs_survival(times, counts, n: int, confidence: float = CONFIDENCE) -> tuple
     return _vars(times, s, extra)
 
 
-def add_to_result(ds, cfg, data_vars: dict, coords: dict, initial: float):
+def add_to_result(ds, problem, data_vars: dict, coords: dict, initial: float):
     """Put the first-passage variables into the result ``ds`` (in place, returned), with
     their attributes and ``fp_event``, ``fp_rule``, ``fp_initial`` (= 1 - S(0))."""
     ds = ds.assign_coords(coords)
@@ -158,6 +159,6 @@ def add_to_result(ds, cfg, data_vars: dict, coords: dict, initial: float):
         if name in ds:
             ds[name].attrs.update(long_name=f"Wilson {CONFIDENCE:.0%} bound of "
                                             f"{name.split('_')[0]}")
-    ds.attrs.update(fp_event=event_label(cfg), fp_initial=float(initial),
+    ds.attrs.update(fp_event=event_label(problem), fp_initial=float(initial),
                     fp_rule="event at the first step end with x1 in the event region")
     return ds

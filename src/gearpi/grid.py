@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -26,6 +25,7 @@ from .defaults import (  # the measured rules (the section of each: gearpi.defau
     NOISE_MARGIN_STD,
 )
 from .deterministic import envelope
+from .model import GearModel, NoiseFilter
 from .model.gear import mesh_stiffness_array
 
 
@@ -86,19 +86,34 @@ class Grid:
 
 
 def response_covariance(cfg: Config) -> np.ndarray | None:
+    """:func:`noise_covariance` of ``cfg``'s gear and filter over its save times."""
+    return noise_covariance(cfg.gear(), cfg.noise_filter(), max(cfg.save_times()))
+
+
+def noise_covariance(gear: GearModel, flt: NoiseFilter, t_end: float) -> np.ndarray | None:
     """Stationary covariance (2 + n, 2 + n) of ``(x1, x2, filter states)`` that the noise alone
     drives in the linear oscillator ``x1'' + 2 zeta x1' + k_mean x1 = g F_s`` (the mean mesh
     stiffness; ``g`` the noise's gain on the load: ``lambda`` in case A, ``lambda c`` in B,
     ``A lambda`` in D, and in C ``A min(lambda t_end, 1)``: a frequency error moves the phase by
     ``lambda F_s t``). A Lyapunov equation; for sizing the grid, not an answer. None where that
-    linear system has no stationary law (unstable: zeta <= 0, k <= 0)."""
+    linear system has no stationary law (unstable: zeta <= 0, k <= 0).
+
+    Parameters
+    ----------
+    gear : GearModel
+    flt : NoiseFilter
+    t_end : float
+        The end of the run (model time; case C's gain).
+
+    Returns
+    -------
+    numpy.ndarray or None
+        The covariance (2 + n, 2 + n), n the filter's states, model units.
+    """
     from scipy.linalg import solve_continuous_lyapunov
 
-    gear = cfg.gear()
     gp, tp = gear.params(), gear.t_p
-    flt = cfg.noise_filter()
     amp = gp.F_ah * gp.c
-    t_end = max(cfg.save_times())
     g = (gp.lam, gp.lam * gp.c, amp * min(gp.lam * t_end, 1.0), amp * gp.lam)[gp.case]
     k = float(mesh_stiffness_array(np.linspace(0.0, tp, 64, endpoint=False), gp).mean())
     n = flt.n_states
@@ -119,7 +134,11 @@ def response_covariance(cfg: Config) -> np.ndarray | None:
 def response_noise_std(cfg: Config) -> tuple[float, float]:
     """Stationary std of ``(x1, x2)`` of :func:`response_covariance`; ``(0, 0)`` where it has
     no stationary law."""
-    P = response_covariance(cfg)
+    return _noise_std(cfg.gear(), cfg.noise_filter(), max(cfg.save_times()))
+
+
+def _noise_std(gear: GearModel, flt: NoiseFilter, t_end: float) -> tuple[float, float]:
+    P = noise_covariance(gear, flt, t_end)
     if P is None:
         return 0.0, 0.0
     return float(np.sqrt(P[0, 0])), float(np.sqrt(P[1, 1]))
@@ -143,12 +162,11 @@ def conditional_shift_per_x3(cfg: Config) -> float:
 
 
 @lru_cache(maxsize=64)
-def _default_xbox(toml: str) -> tuple[float, float, float, float]:
-    cfg = Config.model_validate(tomllib.loads(toml))  # valid: it came from a Config
-    m, s = cfg.initial.mean, cfg.initial.std
-    periods = max(cfg.save_times()) * cfg.model.Omega_h / (2 * np.pi)
-    e1lo, e1hi, e2lo, e2hi = envelope(cfg.gear(), m, s, periods)
-    s1, s2 = response_noise_std(cfg)
+def _default_xbox(gear: GearModel, flt: NoiseFilter, m: tuple[float, float],
+                  s: tuple[float, float], t_end: float) -> tuple[float, float, float, float]:
+    periods = t_end * gear.Omega_h / (2 * np.pi)
+    e1lo, e1hi, e2lo, e2hi = envelope(gear, m, s, periods)
+    s1, s2 = _noise_std(gear, flt, t_end)
     w = INITIAL_HALF_WIDTH_STD
     return (min(m[0] - w * s[0], e1lo - NOISE_MARGIN_STD * s1),
             max(m[0] + w * s[0], e1hi + NOISE_MARGIN_STD * s1),
@@ -160,8 +178,10 @@ def default_xbox(cfg: Config) -> tuple[float, float, float, float]:
     """Default ``(x1_min, x1_max, x2_min, x2_max)``: the initial PDF's +-5 std box (eq. 20)
     joined with the noise-free orbits of its bulk over the run (:func:`gearpi.deterministic.
     envelope`: transients and attractors) widened by :data:`NOISE_MARGIN_STD` times
-    :func:`response_noise_std`. Cached per config."""
-    return _default_xbox(cfg.to_toml())
+    :func:`response_noise_std`. Cached on what it depends on (the frozen gear model and
+    filter, the initial PDF, the end time: the fields of :class:`gearpi.problem.Problem`)."""
+    return _default_xbox(cfg.gear(), cfg.noise_filter(), tuple(cfg.initial.mean),
+                         tuple(cfg.initial.std), max(cfg.save_times()))
 
 
 def nodes_to_resolve(width: float, spacing: float) -> int:

@@ -17,9 +17,8 @@ import xarray as xr
 
 from . import __version__
 from .checkpoint import write_atomic
-from .config import Config
 from .grid import Grid
-from .model.physical import derived_attrs
+from .problem import Problem, as_problem
 
 _LONG_NAMES = {
     "x1": ("q, dynamic minus static transmission error / half backlash", "1"),
@@ -35,7 +34,7 @@ class ResultError(ValueError):
 
 
 def make_result(
-    cfg: Config,
+    problem: Problem,
     method: str,
     grid: Grid,
     times,
@@ -47,10 +46,33 @@ def make_result(
 ) -> xr.Dataset:
     """Assemble a result Dataset.
 
-    ``marginals``: axis name -> array (n_time, n_axis); ``joint_x1_x2``: (n_time, n1, n2);
-    ``mass``: (n_time,); ``data_vars``: extra variables as ``name -> (dims, values[, attrs])``;
-    ``attrs``: extra attributes (method statistics).
+    Parameters
+    ----------
+    problem : Problem
+        The run's (a Config is turned into one); its full resolved config is stored as the
+        ``config`` attribute, with its case, noise, ``t_p`` and ``[physical]`` numbers.
+    method : str
+        The ``method`` attribute ("pi", "mcs", "exact", ...).
+    grid : Grid
+        The axes of the PDFs (coordinates, model units).
+    times : array_like
+        Save times (n_time,), model time.
+    marginals : dict of str to numpy.ndarray
+        Axis name -> marginal PDF (n_time, n_axis).
+    joint_x1_x2 : numpy.ndarray
+        The joint PDF (n_time, n1, n2).
+    mass : array_like
+        Probability on the grid (n_time,).
+    data_vars : dict, optional
+        Extra variables, ``name -> (dims, values[, attrs])``.
+    attrs : dict, optional
+        Extra attributes (method statistics).
+
+    Returns
+    -------
+    xarray.Dataset
     """
+    problem = as_problem(problem)
     coords = {"time": np.asarray(times, dtype=float)}
     coords.update({a.name: a.nodes for a in grid.axes})
     ds = xr.Dataset(coords=coords)
@@ -68,18 +90,17 @@ def make_result(
         ds[name] = (dims, np.asarray(values), *var_attrs)
     ds.attrs.update(
         method=method,
-        config=cfg.to_toml(),
+        config=problem.config_toml,
         gearpi_version=__version__,
-        case=cfg.model.case,
-        noise=cfg.noise.preset if cfg.noise.preset not in (None, "none") else cfg.noise.kind,
-        t_p=cfg.gear().t_p,
+        case=problem.case,
+        noise=problem.noise_label,
+        t_p=problem.t_p,
         t_p_units="1",  # the mesh period in the units of time (ms in physical units)
         threads=os.cpu_count() or 1,
         machine=platform.machine(),
         python=platform.python_version(),
     )
-    if cfg.physical is not None:  # the derived SI numbers next to the dimensionless ones
-        ds.attrs.update(derived_attrs(cfg.physical.build()))
+    ds.attrs.update(problem.derived)  # [physical]: the derived SI numbers
     for k, v in (attrs or {}).items():
         ds.attrs[k] = v
     return ds

@@ -10,26 +10,54 @@ import math
 
 import numpy as np
 
-from .config import MERGE_RTOL, Config
+from .config import MERGE_RTOL
+from .problem import Problem, as_problem
 from .tolerances import CEIL_SLACK
 
 
-def breakpoints(cfg: Config, t_end: float | None = None) -> np.ndarray:
-    """Sorted instants in ``[0, t_end]``: 0, the save times, the stiffness switches, t_end."""
-    t_end = cfg.save_times()[-1] if t_end is None else t_end
-    gear = cfg.gear()
-    pts = np.concatenate([[0.0, t_end], cfg.save_times(), gear.switch_times(0.0, t_end)])
+def breakpoints(problem: Problem, t_end: float | None = None) -> np.ndarray:
+    """Sorted instants in ``[0, t_end]``: 0, the save times, the stiffness switches, t_end.
+
+    Parameters
+    ----------
+    problem : Problem
+        Its save times (a Config is turned into one) and gear model.
+    t_end : float, optional
+        The last instant (model time); default the last save time.
+
+    Returns
+    -------
+    numpy.ndarray
+        The instants (n,), model time, instants closer than :data:`MERGE_RTOL` (relative to
+        ``max(t_end, 1)``) merged.
+    """
+    problem = as_problem(problem)
+    save = problem.save_times
+    t_end = save[-1] if t_end is None else t_end
+    pts = np.concatenate([[0.0, t_end], save, problem.gear.switch_times(0.0, t_end)])
     pts = np.unique(pts[(pts >= 0.0) & (pts <= t_end)])
     keep = np.concatenate([[True], np.diff(pts) > MERGE_RTOL * max(t_end, 1.0)])
     return pts[keep]
 
 
-def fixed_schedule(cfg: Config, dt: float | None = None) -> np.ndarray:
-    """Step times ``t_0 = 0 < t_1 < ... < t_N = end`` (model time) for steps of at most ``dt``
-    (model time; default ``[pi] dt`` converted by the time unit), equal within each interval
-    between :func:`breakpoints`."""
-    dt = cfg.pi.dt * cfg.time_scale if dt is None else dt
-    pts = breakpoints(cfg)
+def fixed_schedule(problem: Problem, dt: float | None = None) -> np.ndarray:
+    """Step times ``t_0 = 0 < t_1 < ... < t_N = end`` for steps of at most ``dt``, equal
+    within each interval between :func:`breakpoints`.
+
+    Parameters
+    ----------
+    problem : Problem
+    dt : float, optional
+        The longest step (model time); default ``problem.pi.dt``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The step times (N + 1,), model time.
+    """
+    problem = as_problem(problem)
+    dt = problem.pi.dt if dt is None else dt
+    pts = breakpoints(problem)
     if pts.size == 1:
         return pts
     pieces = [pts[:1]]

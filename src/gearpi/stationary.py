@@ -67,7 +67,8 @@ import numpy as np
 import xarray as xr
 
 from .checkpoint import CheckpointRefused
-from .config import STATIONARY, Config
+from .config import STATIONARY
+from .problem import SteadyOptions
 
 #: MCS: the half-run drift D_N may exceed the plug-in noise estimate by this factor (module
 #: docstring: D/noise measured 0.93-1.09 at stationarity, so 1.15 passes there, while a drift
@@ -95,10 +96,12 @@ class Convergence:
     converged: bool = False
 
     @classmethod
-    def of(cls, cfg: Config, method: str) -> Convergence:
-        if not cfg.time.stationary:
-            raise ValueError(f'time.end = {cfg.time.end!r}: not "{STATIONARY}"')
-        return cls(cfg.time.tol, cfg.time.max_periods, method)
+    def of(cls, steady: SteadyOptions | None, method: str) -> Convergence:
+        """The test of ``steady`` (:attr:`gearpi.problem.Problem.steady`) for ``method``
+        ("pi" or "mcs"); ValueError for None (a run to a numeric end)."""
+        if steady is None:
+            raise ValueError(f'time.end: a number, not "{STATIONARY}"')
+        return cls(steady.tol, steady.max_periods, method)
 
     @property
     def periods(self) -> int:

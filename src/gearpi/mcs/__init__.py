@@ -1,7 +1,7 @@
 """Monte Carlo simulation of the gear SDE: chunked, streaming numba ensembles, reproducible
 from one seed whatever the number of threads or dask workers (issue 3).
 
-``solve_mcs(cfg)`` returns the result Dataset of docs/results.md; the schemes ("rkm", the
+``solve_mcs(problem)`` returns the result Dataset of docs/results.md; the schemes ("rkm", the
 chain PI approximates, and "reference", an independent fine scheme) are described in
 :mod:`gearpi.mcs.kernels`.
 """

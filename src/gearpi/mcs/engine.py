@@ -22,10 +22,9 @@ import numba as nb
 import numpy as np
 from numba.typed import List as TypedList
 
-from ..config import Config
 from ..first_passage import event_code
-from ..grid import Grid
 from ..model.gear import GearParams
+from ..problem import Problem, as_problem
 from ..reliability import BACKSIDE_LEVEL, CONTACT_LEVEL
 from ..schedule import fixed_schedule
 from . import kernels as K
@@ -36,12 +35,6 @@ BATCH_PER_THREAD = 2
 CHUNKS_PER_TASK = 2
 #: relative tolerance matching a save time to a step time
 TIME_RTOL = 1e-9
-#: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
-REFERENCE_REFINEMENT = 10
-#: ... but no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
-#: otherwise make it t_p/20000): the hardest case measured, C-F3 at 10 t_p, is converged at
-#: t_p/1000 to within the sampling noise (L1 0.013 from t_p/2500, noise of the pair 0.011)
-REFERENCE_MAX_STEPS = 4000
 #: the counted crossing rate at a save time t_s averages over (t_s - t_w, t_s], t_w this many
 #: mesh periods: the period average, which has a limit at a periodic steady state (Rice's
 #: instantaneous rate does not; PI's equivalent is ``reliability.events_per_period``)
@@ -202,26 +195,33 @@ def _dask_task(plan: Plan, first: int, count: int) -> tuple[int, Tally]:
 
 
 # -- planning ---------------------------------------------------------------------------------
-def step_times_for(cfg: Config, step_times=None) -> tuple[np.ndarray, float]:
-    """Model step times of ``cfg``'s scheme, and the nominal dt (model time).
+def step_times_for(problem: Problem, step_times=None) -> tuple[np.ndarray, float]:
+    """Model step times of ``problem``'s MCS scheme, and the nominal dt (model time).
 
-    rkm: ``step_times`` if given (e.g. a PI run's step history), else ``[mcs] dt`` if set,
-    else PI's fixed schedule (``[pi] dt``). reference: ``[mcs] dt``, default PI dt / 10 but at
-    least ``t_p /`` :data:`REFERENCE_MAX_STEPS`.
+    Parameters
+    ----------
+    problem : Problem
+        Its ``mcs.dt`` (resolved from ``[mcs] dt`` or the scheme's default by
+        :meth:`~gearpi.problem.Problem.from_config`) sets the fixed schedule.
+    step_times : array_like, optional
+        rkm only: the step times (model time, from 0, increasing; e.g. a PI run's steps).
+
+    Returns
+    -------
+    tuple of (numpy.ndarray, float)
+        The step times (n_steps + 1,) and the nominal (longest) step, model time.
+
+    Raises
+    ------
+    ValueError
+        ``step_times`` with the reference scheme, or not from 0 and increasing.
     """
-    scale = cfg.time_scale
-    if cfg.mcs.scheme == "reference":
-        if step_times is not None:
-            raise ValueError("step_times: apply to mcs.scheme = 'rkm' only, not 'reference'")
-        if cfg.mcs.dt is not None:
-            dt = cfg.mcs.dt * scale
-        else:
-            dt = max(cfg.pi.dt * scale / REFERENCE_REFINEMENT,
-                     cfg.gear().t_p / REFERENCE_MAX_STEPS)
-        return fixed_schedule(cfg, dt), dt
+    problem = as_problem(problem)
+    if problem.mcs.scheme == "reference" and step_times is not None:
+        raise ValueError("step_times: apply to mcs.scheme = 'rkm' only, not 'reference'")
     if step_times is None:
-        dt = (cfg.mcs.dt if cfg.mcs.dt is not None else cfg.pi.dt) * scale
-        return fixed_schedule(cfg, dt), dt
+        dt = problem.mcs.dt
+        return fixed_schedule(problem, dt), dt
     times = np.asarray(step_times, dtype=float)
     if times.ndim != 1 or times.size < 1 or times[0] != 0.0 or np.any(np.diff(times) <= 0):
         raise ValueError("step_times: must start at 0 and increase strictly")
@@ -266,31 +266,33 @@ def crossing_marks(times: np.ndarray, save_at: np.ndarray, t_w: float
             np.array([m[2] for m in marks], np.int64), window)
 
 
-def make_plan(cfg: Config, grid: Grid, step_times=None, *, times=None, save=None,
+def make_plan(problem: Problem, step_times=None, *, times=None, save=None,
               dt: float | None = None, cache: dict | None = None
               ) -> tuple[Plan, np.ndarray, float]:
-    """The worker plan of ``cfg``, with the step times and nominal dt used.
+    """The worker plan of ``problem`` on its grid, with the step times and nominal dt used.
 
-    ``times``/``save``/``dt`` (model time): a piece of a longer run instead of ``cfg``'s
+    ``times``/``save``/``dt`` (model time): a piece of a longer run instead of ``problem``'s
     schedule and save times (:mod:`gearpi.mcs.stationary`: one mesh period), with ``cache``
     the filter transitions kept from piece to piece (:func:`kernels.step_constants`)."""
+    problem = as_problem(problem)
+    grid, opt = problem.grid, problem.mcs
     if times is None:
-        times, dt = step_times_for(cfg, step_times)
-    save = cfg.save_times() if save is None else save
+        times, dt = step_times_for(problem, step_times)
+    save = list(problem.save_times) if save is None else save
     if times[-1] < save[-1] * (1 - TIME_RTOL):
         raise ValueError(f"step_times: end at {times[-1]}, before the last save time {save[-1]}")
     save_at = _save_indices(times, save)
     last = int(np.flatnonzero(save_at >= 0).max())
     times, save_at = times[: last + 1], save_at[: last + 1]
-    t_p = cfg.gear().t_p
+    t_p = problem.t_p
     mark_ptr, mark_save, mark_sign, window = crossing_marks(times, save_at,
                                                             CROSSING_WINDOW_PERIODS * t_p)
     x1 = grid["x1"]
-    scheme = K.SCHEMES.index(cfg.mcs.scheme)
-    flt, gp = cfg.noise_filter(), cfg.gear().params()
+    scheme = K.SCHEMES.index(opt.scheme)
+    flt, gp = problem.noise, problem.gear.params()
     consts = K.step_constants(times, gp, flt, scheme, post=save_at[1:] >= 0, cache=cache)
     init = np.zeros(8)
-    init[:2], init[2:4] = cfg.initial.mean, cfg.initial.std
+    init[:2], init[2:4] = problem.initial_mean, problem.initial_std
     if flt.n_states:
         S = np.zeros((2, 2))
         S[: flt.n_states, : flt.n_states] = K._sqrt_psd(flt.stationary_covariance())
@@ -299,10 +301,10 @@ def make_plan(cfg: Config, grid: Grid, step_times=None, *, times=None, save=None
     for a, ax in enumerate(grid.axes):
         lo[a], inv_h[a], nbin[a] = ax.edges[0], 1.0 / ax.h, ax.n
     plan = Plan(consts, save_at, init, K.kernel_params(gp), flt.n_states, flt.out, scheme,
-                gp.case <= 1, lo, inv_h, nbin, len(save), int(cfg.mcs.seed),
-                int(cfg.mcs.n_samples), int(cfg.mcs.chunk_size),
+                gp.case <= 1, lo, inv_h, nbin, len(save), opt.seed,
+                opt.n_samples, opt.chunk_size,
                 np.array([x1.nodes[0], 1.0 / x1.h]), x1.n, np.array(EXTRA_LEVELS),
-                mark_ptr, mark_save, mark_sign, window, np.array(event_code(cfg)))
+                mark_ptr, mark_save, mark_sign, window, np.array(event_code(problem)))
     return plan, times, dt
 
 

@@ -11,9 +11,8 @@ from tqdm.auto import tqdm
 
 from ..checkpoint import CheckpointRefused
 from ..cluster import dask_client
-from ..config import Config
-from ..grid import Grid, resolve_grid
 from ..io import make_result
+from ..problem import Problem, as_problem
 from ..reliability import REGIMES
 from .engine import (
     BATCH_PER_THREAD,
@@ -26,12 +25,12 @@ from .engine import (
 )
 
 
-def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
-              scheduler: str | None = None, step_times=None, checkpoint=None,
-              grid: Grid | None = None) -> xr.Dataset:
-    """Monte Carlo estimate of the response PDF of ``cfg`` (the result contract of
+def solve_mcs(problem: Problem, *, progress: bool = True, workers: int | None = None,
+              scheduler: str | None = None, step_times=None, checkpoint=None) -> xr.Dataset:
+    """Monte Carlo estimate of the response PDF of ``problem`` (the result contract of
     :func:`gearpi.io.make_result`; no guards: those are :func:`gearpi.api.solve`'s).
 
+    ``problem``: :meth:`~gearpi.problem.Problem.from_config` (a Config is turned into one).
     ``[mcs] n_samples`` paths of scheme ``[mcs] scheme`` ("rkm": the chain PI approximates,
     on PI's schedule or on ``step_times`` (model time, e.g. a PI run's steps); "reference":
     the independent fine scheme, see :mod:`gearpi.mcs.kernels`), from the initial PDF of
@@ -47,17 +46,16 @@ def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
     ``checkpoint``: a :class:`gearpi.checkpoint.Checkpointer` (or None): the merged tally and
     the next chunk are saved through it; a resumed run skips the merged chunks. Chunks are
     merged strictly in chunk order, so a resumed run is bit-identical to an uninterrupted one.
-    ``grid``: ``cfg``'s, when the caller has resolved it already.
 
     ``[time] end = "stationary"`` is the steady-state driver's,
     :func:`gearpi.mcs.stationary.solve_mcs_stationary` (:func:`gearpi.api.solve` picks it).
     """
-    if cfg.time.stationary:
+    problem = as_problem(problem)
+    if problem.stationary:
         raise ValueError('time.end = "stationary": run it with gearpi.api.solve (or '
                          "gearpi.mcs.stationary.solve_mcs_stationary)")
     wall0 = time.perf_counter()
-    grid = resolve_grid(cfg) if grid is None else grid
-    plan, times, dt = make_plan(cfg, grid, step_times)
+    plan, times, dt = make_plan(problem, step_times)
     tally, wall_before = _resumed_tally(plan, checkpoint)
     bar = tqdm(total=plan.n_chunks, initial=tally.next_chunk, unit="chunk",
                disable=not progress, desc="mcs")
@@ -72,7 +70,7 @@ def solve_mcs(cfg: Config, *, progress: bool = True, workers: int | None = None,
         bar.close()
     if checkpoint is not None and checkpoint.folder is not None:
         checkpoint.save(*save())  # complete: a run stopped by a guard resumes at no cost
-    ds = assemble(cfg, grid, plan, tally, times, dt)
+    ds = assemble(problem, plan, tally, times, dt)
     ds.attrs["wall_time_s"] = wall_before + time.perf_counter() - wall0
     ds.attrs["numba_threads"] = nb.get_num_threads()
     return ds
@@ -149,11 +147,12 @@ def _run_dask(plan: Plan, bar, workers: int | None, scheduler: str | None, tally
         return tally
 
 
-def assemble(cfg: Config, grid: Grid, plan: Plan, tally: Tally, times, dt,
+def assemble(problem: Problem, plan: Plan, tally: Tally, times, dt,
              save_times=None) -> xr.Dataset:
     """Densities, mass, outside fractions, moments and the counted reliability measures
-    (:func:`counted_measures`) from the merged counts and sums; ``save_times`` (model time)
-    default ``cfg.save_times()``."""
+    (:func:`counted_measures`) on ``problem``'s grid from the merged counts and sums;
+    ``save_times`` (model time) default ``problem.save_times``."""
+    grid = problem.grid
     n = plan.n_samples
     names = grid.names
     marginals = {ax.name: tally.marg[:, a, : ax.n] / (n * ax.h) for a, ax in enumerate(grid.axes)}
@@ -176,15 +175,15 @@ def assemble(cfg: Config, grid: Grid, plan: Plan, tally: Tally, times, dt,
     }
     steps = np.diff(times)
     attrs = {
-        "n_samples": n, "seed": plan.seed, "scheme": cfg.mcs.scheme, "dt": dt,
+        "n_samples": n, "seed": plan.seed, "scheme": problem.mcs.scheme, "dt": dt,
         "dt_min": float(steps.min(initial=dt)), "dt_max": float(steps.max(initial=dt)),
         "n_steps": int(steps.size), "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks,
         "rng": "PCG64, SeedSequence(seed).spawn(n_chunks)[k] for chunk k",
         "binning": "bins centred on the nodes; a sample is binned only inside the whole grid",
     }
-    data_vars.update(counted_measures(plan, tally, cfg.gear().t_p))
-    save_times = cfg.save_times() if save_times is None else save_times
-    ds = make_result(cfg, "mcs", grid, save_times, marginals, joint, inside / n,
+    data_vars.update(counted_measures(plan, tally, problem.t_p))
+    save_times = list(problem.save_times) if save_times is None else save_times
+    ds = make_result(problem, "mcs", grid, save_times, marginals, joint, inside / n,
                      data_vars, attrs)
     ds = ds.assign_coords(axis=list(names), state=list(names), state2=list(names),
                           level_counted=("level_counted", grid["x1"].nodes),
@@ -202,7 +201,7 @@ def assemble(cfg: Config, grid: Grid, plan: Plan, tally: Tally, times, dt,
         from ..first_passage import add_to_result, mcs_survival
 
         fp_vars, fp_coords = mcs_survival(times, tally.fp_count, n)
-        ds = add_to_result(ds, cfg, fp_vars, fp_coords, tally.fp_count[0] / n)
+        ds = add_to_result(ds, problem, fp_vars, fp_coords, tally.fp_count[0] / n)
     return ds
 
 

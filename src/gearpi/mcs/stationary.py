@@ -27,8 +27,7 @@ from tqdm.auto import tqdm
 
 from ..analysis import l1_distance, sampling_l1
 from ..cluster import dask_client
-from ..config import Config
-from ..grid import Grid, resolve_grid
+from ..problem import Problem, as_problem
 from ..stationary import Convergence, refuse_checkpoint
 from .engine import (
     BATCH_PER_THREAD,
@@ -102,10 +101,10 @@ def _segment_task(plan: Plan, first: int, count: int, gens, states, fresh: bool)
     return first, part, gens, states
 
 
-def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | None = None,
-                         scheduler: str | None = None, step_times=None,
-                         checkpoint=None, grid: Grid | None = None) -> xr.Dataset:
-    """MCS run to the periodic steady state of ``cfg`` (module docstring; options as
+def solve_mcs_stationary(problem: Problem, *, progress: bool = True,
+                         workers: int | None = None, scheduler: str | None = None,
+                         step_times=None, checkpoint=None) -> xr.Dataset:
+    """MCS run to the periodic steady state of ``problem`` (module docstring; options as
     :func:`gearpi.mcs.solve_mcs`, without ``step_times``; no checkpoints yet: a checkpoint
     control without a folder still stops the run on SIGINT/SIGTERM between periods)."""
     if step_times is not None:
@@ -113,13 +112,14 @@ def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | N
                          "PI's fixed one, period by period)")
     refuse_checkpoint(checkpoint)
     wall0 = time.perf_counter()
-    grid = resolve_grid(cfg) if grid is None else grid
-    times, dt = step_times_for(cfg)
-    saves = np.asarray(cfg.save_times())  # j t_p / k, j = 0 .. max_periods k
+    problem = as_problem(problem)
+    grid = problem.grid
+    times, dt = step_times_for(problem)
+    saves = np.asarray(problem.save_times)  # j t_p / k, j = 0 .. max_periods k
     at = np.flatnonzero(_save_indices(times, saves) >= 0)  # their step indices, in order
-    k = cfg.time.save_phases
-    conv = Convergence.of(cfg, "mcs")
-    n = cfg.mcs.n_samples
+    conv = Convergence.of(problem.steady, "mcs")
+    k = problem.steady.save_phases
+    n = problem.mcs.n_samples
     x1, x2 = grid["x1"], grid["x2"]
     cell = n * x1.h * x2.h
     distributed = workers is not None or scheduler is not None
@@ -133,7 +133,7 @@ def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | N
         for p in range(1, conv.max_periods + 1):
             lo, hi = (p - 1) * k, p * k
             seg_save = saves[lo if p == 1 else lo + 1 : hi + 1]
-            plan, _, _ = make_plan(cfg, grid, times=times[at[lo] : at[hi] + 1],
+            plan, _, _ = make_plan(problem, times=times[at[lo] : at[hi] + 1],
                                    save=list(seg_save), dt=dt, cache=transitions)
             if ens is None:
                 ens = _Ensemble(plan, client)
@@ -162,7 +162,7 @@ def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | N
         final, window = _concat(prev, final), np.concatenate([prev_window, window])
     plan = plan._replace(window=window, n_save=final.sums.shape[0])
     t_final = saves[hi + 1 - final.sums.shape[0] : hi + 1]
-    ds = assemble(cfg, grid, plan, final, times[: at[hi] + 1], dt, save_times=t_final)
+    ds = assemble(problem, plan, final, times[: at[hi] + 1], dt, save_times=t_final)
     ds.attrs["wall_time_s"] = time.perf_counter() - wall0
     ds.attrs["numba_threads"] = nb.get_num_threads()
     ds.attrs["rng"] += "; run period by period, states and generators kept between periods"

@@ -84,7 +84,7 @@ def pi_setup(engine) -> Absorber | None:
     from ..config import ConfigError
     from ..first_passage import CONTACT_ARMED_TOL, FP_NONE, event_code
 
-    code, level = event_code(engine.cfg)
+    code, level = event_code(engine.problem)
     if code == FP_NONE:
         return None
     ab = Absorber(code, level)
@@ -101,14 +101,14 @@ def pi_setup(engine) -> Absorber | None:
     return ab
 
 
-def add_to_result(ab: Absorber, ds, cfg, history: dict):
+def add_to_result(ab: Absorber, ds, problem, history: dict):
     """The survival, density and hazard of a PI run into its result ``ds`` (returned)."""
     from ..first_passage import add_to_result as put
     from ..first_passage import pi_survival
 
     times = np.concatenate([[0.0], np.asarray(history["t"], dtype=float)])
     data_vars, coords = pi_survival(times, ab.initial, np.asarray(history["first_passage"]))
-    ds = put(ds, cfg, data_vars, coords, ab.initial)
+    ds = put(ds, problem, data_vars, coords, ab.initial)
     ds["step_first_passage"].attrs["long_name"] = (
         "probability removed from the event region at the step (first passages), apart "
         "from step_loss (faces) and step_clipped_mass")

@@ -69,7 +69,7 @@ def assemble(eng, saved_t, saved, n_steps: int, wall: float) -> xr.Dataset:
                                                        "of the box (point values)"})
     nodes = int(np.prod(eng.grid.shape))
     attrs = {
-        "stepping": eng.cfg.pi.stepping,
+        "stepping": eng.opt.stepping,
         "pullback": eng.mode_name,
         "spline_order": eng.order,
         "n_steps": n_steps,
@@ -88,5 +88,5 @@ def assemble(eng, saved_t, saved, n_steps: int, wall: float) -> xr.Dataset:
     }
     for f in eng.faces:
         attrs[f"loss_{f}"] = float(np.sum(h[f"loss_{f}"]))
-    return make_result(eng.cfg, "pi", eng.grid, saved_t, marg, joint, mass,
+    return make_result(eng.problem, "pi", eng.grid, saved_t, marg, joint, mass,
                        data_vars=data_vars, attrs=attrs)

@@ -35,9 +35,9 @@ from functools import partial
 import numpy as np
 import xarray as xr
 
-from ..config import Config
-from ..grid import Grid, resolve_grid
+from ..grid import Grid
 from ..model.gear import backlash_array, white_noise_variance
+from ..problem import Problem, as_problem
 from ..tolerances import SAME_INSTANT_RTOL
 from .absorb import add_to_result as fp_result
 from .absorb import pi_setup
@@ -171,10 +171,12 @@ class WhiteZ:
                 "x2_hi": float(self.w1 @ (src[0] @ k.hi))}
 
 
-def make_z_operator(grid: Grid, cfg: Config):
-    flt = cfg.noise_filter()
+def make_z_operator(grid: Grid, problem: Problem):
+    """The ``Z(h)`` operator of ``problem``'s noise on ``grid``: :class:`WhiteZ`,
+    :class:`FirstOrderZ` or the 4D system's :class:`~gearpi.pi.kernel2d.SecondOrderZ`."""
+    flt = problem.noise
     if flt.n_states == 0:
-        return WhiteZ(grid, cfg.gear().params())
+        return WhiteZ(grid, problem.gear.params())
     if flt.n_states == 1:
         return FirstOrderZ(grid, flt)
     from .kernel2d import SecondOrderZ  # the 4D system
@@ -192,13 +194,14 @@ def slice_values(grid: Grid, flt) -> np.ndarray:
     return np.tile(grid["x4"].nodes, grid["x3"].n)  # slice s = i3 * n4 + i4, F_s = x4
 
 
-def initial_density(cfg: Config, grid: Grid) -> np.ndarray:
+def initial_density(problem: Problem, grid: Grid) -> np.ndarray:
     """Eq. (20) for (x1, x2) times the filter's stationary density, (S, n1, n2), at nodes."""
-    m, s = cfg.initial.mean, cfg.initial.std
+    problem = as_problem(problem)
+    m, s = problem.initial_mean, problem.initial_std
     x1, x2 = grid["x1"].nodes, grid["x2"].nodes
     g1 = np.exp(-0.5 * ((x1 - m[0]) / s[0]) ** 2) / (math.sqrt(2 * math.pi) * s[0])
     g2 = np.exp(-0.5 * ((x2 - m[1]) / s[1]) ** 2) / (math.sqrt(2 * math.pi) * s[1])
-    flt = cfg.noise_filter()
+    flt = problem.noise
     if flt.n_states == 0:
         fz = np.ones(1)
     else:
@@ -263,26 +266,36 @@ def box_spec(box) -> np.ndarray:
 
 # -- the engine -----------------------------------------------------------------------------------
 class PIEngine:
-    """One PI run: state, operators and bookkeeping. ``run()`` returns the result Dataset."""
+    """One PI run: state, operators and bookkeeping. ``run()`` returns the result Dataset.
 
-    def __init__(self, cfg: Config, pullback_mode: str | None = None, grid: Grid | None = None):
-        self.cfg = cfg
-        self.grid = resolve_grid(cfg) if grid is None else grid
-        self.gp = cfg.gear().params()
-        self.flt = cfg.noise_filter()
+    Parameters
+    ----------
+    problem : Problem
+        The run (a Config is turned into one); its ``pi`` options and grid.
+    pullback_mode : {"backward", "newton"}, optional
+        Overrides ``problem.pi.pullback`` (event stepping always uses the event pullback).
+    """
+
+    def __init__(self, problem: Problem, pullback_mode: str | None = None):
+        problem = as_problem(problem)
+        self.problem = problem
+        self.opt = opt = problem.pi
+        self.grid = problem.grid
+        self.gp = problem.gear.params()
+        self.flt = problem.noise
         self.red = Marginals(self.grid)
         self.fs = slice_values(self.grid, self.flt)
-        self.zop = make_z_operator(self.grid, cfg)
-        mode = "event" if cfg.pi.stepping == "event" else (pullback_mode or cfg.pi.pullback)
+        self.zop = make_z_operator(self.grid, problem)
+        mode = "event" if opt.stepping == "event" else (pullback_mode or opt.pullback)
         if mode not in PULLBACK_MODES:
             raise ValueError(f"pullback = {mode!r}: allowed: backward, newton")
         self.mode_name = mode
         self.mode = PULLBACK_MODES[mode]
         a1, a2 = self.grid["x1"], self.grid["x2"]
-        self.order = cfg.pi.spline_order
+        self.order = opt.spline_order
         self.f1, self.f2 = band_factors(a1.n, self.order), band_factors(a2.n, self.order)
         S = self.fs.size
-        self.p = initial_density(cfg, self.grid)
+        self.p = initial_density(problem, self.grid)
         self.initial_truncation = 1.0 - self.red.mass(self.p)
         self.p /= self.red.mass(self.p)
         self.q = np.empty_like(self.p)
@@ -292,7 +305,7 @@ class PIEngine:
         self.domain = (a1, a2)
         #: the axes the density lives on now (the domain unless ``[pi] adapt_box``)
         self.box = self.domain
-        self.adapt = cfg.pi.adapt_box
+        self.adapt = opt.adapt_box
         self.history: dict[str, list] = {k: [] for k in
                                          ("t", "dt", "mass", "loss", "defect", "clipped_mass",
                                           "clipped_nodes", *(f"loss_{f}" for f in self.faces),
@@ -351,7 +364,7 @@ class PIEngine:
         noise = 0.0
         if self.flt.n_states == 0:
             noise = math.sqrt(max(white_noise_variance(t, dt, self.gp), 0.0))
-        return next_box(self.box, self.domain, m1, m2, self.cfg.pi.box_tail, dt, accel_bound,
+        return next_box(self.box, self.domain, m1, m2, self.opt.box_tail, dt, accel_bound,
                         noise)
 
     def finish_step(self, t1: float, dt: float, m_before: float, losses: dict) -> None:
@@ -389,14 +402,14 @@ class PIEngine:
     def _progress_bar(self, t_end: float, progress: bool):
         from tqdm.auto import tqdm
 
-        cfg = self.cfg
-        return tqdm(total=round(t_end / cfg.time_scale, 6), disable=not progress,
-                    desc=f"PI {cfg.model.case} {self.grid.shape}", leave=False, mininterval=0.5,
+        pb = self.problem
+        return tqdm(total=round(t_end / pb.time_scale, 6), disable=not progress,
+                    desc=f"PI {pb.case} {self.grid.shape}", leave=False, mininterval=0.5,
                     bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} t_p "
                                "[{elapsed}<{remaining}{postfix}]")
 
     def _show(self, bar, t1: float, n_steps: int, mass: float, elapsed: float) -> None:
-        bar.n = round(t1 / self.cfg.time_scale, 6)
+        bar.n = round(t1 / self.problem.time_scale, 6)
         bar.set_postfix(steps_s=f"{n_steps / max(elapsed, 1e-9):.0f}", mass=f"{mass:.8f}",
                         refresh=False)
         bar.update(0)
@@ -409,14 +422,13 @@ class PIEngine:
         saved)``: called after each save (not the one at t = 0) with the lists of saved times
         and :func:`~gearpi.pi.result.snapshot` s, which it may shorten; True ends the run there
         (:func:`gearpi.pi.stationary.solve_pi_stationary`)."""
-        cfg = self.cfg
-        sched = Schedule(cfg, self.grid["x1"].nodes)
+        sched = Schedule(self.problem, self.grid["x1"].nodes)
         x1_now = lambda: self.box[0].nodes  # noqa: E731 - the adaptive box moves the nodes
 
         def eq21_marginal():  # only eq. (21) steps read the x1 marginal: a pass over p saved
             return self.native_marginals()[0] if sched.kind == "adaptive" else None
 
-        save = np.asarray(cfg.save_times())
+        save = np.asarray(self.problem.save_times)
         saved_t, saved = [], []
         if np.any(np.isclose(save, 0.0, atol=1e-15)):
             saved_t.append(0.0)
@@ -476,18 +488,19 @@ class PIEngine:
         bar.close()
         wall = time.perf_counter() - wall0
         ds = assemble(self, saved_t, saved, n_steps, wall)
-        return ds if self.fp is None else fp_result(self.fp, ds, self.cfg, self.history)
+        return ds if self.fp is None else fp_result(self.fp, ds, self.problem, self.history)
 
 
-def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,
-             checkpoint=None, grid: Grid | None = None) -> xr.Dataset:
-    """Evolve the response PDF of ``cfg`` by path integration (no guards: those are
+def solve_pi(problem: Problem, *, progress: bool = True, pullback: str | None = None,
+             checkpoint=None) -> xr.Dataset:
+    """Evolve the response PDF of ``problem`` by path integration (no guards: those are
     :func:`gearpi.api.solve`'s, which calls this).
 
     Parameters
     ----------
-    cfg : Config
-        The run, with a numeric ``[time] end``; ``"stationary"`` is the steady-state driver's,
+    problem : Problem
+        The run (:meth:`~gearpi.problem.Problem.from_config`; a Config is turned into one),
+        with a numeric ``[time] end``; ``"stationary"`` is the steady-state driver's,
         :func:`gearpi.pi.stationary.solve_pi_stationary`.
     progress : bool
         Show a progress bar.
@@ -495,8 +508,6 @@ def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,
         Overrides ``[pi] pullback`` (``"event"`` stepping always uses the event pullback).
     checkpoint : Checkpointer, optional
         See :meth:`PIEngine.run`.
-    grid : Grid, optional
-        ``cfg``'s grid, when the caller has resolved it already.
 
     Returns
     -------
@@ -509,7 +520,8 @@ def solve_pi(cfg: Config, *, progress: bool = True, pullback: str | None = None,
     ValueError
         ``[time] end = "stationary"``, or an unknown ``pullback``.
     """
-    if cfg.time.stationary:
+    problem = as_problem(problem)
+    if problem.stationary:
         raise ValueError('time.end = "stationary": run it with gearpi.api.solve (or '
                          "gearpi.pi.stationary.solve_pi_stationary)")
-    return PIEngine(cfg, pullback, grid).run(progress, checkpoint)
+    return PIEngine(problem, pullback).run(progress, checkpoint)

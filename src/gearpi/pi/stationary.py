@@ -6,24 +6,23 @@ from __future__ import annotations
 import xarray as xr
 
 from ..analysis import l1_distance
-from ..config import Config
-from ..grid import Grid
+from ..problem import Problem, as_problem
 from ..stationary import Convergence, final_period, phase_index, refuse_checkpoint
 from .solver import PIEngine
 
 
-def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | None = None,
-                        checkpoint=None, grid: Grid | None = None) -> xr.Dataset:
+def solve_pi_stationary(problem: Problem, *, progress: bool = True,
+                        pullback: str | None = None, checkpoint=None) -> xr.Dataset:
     """PI to the periodic steady state (:mod:`gearpi.stationary`). The engine runs its normal
-    loop over the candidate saves of :meth:`Config.save_times`; its ``on_save`` hook compares
+    loop over the candidate saves of ``problem.save_times``; its ``on_save`` hook compares
     each period sample with the previous one, keeps only the last ``save_phases + 1`` saves
     and stops the run when :class:`~gearpi.stationary.Convergence` says so.
 
     Parameters
     ----------
-    cfg : Config
-        The run, with ``[time] end = "stationary"``.
-    progress, pullback, grid
+    problem : Problem
+        The run, with ``[time] end = "stationary"`` (a Config is turned into one).
+    progress, pullback
         As :func:`gearpi.pi.solve_pi`.
     checkpoint : Checkpointer, optional
         Only one without a folder (the stop-on-signal control and the per-step guard): the
@@ -41,9 +40,10 @@ def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | N
         A checkpoint with a folder.
     """
     refuse_checkpoint(checkpoint)
-    eng = PIEngine(cfg, pullback, grid)
-    conv = Convergence.of(cfg, "pi")
-    k, t_p = cfg.time.save_phases, cfg.gear().t_p
+    problem = as_problem(problem)
+    eng = PIEngine(problem, pullback)
+    conv = Convergence.of(problem.steady, "pi")
+    k, t_p = problem.steady.save_phases, problem.t_p
     x1, x2 = eng.grid["x1"].nodes, eng.grid["x2"].nodes
 
     def on_save(saved_t: list, saved: list) -> bool:

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from ..config import Config
+from ..problem import Problem, as_problem
 from ..schedule import breakpoints, fixed_schedule
 from ..tolerances import CEIL_SLACK
 
@@ -40,14 +40,15 @@ class Schedule:
     """Produces the step times: ``next_time(t, pdf_x1)`` is the end of the step from ``t``
     (model time), returned exactly equal to a breakpoint when the step ends on one."""
 
-    def __init__(self, cfg: Config, x1_nodes: np.ndarray):
-        self.kind = cfg.pi.stepping
-        scale = cfg.time_scale
-        self.dt_min, self.dt_max = cfg.pi.dt_min * scale, cfg.pi.dt_max * scale
+    def __init__(self, problem: Problem, x1_nodes: np.ndarray):
+        problem = as_problem(problem)
+        opt = problem.pi
+        self.kind = opt.stepping
+        self.dt_min, self.dt_max = opt.dt_min, opt.dt_max
         self.x1 = x1_nodes
-        self.breaks = breakpoints(cfg)
+        self.breaks = breakpoints(problem)
         self.t_end = float(self.breaks[-1])
-        self._fixed = fixed_schedule(cfg) if self.kind != "adaptive" else None
+        self._fixed = fixed_schedule(problem) if self.kind != "adaptive" else None
 
     def next_time(self, t: float, pdf_x1: np.ndarray, x1_nodes: np.ndarray | None = None
                   ) -> float:
