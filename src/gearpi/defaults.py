@@ -1,8 +1,9 @@
 """The measured defaults of gearpi, one section per case (issue 16): the grid's node-count
 and box rules and the guards' thresholds, each with the study it comes from (BENCHMARKS.md,
 the section named). The grid (:mod:`gearpi.grid`) and the guards (:mod:`gearpi.guards`) take
-them from here, and so do the [pi] defaults of cases C and D (:mod:`gearpi.config`) and the
-MCS reference scheme's default step (:mod:`gearpi.problem`).
+them from here, and so do the [pi] defaults of cases C and D (:mod:`gearpi.config`), the
+MCS reference scheme's default step (:mod:`gearpi.problem`) and the tolerances of the exact
+Gaussian (:mod:`gearpi.exact`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ __all__ = [
     "PHASE_CASE_PI_DEFAULTS",
     "REFERENCE_REFINEMENT",
     "REFERENCE_MAX_STEPS",
+    "EXACT_RTOL",
+    "EXACT_ATOL",
 ]
 
 
@@ -163,6 +166,12 @@ REFERENCE_REFINEMENT = 10
 #: otherwise make it t_p/20000): the hardest case measured, C-F3 at 10 t_p, is converged at
 #: t_p/1000 to within the sampling noise (L1 0.013 from t_p/2500, noise of the pair 0.011)
 REFERENCE_MAX_STEPS = 4000
+
+# -- The exact Gaussian of the linear model (gearpi.exact) -----------------------------------------
+# Compared with in BENCHMARKS.md, "Accuracy: linear model against the exact Gaussian".
+#: relative and absolute tolerances of its moment-ODE integration (DOP853): far below the
+#: smallest error a method reaches against it there (L1 5.4e-5, x1 at 1 t_p)
+EXACT_RTOL, EXACT_ATOL = 1e-11, 1e-13
 
 # -- Guards: probability loss, kernel and flow resolution -----------------------------------------
 # Measured in BENCHMARKS.md, "Accuracy: linear model against the exact Gaussian", "4D (second-order

@@ -21,14 +21,12 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .defaults import EXACT_ATOL, EXACT_RTOL
 from .io import make_result
 from .model.gear import mesh_stiffness_piece, white_noise_gain, white_noise_variance
 from .model.sde import gear_rk4_step
 from .problem import Problem, as_problem
 from .schedule import breakpoints
-
-#: tolerances of the moment-ODE integration (DOP853): far below any method's error
-RTOL, ATOL = 1e-11, 1e-13
 
 
 def _require_linear(problem: Problem) -> None:
@@ -96,7 +94,7 @@ def gaussian_moments(problem: Problem, times) -> tuple[np.ndarray, np.ndarray]:
     out_m, out_P = np.empty((times.size, d)), np.empty((times.size, d, d))
     for t0, t1 in zip(stops[:-1], stops[1:], strict=True):
         # the stiffness of the interval's own piece (its jumps are at the ends)
-        sol = solve_ivp(rhs, (t0, t1), y, method="DOP853", rtol=RTOL, atol=ATOL,
+        sol = solve_ivp(rhs, (t0, t1), y, method="DOP853", rtol=EXACT_RTOL, atol=EXACT_ATOL,
                         args=(0.5 * (t0 + t1),))
         y = sol.y[:, -1]
         _store(times, t1, y, d, out_m, out_P)
