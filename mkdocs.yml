@@ -81,6 +81,8 @@ nav:
       - Python API:
           - Solving: api/solve.md
           - Configuration: api/config.md
+          - Problem: api/problem.md
+          - Errors: api/errors.md
           - Model: api/model.md
           - Results and units: api/results.md
           - Reliability and distances: api/analysis.md

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .errors import CheckpointError, CheckpointRefused, Interrupted
 
 _UMASK = os.umask(0o022)  # read the process umask (the only way) and put it back
 os.umask(_UMASK)
@@ -43,28 +44,6 @@ os.umask(_UMASK)
 FORMAT_VERSION = 1
 _HEADER = "__header__"
 _META = "__meta__"
-
-
-class CheckpointError(RuntimeError):
-    """A checkpoint that cannot be written or does not belong to this run; one line."""
-
-
-class CheckpointRefused(CheckpointError):
-    """A checkpoint of another run (config, method, version, format) or a damaged one."""
-
-
-class Interrupted(Exception):  # noqa: N818 - a control-flow signal, not an error
-    """The run was stopped by a signal after writing a final checkpoint (if it had a folder)."""
-
-    def __init__(self, signum: int, saved: Path | None):
-        self.signum, self.saved = signum, saved
-        where = f"checkpoint {saved}" if saved else "no checkpoint (no --checkpoint DIR)"
-        super().__init__(f"interrupted by {signal.Signals(signum).name}: {where}")
-
-    @property
-    def exit_code(self) -> int:
-        """Shell convention: 128 + signal number (SIGINT 130, SIGTERM 143)."""
-        return 128 + self.signum
 
 
 def config_hash(config_toml: str, method: str) -> str:

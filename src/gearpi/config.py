@@ -28,6 +28,7 @@ from pydantic import (
 )
 
 from .defaults import PHASE_CASE_PI_DEFAULTS, case_c_steps_per_period
+from .errors import ConfigError
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
 from .model.presets import FILTER_PRESETS
@@ -35,10 +36,6 @@ from .tolerances import SAME_INSTANT_RTOL
 
 #: relative tolerance under which two instants of a schedule are taken as one
 MERGE_RTOL = SAME_INSTANT_RTOL
-
-
-class ConfigError(ValueError):
-    """Invalid configuration; ``str(err)`` is one line for the user."""
 
 
 def _holds_bool(value) -> bool:
@@ -513,7 +510,7 @@ class Config(_Section):
         if self.physical is not None:  # valid SI input that looks like a unit mistake
             import warnings
 
-            from .model.physical import PlausibilityWarning
+            from .errors import PlausibilityWarning
 
             for message in self.physical.build().plausibility():
                 warnings.warn(message, PlausibilityWarning, stacklevel=2)

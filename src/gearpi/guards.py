@@ -29,6 +29,8 @@ from .defaults import (  # the measured thresholds (the section of each: gearpi.
     case_c_phase_per_step,
     case_c_steps_per_period,
 )
+from .errors import GuardError
+from .errors import LossError as LossError  # importable here as before (a GuardError)
 from .grid import (
     Grid,
     default_xnodes,
@@ -46,23 +48,6 @@ FS_SPAN_STD = 5.0
 N_PHASE = 16
 
 FACE_KEYS = {"lo": "min", "hi": "max"}
-
-
-class GuardError(RuntimeError):
-    """A run stopped by a guard; ``str(err)`` is one line saying what to change.
-
-    Parameters
-    ----------
-    message : str
-        One line: what the guard found and what to change.
-    figures : dict, optional
-        The guard's numbers (name -> float or str), e.g. the face, the probability it lost
-        and the limit; a refused run's status carries them (:func:`gearpi.api.status_of`).
-    """
-
-    def __init__(self, message: str, figures: dict | None = None):
-        super().__init__(message)
-        self.figures = dict(figures or {})
 
 
 def _face_key(face: str, grid: Grid) -> str:
@@ -113,13 +98,6 @@ def check_finite_step(mass: float, defect: float, step: int, t: float, t_p: floa
                          {"step": step, "t": t})
 
 
-class LossError(GuardError):
-    """Loss above the hard threshold: the state is still sound, so it is checkpointed first
-    (``--resume --allow-loss`` then continues the same run)."""
-
-    resumable = True
-
-
 class StepGuard:
     """Per-step guard of a PI run (``Checkpointer.guard``): ``stats`` carries ``step``, ``t``
     and the engine's ``history`` (lists per step); NaN/Inf stops the run, the cumulative face
@@ -143,7 +121,8 @@ class StepGuard:
             try:
                 loss_messages(self.cum, self.grid, hard=self.hard)
             except GuardError as err:
-                raise LossError(str(err), err.figures) from None
+                # the state is still sound: checkpointed first, --resume --allow-loss goes on
+                raise GuardError(str(err), err.figures, resumable=True) from None
 
 
 def check_finite_result(ds) -> None:

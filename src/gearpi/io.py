@@ -17,6 +17,7 @@ import xarray as xr
 
 from . import __version__
 from .checkpoint import write_atomic
+from .errors import ResultError
 from .grid import Grid
 from .problem import Problem, as_problem
 
@@ -27,10 +28,6 @@ _LONG_NAMES = {
     "x4": ("filter state x4", "1"),
     "time": ("model time", "1"),
 }
-
-
-class ResultError(ValueError):
-    """A result file that cannot be read as a gearpi result; message is one line."""
 
 
 def make_result(

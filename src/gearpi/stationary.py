@@ -66,18 +66,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
-from .checkpoint import CheckpointRefused
 from .config import STATIONARY
+from .errors import CheckpointRefused, StationaryWarning
 from .problem import SteadyOptions
 
 #: MCS: the half-run drift D_N may exceed the plug-in noise estimate by this factor (module
 #: docstring: D/noise measured 0.93-1.09 at stationarity, so 1.15 passes there, while a drift
 #: that raises D by more than 15 % of the noise level is caught)
 DRIFT_MARGIN = 1.15
-
-
-class StationaryWarning(UserWarning):
-    """A stationary run that reached ``[time] max_periods`` without meeting its criterion."""
 
 
 @dataclass

@@ -40,7 +40,8 @@ from . import __version__
 from .api import METHODS, solve, status_of
 from .checkpoint import config_hash
 from .cluster import dask_client
-from .config import Config, ConfigError, apply_overrides, config_from_dict, load_config
+from .config import Config, apply_overrides, config_from_dict, load_config
+from .errors import ConfigError, SweepError
 from .grid import resolve_grid
 from .io import read_cached, write_result
 from .reliability import add_reliability
@@ -60,10 +61,6 @@ SHARED_COORDS = ("x1", "x2", "x3", "x4", "level", "quantile", "regime")
 PARAM_FORMAT = "section.key=start:stop:n"
 #: significant digits kept of a swept value
 SIGNIFICANT = 12
-
-
-class SweepError(ConfigError):
-    """Bad sweep input; ``str(err)`` is one line naming the key, the value and what is allowed."""
 
 
 @dataclass(frozen=True)

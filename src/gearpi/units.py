@@ -42,7 +42,8 @@ import tomllib
 import numpy as np
 import xarray as xr
 
-from .config import Config, ConfigError, config_from_dict
+from .config import Config, config_from_dict
+from .errors import ConfigError, UnitsError
 from .model.physical import derived_attrs
 
 STATE_AXES = ("x1", "x2", "x3", "x4")
@@ -51,10 +52,6 @@ _UNITS = {
     "ms": ("ms-1", "ms"), "um": ("um-1", "µm"), "mm s-1": ("s mm-1", "mm/s"),
     "N m": ("N-1 m-1", "N m"), "N m s-1": ("N-1 m-1 s", "N m/s"), "1": ("1", ""),
 }
-
-
-class UnitsError(ValueError):
-    """A result that cannot be shown in physical units; the message is one line."""
 
 
 def result_config(ds: xr.Dataset) -> Config:

@@ -49,16 +49,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import PlausibilityWarning as PlausibilityWarning  # importable here as before
 from .gear import EXCITATIONS
 from .noise import NoiseFilter
 
 #: kinds of torque noise spectrum (the dimensionless filter kinds of :mod:`gearpi.model.noise`)
 TORQUE_NOISE_KINDS = ("white", "first_order", "second_order")
-
-
-class PlausibilityWarning(UserWarning):
-    """SI input that is valid but implausible for a gear pair, most likely a unit mistake
-    (:meth:`GearPhysical.plausibility`)."""
 
 
 def _is_number(value) -> bool:
