@@ -1,16 +1,18 @@
 """Architecture figures of issue 16: the walk of the config through one PI run, and the
 longest function and largest class.
 
-    python benchmarks/architecture.py walk [ARGS...]   # traces `gearpi run examples/paper.toml
-                                                       #   --method pi` (ARGS: extra --set ...)
+    python benchmarks/architecture.py walk [--config-only] [ARGS...]
+        # traces `gearpi run examples/paper.toml --method pi` (ARGS: extra --set ...)
     python benchmarks/architecture.py sizes            # longest function, largest class (ast)
 
 ``walk`` traces every call into a gearpi source file (``sys.settrace``) that receives the run's
-``Config`` among its arguments (directly, or as ``self.cfg``), or a ``Problem`` where one
-exists, and reports the files entered, the calls that climb back up the layers (the callee in
-a higher layer than the caller, by :data:`LAYERS`, the order of the import-linter contract in
-pyproject.toml) and the returns to a file already left (in the sequence of the files of those
-calls, consecutive calls in one file counted once).
+``Config`` among its arguments (directly, or as ``self.cfg``), or its ``Problem`` (directly, or
+as ``self.problem``), and reports the files entered, the calls that climb back up the layers
+(the callee in a higher layer than the caller, by :data:`LAYERS`, the order of the
+import-linter contract in pyproject.toml) and the returns to a file already left (in the
+sequence of the files of those calls, consecutive calls in one file counted once). With
+``--config-only`` it counts the calls carrying the ``Config`` alone (what issue 16 asks: the
+engines never see it).
 """
 
 from __future__ import annotations
@@ -80,10 +82,13 @@ def walk(extra: list[str]) -> None:
     from gearpi.config import Config
 
     carriers: tuple[type, ...] = (Config,)
+    config_only = "--config-only" in extra
+    extra = [a for a in extra if a != "--config-only"]
     try:
         from gearpi.problem import Problem  # after issue 16
 
-        carriers = (Config, Problem)
+        if not config_only:
+            carriers = (Config, Problem)
     except ImportError:
         pass
 
@@ -95,7 +100,8 @@ def walk(extra: list[str]) -> None:
             v = frame.f_locals.get(name)
             if isinstance(v, carriers):
                 return True
-            if name == "self" and isinstance(getattr(v, "cfg", None), carriers):
+            if name == "self" and any(isinstance(getattr(v, attr, None), carriers)
+                                      for attr in ("cfg", "problem")):
                 return True
         return False
 

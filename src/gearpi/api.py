@@ -102,18 +102,9 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     notes = resolution_warnings(cfg, grid) if method == "pi" else []
     for line in notes:
         log(line)
-    step_guard, own = StepGuard(grid, t_p=problem.t_p, allow=allow_loss), checkpoint.guard
-
-    def both(stats: dict) -> None:  # a guard the caller set runs after the loss guard
-        step_guard(stats)
-        own(stats)
-
-    checkpoint.guard = step_guard if own is None else both
-    try:
-        ds = ENGINES[method, problem.stationary](problem, progress=progress,
-                                                 checkpoint=checkpoint, **options)
-    finally:  # the caller's checkpoint as it was: a second solve with it guards once again
-        checkpoint.guard = own
+    ds = _run_guarded(ENGINES[method, problem.stationary], problem, checkpoint,
+                      StepGuard(grid, t_p=problem.t_p, allow=allow_loss), progress=progress,
+                      **options)
     check_finite_result(ds)
     losses = face_losses(ds)
     loss_lines = loss_messages(losses, grid, allow=allow_loss)
@@ -128,6 +119,24 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     if reliability:
         ds = add_reliability(ds)
     return ds
+
+
+def _run_guarded(engine: Callable, problem: Problem, checkpoint: Checkpointer,
+                 step_guard: StepGuard, **options) -> xr.Dataset:
+    """``engine(problem, checkpoint=checkpoint, **options)`` with ``step_guard`` checking
+    every step before the guard the caller set on ``checkpoint``, which is put back after the
+    run (a second solve with the same checkpoint control guards once again)."""
+    own = checkpoint.guard
+
+    def both(stats: dict) -> None:  # a guard the caller set runs after the loss guard
+        step_guard(stats)
+        own(stats)
+
+    checkpoint.guard = step_guard if own is None else both
+    try:
+        return engine(problem, checkpoint=checkpoint, **options)
+    finally:
+        checkpoint.guard = own
 
 
 def _set_status(ds: xr.Dataset, losses: dict[str, float], loss_lines: list[str]) -> None:

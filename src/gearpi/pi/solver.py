@@ -399,21 +399,6 @@ class PIEngine:
         self.timing["other"] += time.perf_counter() - t0
 
     # -- the run -----------------------------------------------------------------------------
-    def _progress_bar(self, t_end: float, progress: bool):
-        from tqdm.auto import tqdm
-
-        pb = self.problem
-        return tqdm(total=round(t_end / pb.time_scale, 6), disable=not progress,
-                    desc=f"PI {pb.case} {self.grid.shape}", leave=False, mininterval=0.5,
-                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} t_p "
-                               "[{elapsed}<{remaining}{postfix}]")
-
-    def _show(self, bar, t1: float, n_steps: int, mass: float, elapsed: float) -> None:
-        bar.n = round(t1 / self.problem.time_scale, 6)
-        bar.set_postfix(steps_s=f"{n_steps / max(elapsed, 1e-9):.0f}", mass=f"{mass:.8f}",
-                        refresh=False)
-        bar.update(0)
-
     @_single_threaded_blas
     def run(self, progress: bool = True, checkpoint=None, on_save=None) -> xr.Dataset:
         """Evolve to the last save time. ``checkpoint``: a :class:`gearpi.checkpoint.
@@ -435,7 +420,7 @@ class PIEngine:
             saved.append(snapshot(self))
         t_end = sched.t_end
         wall0 = time.perf_counter()
-        bar = self._progress_bar(t_end, progress)
+        bar = _progress_bar(self.problem, t_end, progress)
         t = 0.0
         if t_end <= 0.0:  # nothing to evolve: the result is the initial PDF
             bar.close()
@@ -478,7 +463,8 @@ class PIEngine:
                 losses = {}
             n_steps += 1
             if progress:
-                self._show(bar, t1, n_steps, mass, time.perf_counter() - wall0)
+                _show(bar, self.problem.time_scale, t1, n_steps, mass,
+                      time.perf_counter() - wall0)
             t = t1
             t1 = t2
             if checkpoint is not None:
@@ -489,6 +475,24 @@ class PIEngine:
         wall = time.perf_counter() - wall0
         ds = assemble(self, saved_t, saved, n_steps, wall)
         return ds if self.fp is None else fp_result(self.fp, ds, self.problem, self.history)
+
+
+def _progress_bar(problem: Problem, t_end: float, progress: bool):
+    """The run's tqdm bar, in mesh periods (``t_end``: model time)."""
+    from tqdm.auto import tqdm
+
+    return tqdm(total=round(t_end / problem.time_scale, 6), disable=not progress,
+                desc=f"PI {problem.case} {problem.grid.shape}", leave=False, mininterval=0.5,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} t_p "
+                           "[{elapsed}<{remaining}{postfix}]")
+
+
+def _show(bar, time_scale: float, t1: float, n_steps: int, mass: float, elapsed: float) -> None:
+    """Move ``bar`` to model time ``t1``, with the steps per second and the mass."""
+    bar.n = round(t1 / time_scale, 6)
+    bar.set_postfix(steps_s=f"{n_steps / max(elapsed, 1e-9):.0f}", mass=f"{mass:.8f}",
+                    refresh=False)
+    bar.update(0)
 
 
 def solve_pi(problem: Problem, *, progress: bool = True, pullback: str | None = None,
