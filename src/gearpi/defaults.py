@@ -158,8 +158,8 @@ CASE_D_SHIFT_PER_NODE = 0.23
 MIN_N3_CASE_D = 11
 
 # -- MCS: the reference scheme's default step ------------------------------------------------------
-# Measured in BENCHMARKS.md, "Case C against an independent oracle (issue 20, session 6)" and
-# the reference scheme's convergence rows of "Session 4".
+# Measured in BENCHMARKS.md, "Session 3: the default node-count rule, case C at finer steps" (the
+# reference scheme's convergence in h, C-F3) and "Case C against an independent oracle".
 #: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
 REFERENCE_REFINEMENT = 10
 #: ... but no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
