@@ -165,7 +165,7 @@ def compare_rows(a: xr.Dataset, b: xr.Dataset) -> list[dict]:
 
     Raises
     ------
-    gearpi.io.ResultError
+    gearpi.errors.ResultError
         Different grids, or no common save time.
     """
     from .units import mesh_period, to_dimensionless

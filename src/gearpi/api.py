@@ -5,7 +5,7 @@ Every result carries ``attrs["status"]`` (:data:`STATUSES`: ``"ok"`` or ``"warni
 one-line ``status_message`` and the guard's figures (``status_max_face_loss``, the largest
 probability lost through one face, and ``status_face``, that face); every warning is one line
 of ``attrs["warnings"]``. A run that gives no result raises: a guard's refusal is a
-:class:`~gearpi.guards.GuardError` (status ``"refused"``, its ``figures``), anything else is
+:class:`~gearpi.errors.GuardError` (status ``"refused"``, its ``figures``), anything else is
 ``"failed"``; :func:`status_of` turns either into ``(status, message, figures)``, which the
 CLI, sweeps and the paper runner report alike.
 """
@@ -158,7 +158,7 @@ def status_of(result: xr.Dataset | BaseException) -> tuple[str, str, dict]:
     ----------
     result : xarray.Dataset or BaseException
         What :func:`solve` returned (a result without a ``status`` attribute, e.g. an older
-        cached file, counts as ``"ok"``) or raised (:class:`~gearpi.guards.GuardError`:
+        cached file, counts as ``"ok"``) or raised (:class:`~gearpi.errors.GuardError`:
         ``"refused"``; anything else ``"failed"``, the message led by the error's type).
 
     Returns

@@ -327,7 +327,7 @@ def fig_result(ds, index: int = -1, units: str = "model"):
 
     Raises
     ------
-    gearpi.units.UnitsError
+    gearpi.errors.UnitsError
         ``units = "physical"`` for a result without a ``[physical]`` section.
     """
     from .units import axis_label as physical_label
