@@ -36,6 +36,11 @@ Dense storage, active-set compute: memory is that of the dense engine (under 2 G
 paper's grids); the work per step scales with the active nodes. Every kernel works per
 slice or per (slice, tile row) with results reduced in a fixed order, so the result does not
 depend on the thread count.
+
+numba's on-disk cache keys these kernels on this file only (the caveat of
+:mod:`gearpi.pi.pullback`): :func:`pullback_active` inlines the spline and RK4 kernels of
+:mod:`.spline`, :mod:`.pullback` and :mod:`gearpi.model`, so a change to those bumps
+:data:`INLINED_KERNELS_REVISION` here as well as ``SPLINE_KERNELS_REVISION`` there.
 """
 
 from __future__ import annotations
@@ -50,6 +55,8 @@ from ..model.gear import backlash, backlash_region
 from .pullback import MODE_EVENT, MODE_NEWTON, _newton_inverse, event_inverse, rk4_frozen
 from .spline import PAD, PAD_LO, PREFILTER_ROWS, spline_cells, spline_gather
 
+#: bumped with every change to the kernels :func:`pullback_active` inlines (module docstring)
+INLINED_KERNELS_REVISION = 1
 #: tile edge in nodes (x1 and x2)
 TILE = 16
 #: nodes beyond the spline's support where the destination of a pullback can still read a
@@ -203,17 +210,6 @@ def tile_nodes(mask: np.ndarray, n1: int, n2: int) -> int:
     t1 = np.minimum(TILE, n1 - TILE * np.arange(mask.shape[1]))
     t2 = np.minimum(TILE, n2 - TILE * np.arange(mask.shape[2]))
     return int(np.einsum("sab,a,b->", mask.astype(np.int64), t1, t2))
-
-
-def column_index(cols: np.ndarray, n1: int, n2: int) -> np.ndarray:
-    """Flat (i1 n2 + i2) indices, ascending, of the nodes of the tiles ``cols`` (B1, B2)."""
-    b1, b2 = np.nonzero(cols)
-    if b1.size == 0:
-        return np.zeros(0, np.int64)
-    node = np.zeros((n1, n2), bool)
-    for a, b in zip(b1, b2, strict=True):  # tiles, not nodes (the loop is over B1 B2 at most)
-        node[a * TILE:(a + 1) * TILE, b * TILE:(b + 1) * TILE] = True
-    return np.flatnonzero(node)
 
 
 # -- the prefilter on rectangles -------------------------------------------------------------

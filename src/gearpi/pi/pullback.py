@@ -44,7 +44,8 @@ numba's on-disk cache (``cache=True``) keys :func:`pullback` on this file only: 
 the kernels it inlines from :mod:`.spline` or :mod:`gearpi.model` is not seen, and the old
 machine code is loaded (measured here: a stale pullback ran the previous gather, 25 % slower).
 After editing those, delete ``src/gearpi/**/__pycache__/*.nb[ic]``; a change to the spline
-kernels also bumps :data:`SPLINE_KERNELS_REVISION` here, which invalidates every tree's cache.
+kernels also bumps :data:`SPLINE_KERNELS_REVISION` here, which invalidates every tree's cache
+(and ``INLINED_KERNELS_REVISION`` in :mod:`.active`, whose tile pullback inlines them too).
 """
 
 from __future__ import annotations
