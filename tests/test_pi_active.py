@@ -286,3 +286,19 @@ def test_the_loss_guard_names_the_threshold_for_dropped_mass():
     grid = resolve_grid(load_config(PAPER_TOML))
     with pytest.raises(GuardError, match="active_threshold"):
         loss_messages({"dropped": 0.02, "x1_lo": 0.0}, grid)
+
+
+def test_the_progress_bar_shows_the_active_node_count():
+    import io
+
+    from tqdm import tqdm
+
+    from gearpi.pi.solver import _show
+
+    for active, want in ((1234567, "active=1,234,567"), (None, None)):
+        out = io.StringIO()
+        bar = tqdm(total=10.0, file=out, mininterval=0.0)
+        _show(bar, 1.0, 2.0, 10, 0.999, 1.0, active)
+        bar.refresh()
+        bar.close()
+        assert (want in out.getvalue()) if want else ("active" not in out.getvalue())
