@@ -31,7 +31,7 @@ LAYERS = [
     ["model"],
     ["defaults"],
     ["config", "deterministic"],
-    ["grid", "schedule", "problem"],
+    ["grid", "schedule", "problem", "options"],
     ["checkpoint", "cluster", "io", "analysis", "reliability"],
     ["guards", "stationary"],
     ["pi", "mcs", "exact"],
@@ -47,7 +47,7 @@ LAYERS = [
 LAYERS_ISSUE = [
     ["tolerances"],
     ["model", "deterministic"],
-    ["grid", "schedule", "problem", "defaults"],
+    ["grid", "schedule", "problem", "options", "defaults"],
     ["checkpoint", "cluster", "guards", "stationary", "pi", "mcs", "exact", "methods", "api"],
     ["analysis", "reliability"],
     ["config", "io", "units"],

@@ -19,6 +19,14 @@ from gearpi.grid import (
     resolve_grid,
     response_noise_std,
 )
+from gearpi.problem import Problem
+
+
+def _model(run):
+    """(gear, filter, end time) of a config's problem (or of a problem): what the grid's rules
+    take."""
+    p = run if isinstance(run, Problem) else Problem.from_config(run)
+    return p.gear, p.noise, p.t_end
 
 
 def test_axis_keys_left_out_take_their_defaults():
@@ -28,7 +36,9 @@ def test_axis_keys_left_out_take_their_defaults():
     assert part["x1"].max == full["x1"].max
     assert part["x2"].max == 3.0 and part["x2"].min == full["x2"].min
     # x2's count is x2's default on the new bounds (wider: more nodes, default_xnodes)
-    assert part["x2"].n == default_xnodes(load_config(PAPER_TOML), (0, 1, part["x2"].min, 3.0))[1]
+    paper = Problem.from_config(load_config(PAPER_TOML))
+    box = (0, 1, part["x2"].min, 3.0)
+    assert part["x2"].n == default_xnodes(*_model(paper), paper.pi, box)[1]
     assert part["x3"] == full["x3"]
     # checked where the grid is resolved (loading the config integrates no orbits)
     with pytest.raises(ConfigError, match=r"grid.x1: min \(9\) must be smaller"):
@@ -39,11 +49,14 @@ def test_default_box_covers_the_initial_pdf_and_the_attractors():
     """The paper's case: the initial PDF's +-5 std (x1 in [-2.5, 2.5], x2 in [-1.25, 1.25]),
     and both period-1 attractors (q in [1.069, 1.489] and [-0.606, 2.309], tests/
     test_deterministic.py) with the noise's 5-std spread (~0.11 for F2) beyond them."""
-    lo1, hi1, lo2, hi2 = default_xbox(load_config(PAPER_TOML))
-    s1, _ = response_noise_std(load_config(PAPER_TOML))
+    paper = Problem.from_config(load_config(PAPER_TOML))
+    lo1, hi1, lo2, hi2 = default_xbox(paper.gear, paper.noise, paper.initial_mean,
+                                      paper.initial_std, paper.t_end)
+    s1, _ = response_noise_std(*_model(paper))
     assert lo1 <= -2.5 and hi1 >= 2.309 + 5 * s1 and lo2 <= -1.25 and hi2 >= 1.25
     # case D's noise is ten times weaker: its box is tighter around the same orbits
-    d = default_xbox(load_config(PAPER_TOML, ["model.case='D'"]))
+    pd = Problem.from_config(load_config(PAPER_TOML, ["model.case='D'"]))
+    d = default_xbox(pd.gear, pd.noise, pd.initial_mean, pd.initial_std, pd.t_end)
     assert d[1] < hi1 and d[1] >= 2.309
 
 
@@ -55,7 +68,7 @@ def test_response_noise_std_is_the_linear_oscillators_stationary_std():
                   ["noise.preset='none'", "noise.kind='white'"]):
         cfg = linear_cfg("model.stiffness.kind='constant'", "model.F_ah=0.0", "time.end=60",
                          *noise)
-        s1, s2 = response_noise_std(cfg)
+        s1, s2 = response_noise_std(*_model(cfg))
         _, P = gaussian_moments(cfg, [60 * 2 * math.pi / 0.65])
         assert np.allclose([s1, s2], np.sqrt([P[0, 0, 0], P[0, 1, 1]]), rtol=1e-6), noise
 
@@ -73,12 +86,12 @@ def test_conditional_shift_per_x3_is_the_gaussian_regression_of_the_response():
         P = P[0]
         want = max(abs(P[i, 2]) / P[2, 2] / math.sqrt(P[i, i] - P[i, 2] ** 2 / P[2, 2])
                    for i in (0, 1))
-        assert conditional_shift_per_x3(cfg) == pytest.approx(want, rel=1e-5), preset
+        assert conditional_shift_per_x3(*_model(cfg)) == pytest.approx(want, rel=1e-5), preset
         weak = linear_cfg("model.stiffness.kind='constant'", "model.F_ah=0.0", "time.end=60",
                           f"noise.preset='{preset}'", "model.noise_intensity=0.001")
-        assert conditional_shift_per_x3(weak) == pytest.approx(want, rel=1e-9)
+        assert conditional_shift_per_x3(*_model(weak)) == pytest.approx(want, rel=1e-9)
     white = load_config(PAPER_TOML, ["noise.preset='none'", "noise.kind='white'"])
-    assert conditional_shift_per_x3(white) == 0.0
+    assert conditional_shift_per_x3(*_model(white)) == 0.0
 
 
 def test_default_node_counts_resolve_the_noise_driven_std():
@@ -91,7 +104,7 @@ def test_default_node_counts_resolve_the_noise_driven_std():
     assert f2.shape[:2] == (DEFAULT_N["x1"], DEFAULT_N["x2"])
     for case in ("A", "B"):
         cfg = load_config(PAPER_TOML, [f"model.case='{case}'", "noise.preset='F3'"])
-        g, s = resolve_grid(cfg), response_noise_std(cfg)
+        g, s = resolve_grid(cfg), response_noise_std(*_model(cfg))
         for ax, std, name in zip(g.axes[:2], s, ("x1", "x2"), strict=True):
             assert DEFAULT_N[name] < ax.n <= MAX_DEFAULT_N[name] and ax.n % 2 == 1
             assert ax.h <= std / NODES_PER_NOISE_STD  # resolved ...
@@ -122,9 +135,10 @@ def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
 
     for preset in ("F1", "F2", "F3"):
         cfg = load_config(PAPER_TOML, ["model.case='D'", f"noise.preset='{preset}'"])
-        g = resolve_grid(cfg)
-        x3, shift = g["x3"], conditional_shift_per_x3(cfg)
-        step_std = math.sqrt(cfg.noise_filter().transition(longest_pi_step(cfg)[0])[1][0, 0])
+        p = Problem.from_config(cfg)
+        g = p.grid
+        x3, shift = g["x3"], conditional_shift_per_x3(*_model(p))
+        step_std = math.sqrt(p.noise.transition(longest_pi_step(p.pi)[0])[1][0, 0])
         assert x3.n % 2 == 1 and x3.n >= MIN_N3_CASE_D
         assert shift * x3.h <= CASE_D_SHIFT_PER_NODE and x3.h <= step_std
         coarser = (x3.max - x3.min) / (x3.n - 3)  # the next odd count down breaks one of them
@@ -132,7 +146,7 @@ def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
                                          or coarser > step_std)
         assert math.prod(g.shape) <= MAX_DEFAULT_NODES_BOX
         want = [nodes_to_resolve(a.max - a.min, s / BOX_NODES_PER_NOISE_STD)
-                for a, s in zip(g.axes[:2], response_noise_std(cfg), strict=True)]
+                for a, s in zip(g.axes[:2], response_noise_std(*_model(p)), strict=True)]
         got = g.shape[:2]
         for a, n, w in zip(g.axes[:2], got, want, strict=True):
             assert MAX_DEFAULT_N[a.name] < n <= w and n % 2 == 1
@@ -172,7 +186,7 @@ def test_response_noise_std_without_a_stationary_law_is_zero():
     """Undamped (zeta = 0): the linear oscillator has no stationary law; the grid sizing then
     uses no noise-driven spread (and no NaN reaches the box or the node counts)."""
     cfg = load_config(PAPER_TOML, ["model.zeta=0.0"])
-    assert response_noise_std(cfg) == (0.0, 0.0)
+    assert response_noise_std(*_model(cfg)) == (0.0, 0.0)
     g = resolve_grid(cfg)
     assert g.shape[:2] == (DEFAULT_N["x1"], DEFAULT_N["x2"])
     assert all(np.isfinite([a.min, a.max]).all() for a in g.axes)

@@ -99,7 +99,7 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     if checkpoint is None:
         checkpoint = Checkpointer(None, cfg.to_toml(), method)
     resumed = checkpoint.resume and checkpoint.exists()
-    notes = resolution_warnings(cfg, grid) if method == "pi" else []
+    notes = resolution_warnings(problem) if method == "pi" else []
     for line in notes:
         log(line)
     ds = _run_guarded(ENGINES[method, problem.stationary], problem, checkpoint,

@@ -8,7 +8,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .config import AxisConfig, Config, ConfigError
+from .config import AxisConfig, Config, ConfigError, GridConfig
 from .defaults import (  # the measured rules (the section of each: gearpi.defaults)
     BOX_NODES_PER_NOISE_STD,
     CASE_C_PHASE_PER_NODE,
@@ -27,6 +27,7 @@ from .defaults import (  # the measured rules (the section of each: gearpi.defau
 from .deterministic import envelope
 from .model import GearModel, NoiseFilter
 from .model.gear import mesh_stiffness_array
+from .options import PIOptions, pi_options
 
 
 def trapezoid_weights(x) -> np.ndarray:
@@ -85,11 +86,6 @@ class Grid:
         return tuple(a.n for a in self.axes)
 
 
-def response_covariance(cfg: Config) -> np.ndarray | None:
-    """:func:`noise_covariance` of ``cfg``'s gear and filter over its save times."""
-    return noise_covariance(cfg.gear(), cfg.noise_filter(), max(cfg.save_times()))
-
-
 def noise_covariance(gear: GearModel, flt: NoiseFilter, t_end: float) -> np.ndarray | None:
     """Stationary covariance (2 + n, 2 + n) of ``(x1, x2, filter states)`` that the noise alone
     drives in the linear oscillator ``x1'' + 2 zeta x1' + k_mean x1 = g F_s`` (the mean mesh
@@ -131,27 +127,49 @@ def noise_covariance(gear: GearModel, flt: NoiseFilter, t_end: float) -> np.ndar
     return solve_continuous_lyapunov(M, -np.outer(B, B))
 
 
-def response_noise_std(cfg: Config) -> tuple[float, float]:
-    """Stationary std of ``(x1, x2)`` of :func:`response_covariance`; ``(0, 0)`` where it has
-    no stationary law."""
-    return _noise_std(cfg.gear(), cfg.noise_filter(), max(cfg.save_times()))
+def response_noise_std(gear: GearModel, flt: NoiseFilter, t_end: float) -> tuple[float, float]:
+    """Stationary std of ``(x1, x2)`` of :func:`noise_covariance`.
 
+    Parameters
+    ----------
+    gear : GearModel
+    flt : NoiseFilter
+    t_end : float
+        The end of the run (model time).
 
-def _noise_std(gear: GearModel, flt: NoiseFilter, t_end: float) -> tuple[float, float]:
+    Returns
+    -------
+    tuple of (float, float)
+        The std of x1 and x2 (model units); ``(0, 0)`` where there is no stationary law.
+    """
     P = noise_covariance(gear, flt, t_end)
     if P is None:
         return 0.0, 0.0
     return float(np.sqrt(P[0, 0])), float(np.sqrt(P[1, 1]))
 
 
-def conditional_shift_per_x3(cfg: Config) -> float:
+def conditional_shift_per_x3(gear: GearModel, flt: NoiseFilter, t_end: float) -> float:
     """How far the (x1, x2) response moves per unit of the first-order filter state x3, in its
-    own conditional std (:func:`response_covariance`, Gaussian conditioning): the largest over
+    own conditional std (:func:`noise_covariance`, Gaussian conditioning): the largest over
     x1, x2 of ``|P_i3| / P_33 / sqrt(P_ii - P_i3^2 / P_33)``. Independent of the noise's gain, so
     a property of the filter and the oscillator: 0.68 for F1, 0.22 for F2, 0.14 for F3 with the
-    paper's parameters. 0 without a first-order filter or a stationary law."""
-    P = response_covariance(cfg)
-    if P is None or cfg.noise_filter().n_states != 1 or P[2, 2] <= 0.0:
+    paper's parameters.
+
+    Parameters
+    ----------
+    gear : GearModel
+    flt : NoiseFilter
+    t_end : float
+        The end of the run (model time).
+
+    Returns
+    -------
+    float
+        The shift (conditional std per unit of x3); 0 without a first-order filter or a
+        stationary law.
+    """
+    P = noise_covariance(gear, flt, t_end)
+    if P is None or flt.n_states != 1 or P[2, 2] <= 0.0:
         return 0.0
     out = 0.0
     for i in (0, 1):
@@ -162,26 +180,36 @@ def conditional_shift_per_x3(cfg: Config) -> float:
 
 
 @lru_cache(maxsize=64)
-def _default_xbox(gear: GearModel, flt: NoiseFilter, m: tuple[float, float],
-                  s: tuple[float, float], t_end: float) -> tuple[float, float, float, float]:
+def default_xbox(gear: GearModel, flt: NoiseFilter, m: tuple[float, float],
+                 s: tuple[float, float], t_end: float) -> tuple[float, float, float, float]:
+    """Default ``(x1_min, x1_max, x2_min, x2_max)``: the initial PDF's +-5 std box (eq. 20)
+    joined with the noise-free orbits of its bulk over the run (:func:`gearpi.deterministic.
+    envelope`: transients and attractors) widened by :data:`NOISE_MARGIN_STD` times
+    :func:`response_noise_std`. Cached on its arguments (the frozen gear model and filter, the
+    initial PDF, the end time: the fields of :class:`gearpi.problem.Problem`).
+
+    Parameters
+    ----------
+    gear : GearModel
+    flt : NoiseFilter
+    m, s : tuple of (float, float)
+        The initial PDF's mean and std of (x1, x2) (hashable: tuples).
+    t_end : float
+        The end of the run (model time).
+
+    Returns
+    -------
+    tuple of 4 float
+        The box (model units).
+    """
     periods = t_end * gear.Omega_h / (2 * np.pi)
     e1lo, e1hi, e2lo, e2hi = envelope(gear, m, s, periods)
-    s1, s2 = _noise_std(gear, flt, t_end)
+    s1, s2 = response_noise_std(gear, flt, t_end)
     w = INITIAL_HALF_WIDTH_STD
     return (min(m[0] - w * s[0], e1lo - NOISE_MARGIN_STD * s1),
             max(m[0] + w * s[0], e1hi + NOISE_MARGIN_STD * s1),
             min(m[1] - w * s[1], e2lo - NOISE_MARGIN_STD * s2),
             max(m[1] + w * s[1], e2hi + NOISE_MARGIN_STD * s2))
-
-
-def default_xbox(cfg: Config) -> tuple[float, float, float, float]:
-    """Default ``(x1_min, x1_max, x2_min, x2_max)``: the initial PDF's +-5 std box (eq. 20)
-    joined with the noise-free orbits of its bulk over the run (:func:`gearpi.deterministic.
-    envelope`: transients and attractors) widened by :data:`NOISE_MARGIN_STD` times
-    :func:`response_noise_std`. Cached on what it depends on (the frozen gear model and
-    filter, the initial PDF, the end time: the fields of :class:`gearpi.problem.Problem`)."""
-    return _default_xbox(cfg.gear(), cfg.noise_filter(), tuple(cfg.initial.mean),
-                         tuple(cfg.initial.std), max(cfg.save_times()))
 
 
 def nodes_to_resolve(width: float, spacing: float) -> int:
@@ -190,17 +218,36 @@ def nodes_to_resolve(width: float, spacing: float) -> int:
     return need + (need + 1) % 2
 
 
-def default_xnodes(cfg: Config, box: tuple[float, float, float, float],
-                   n_filter: int = 1) -> tuple[int, int]:
+def default_xnodes(gear: GearModel, flt: NoiseFilter, t_end: float, pi: PIOptions,
+                   box: tuple[float, float, float, float], n_filter: int = 1) -> tuple[int, int]:
     """Default node counts of x1 and x2 on ``box`` = (x1_min, x1_max, x2_min, x2_max):
     :data:`DEFAULT_N`, or more (odd, at most :data:`MAX_DEFAULT_N`) so that the spacing is at
     most ``std / NODES_PER_NOISE_STD`` of :func:`response_noise_std` (no noise: DEFAULT_N);
     with the adaptive box also at least ``std / BOX_NODES_PER_NOISE_STD`` (at most
     :data:`MAX_DEFAULT_N_BOX`, and both scaled down together where ``n1 n2 n_filter`` would
-    exceed :data:`MAX_DEFAULT_NODES_BOX`; ``n_filter``: the filter axes' node count), which
-    only case D's narrow noise-driven spread reaches."""
+    exceed :data:`MAX_DEFAULT_NODES_BOX`), which only case D's narrow noise-driven spread
+    reaches.
+
+    Parameters
+    ----------
+    gear : GearModel
+    flt : NoiseFilter
+    t_end : float
+        The end of the run (model time).
+    pi : PIOptions
+        Its ``adapt_box`` selects the adaptive box's rule.
+    box : tuple of 4 float
+        The (x1, x2) bounds (model units).
+    n_filter : int
+        The filter axes' node count (their product; 1 without a filter).
+
+    Returns
+    -------
+    tuple of (int, int)
+        The node counts of x1 and x2 (odd).
+    """
     widths = (box[1] - box[0], box[3] - box[2])
-    names, stds = ("x1", "x2"), response_noise_std(cfg)
+    names, stds = ("x1", "x2"), response_noise_std(gear, flt, t_end)
     fixed, boxed = [], []
     for w, s, name in zip(widths, stds, names, strict=True):
         n = DEFAULT_N[name]
@@ -209,7 +256,7 @@ def default_xnodes(cfg: Config, box: tuple[float, float, float, float],
         fixed.append(n)
         need = nodes_to_resolve(w, s / BOX_NODES_PER_NOISE_STD) if s > 0.0 else 0
         boxed.append(min(MAX_DEFAULT_N_BOX[name], need))
-    if not cfg.pi.adapt_box:
+    if not pi.adapt_box:
         return fixed[0], fixed[1]
     scale = min(1.0, math.sqrt(MAX_DEFAULT_NODES_BOX / max(n_filter * boxed[0] * boxed[1], 1)))
     out = []
@@ -219,14 +266,16 @@ def default_xnodes(cfg: Config, box: tuple[float, float, float, float],
     return out[0], out[1]
 
 
-def longest_pi_step(cfg: Config) -> tuple[float, str]:
-    """The longest PI step (model time) and the ``[pi]`` key that sets it."""
-    if cfg.pi.stepping == "adaptive":
-        return cfg.pi.dt_max * cfg.time_scale, "pi.dt_max"
-    return cfg.pi.dt * cfg.time_scale, "pi.dt"
+def longest_pi_step(pi: PIOptions) -> tuple[float, str]:
+    """The longest PI step of ``pi`` (model time) and the ``[pi]`` key that sets it
+    (``"pi.dt_max"`` with adaptive stepping, else ``"pi.dt"``)."""
+    if pi.stepping == "adaptive":
+        return pi.dt_max, "pi.dt_max"
+    return pi.dt, "pi.dt"
 
 
-def default_x3_nodes(cfg: Config, width: float) -> int:
+def default_x3_nodes(gear: GearModel, flt: NoiseFilter, t_end: float, pi: PIOptions,
+                     width: float) -> int:
     """Default x3 node count of the first-order filter over ``width``: :data:`DEFAULT_N`; in
     case C more (odd, at most :data:`MAX_DEFAULT_N3`), so that neighbouring nodes'
     loading phases ``lambda x3 t`` differ by at most :data:`CASE_C_PHASE_PER_NODE` at the end;
@@ -234,18 +283,35 @@ def default_x3_nodes(cfg: Config, width: float) -> int:
     :data:`MAX_DEFAULT_N3`) whose
     neighbouring slices' responses differ by at most :data:`CASE_D_SHIFT_PER_NODE`
     conditional std (:func:`conditional_shift_per_x3`) and whose spacing is at most one PI
-    step's noise std (:func:`longest_pi_step`)."""
-    if cfg.model.case == "D" and cfg.pi.adapt_box:
-        shift = conditional_shift_per_x3(cfg)
+    step's noise std (:func:`longest_pi_step`).
+
+    Parameters
+    ----------
+    gear : GearModel
+    flt : NoiseFilter
+        A first-order filter.
+    t_end : float
+        The end of the run (model time).
+    pi : PIOptions
+    width : float
+        The x3 axis' width.
+
+    Returns
+    -------
+    int
+        The node count.
+    """
+    if gear.case == "D" and pi.adapt_box:
+        shift = conditional_shift_per_x3(gear, flt, t_end)
         need = nodes_to_resolve(width, CASE_D_SHIFT_PER_NODE / shift) if shift > 0 else 0
         # and a spacing within one step's noise std (the kernel guard of gearpi.guards: on 11
         # nodes, 2.4 of F2's step std, the x3 marginal was 0.011 off in L1, 4e-4 on 31)
-        _, Q = cfg.noise_filter().transition(longest_pi_step(cfg)[0])
+        _, Q = flt.transition(longest_pi_step(pi)[0])
         if Q[0, 0] > 0.0:
             need = max(need, nodes_to_resolve(width, math.sqrt(Q[0, 0])))
         return min(MAX_DEFAULT_N3, max(MIN_N3_CASE_D, need))
     n = DEFAULT_N["x3_first"]
-    phase_per_x3 = cfg.gear().params().lam * max(cfg.save_times()) if cfg.model.case == "C" else 0
+    phase_per_x3 = gear.params().lam * t_end if gear.case == "C" else 0
     if phase_per_x3 > 0.0:  # (none at t_end = 0 or without noise)
         need = nodes_to_resolve(width, CASE_C_PHASE_PER_NODE / phase_per_x3)
         n = max(n, min(MAX_DEFAULT_N3, need))
@@ -264,23 +330,56 @@ def _axis(name: str, given: AxisConfig | None, lo: float, hi: float, n: int) -> 
 
 
 def resolve_grid(cfg: Config) -> Grid:
-    """The grid of ``cfg``: keys given in ``[grid]`` as they are, the others by default: the
-    (x1, x2) bounds of :func:`default_xbox`, filter axes +- :data:`FILTER_HALF_WIDTH_STD`
-    stationary std, node counts :data:`DEFAULT_N` (x1, x2: :func:`default_xnodes`)."""
-    g = cfg.grid
+    """:func:`build_grid` of ``cfg``'s ``[grid]``, model and ``[pi]`` (for callers that hold a
+    config; :meth:`gearpi.problem.Problem.from_config` builds the run's grid)."""
+    return build_grid(cfg.grid, cfg.gear(), cfg.noise_filter(), tuple(cfg.initial.mean),
+                      tuple(cfg.initial.std), max(cfg.save_times()), pi_options(cfg))
+
+
+def build_grid(g: GridConfig, gear: GearModel, flt: NoiseFilter,
+               initial_mean: tuple[float, float], initial_std: tuple[float, float],
+               t_end: float, pi: PIOptions) -> Grid:
+    """The grid: keys given in ``[grid]`` as they are, the others by default: the (x1, x2)
+    bounds of :func:`default_xbox`, filter axes +- :data:`FILTER_HALF_WIDTH_STD` stationary
+    std, node counts :data:`DEFAULT_N` (x1, x2: :func:`default_xnodes`; x3 of a first-order
+    filter: :func:`default_x3_nodes`).
+
+    Parameters
+    ----------
+    g : GridConfig
+        The ``[grid]`` section (axes given in whole, in part or not at all).
+    gear : GearModel
+    flt : NoiseFilter
+    initial_mean, initial_std : tuple of (float, float)
+        The initial PDF's mean and std of (x1, x2).
+    t_end : float
+        The end of the run (model time).
+    pi : PIOptions
+
+    Returns
+    -------
+    Grid
+
+    Raises
+    ------
+    ConfigError
+        An axis whose min is not below its max (a key left out taking its default).
+    """
     need = any(a is None or a.min is None or a.max is None for a in (g.x1, g.x2))
-    lo1, hi1, lo2, hi2 = default_xbox(cfg) if need else (0.0, 1.0, 0.0, 1.0)
+    lo1, hi1, lo2, hi2 = (default_xbox(gear, flt, initial_mean, initial_std, t_end) if need
+                          else (0.0, 1.0, 0.0, 1.0))
     x1, x2 = _axis("x1", g.x1, lo1, hi1, 1), _axis("x2", g.x2, lo2, hi2, 1)  # bounds only
-    flt = cfg.noise_filter()
     filt = []
     if flt.n_states:
         std = np.sqrt(np.diag(flt.stationary_covariance())) * FILTER_HALF_WIDTH_STD
         if flt.n_states == 1:
-            filt.append(_axis("x3", g.x3, -std[0], std[0], default_x3_nodes(cfg, 2 * std[0])))
+            n3 = default_x3_nodes(gear, flt, t_end, pi, 2 * std[0])
+            filt.append(_axis("x3", g.x3, -std[0], std[0], n3))
         else:
             filt.append(_axis("x3", g.x3, -std[0], std[0], DEFAULT_N["x3_second"]))
             filt.append(_axis("x4", g.x4, -std[1], std[1], DEFAULT_N["x4"]))
     given = all(a is not None and a.n is not None for a in (g.x1, g.x2))
     n_filter = math.prod(a.n for a in filt)
-    n1, n2 = (1, 1) if given else default_xnodes(cfg, (x1.min, x1.max, x2.min, x2.max), n_filter)
+    n1, n2 = ((1, 1) if given else
+              default_xnodes(gear, flt, t_end, pi, (x1.min, x1.max, x2.min, x2.max), n_filter))
     return Grid((_axis("x1", g.x1, lo1, hi1, n1), _axis("x2", g.x2, lo2, hi2, n2), *filt))

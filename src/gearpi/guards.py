@@ -31,15 +31,9 @@ from .defaults import (  # the measured thresholds (the section of each: gearpi.
 )
 from .errors import GuardError
 from .errors import LossError as LossError  # importable here as before (a GuardError)
-from .grid import (
-    Grid,
-    default_xnodes,
-    longest_pi_step,
-    nodes_to_resolve,
-    resolve_grid,
-    response_noise_std,
-)
+from .grid import Grid, default_xnodes, longest_pi_step, nodes_to_resolve, response_noise_std
 from .model.gear import gear_accel_array, white_noise_variance
+from .problem import Problem, as_problem
 
 #: filter axes: the filter output is sampled to +-5 stationary std for the drift bound (the
 #: default filter axis span, gearpi.grid.FILTER_HALF_WIDTH_STD)
@@ -138,77 +132,78 @@ def check_finite_result(ds) -> None:
 
 
 # -- resolution of the kernel and the flow (PI) -----------------------------------------------
-def noise_spread(cfg: Config, dt: float) -> tuple[str, float]:
+def noise_spread(problem: Problem, dt: float) -> tuple[str, float]:
     """(axis the noise enters, std of one step's noise increment along it)."""
-    flt = cfg.noise_filter()
+    flt = problem.noise
     if flt.n_states == 0:
-        gp = cfg.gear().params()
-        tp = cfg.gear().t_p
+        gp = problem.gear.params()
+        tp = problem.t_p
         v = max(white_noise_variance(t, dt, gp) for t in np.linspace(0, tp, N_PHASE))
         return "x2", math.sqrt(max(v, 0.0))
     _, Q = flt.transition(dt)
     return ("x3", "x4")[flt.out], math.sqrt(max(Q[flt.out, flt.out], 0.0))
 
 
-def _max_accel(cfg: Config, grid: Grid) -> float:
+def _max_accel(problem: Problem, grid: Grid) -> float:
     """Largest |dx2/dt| over the grid box corners, a mesh period and F_s in +-5 std."""
-    flt = cfg.noise_filter()
+    flt = problem.noise
     fs_max = FS_SPAN_STD * math.sqrt(flt.variance) if flt.n_states else 0.0
-    tp = cfg.gear().t_p
+    tp = problem.t_p
     t, x1, x2, fs = np.meshgrid(np.linspace(0, tp, N_PHASE), [grid["x1"].min, grid["x1"].max],
                                 [grid["x2"].min, 0.0, grid["x2"].max], [-fs_max, 0.0, fs_max],
                                 indexing="ij")
-    return float(np.abs(gear_accel_array(t, x1, x2, fs, cfg.gear().params())).max())
+    return float(np.abs(gear_accel_array(t, x1, x2, fs, problem.gear.params())).max())
 
 
-def _case_c_phase(cfg: Config, dt: float, dt_key: str) -> list[str]:
+def _case_c_phase(problem: Problem, dt: float, dt_key: str) -> list[str]:
     """Case C: the frozen-F_s phase error of the chain's last step (:data:`CASE_C_PHASE_MAX`)."""
-    flt = cfg.noise_filter()
-    if cfg.model.case != "C" or flt.n_states == 0:
+    flt = problem.noise
+    if problem.case != "C" or flt.n_states == 0:
         return []
-    gp = cfg.gear().params()
-    t_end = max(cfg.save_times())
+    gp = problem.gear.params()
+    t_end = problem.t_end
     phase = case_c_phase_per_step(flt, gp.lam, t_end, dt)
     if phase <= CASE_C_PHASE_MAX:
         return []
-    t_p = cfg.gear().t_p
+    t_p = problem.t_p
     dt_default = t_p / case_c_steps_per_period(flt, gp.lam, t_p, t_end)
     return [f"warning: case C: the load's phase moves by {phase:.2g} rad per step at the end "
             f"(lambda t F_s, F_s frozen over a step; > {CASE_C_PHASE_MAX:g}, measured "
-            f"inaccurate); suggested {dt_key} = {dt_default / cfg.time_scale:.3g} (case C's "
+            f"inaccurate); suggested {dt_key} = {dt_default / problem.time_scale:.3g} (case C's "
             "default step)"]
 
 
-def _case_c_realignment(cfg: Config, grid: Grid) -> list[str]:
+def _case_c_realignment(problem: Problem, grid: Grid) -> list[str]:
     """Case C run to the steady state: the loading phases ``(Omega_h + lambda x3_i) t`` of the
     x3 nodes realign every ``2 pi / (lambda dx3 t_p)`` mesh periods, after which PI's PDF
     cannot settle (README, "Steady state": 31 nodes never met tol = 1e-3 in 150 periods,
     121 nodes, realigning after 156, met it at period 21)."""
-    if cfg.model.case != "C" or not cfg.time.stationary or "x3" not in grid.names:
+    if problem.case != "C" or not problem.stationary or "x3" not in grid.names:
         return []
-    gear = cfg.gear()
-    gp, t_p = gear.params(), gear.t_p
-    turns = gp.lam * grid["x3"].h * t_p * cfg.time.max_periods / (2.0 * math.pi)
+    gp, t_p = problem.gear.params(), problem.t_p
+    max_periods = problem.steady.max_periods
+    turns = gp.lam * grid["x3"].h * t_p * max_periods / (2.0 * math.pi)
     if turns <= 1.0:  # realigned at most once by the cap (or no noise: never)
         return []
-    period = cfg.time.max_periods / turns
+    period = max_periods / turns
     x3 = grid["x3"]
-    n = math.ceil((x3.max - x3.min) * gp.lam * t_p * cfg.time.max_periods / (2 * math.pi)) + 1
+    n = math.ceil((x3.max - x3.min) * gp.lam * t_p * max_periods / (2 * math.pi)) + 1
     return [f"warning: case C: the x3 nodes' loading phases realign every {period:.3g} mesh "
-            f"periods (< time.max_periods = {cfg.time.max_periods}); PI's PDF cannot settle "
+            f"periods (< time.max_periods = {max_periods}); PI's PDF cannot settle "
             f"after that; suggested grid.x3.n >= {n}, or a smaller time.max_periods"]
 
 
-def _response_resolution(cfg: Config, grid: Grid) -> list[str]:
+def _response_resolution(problem: Problem, grid: Grid) -> list[str]:
     """x1, x2 spacings wider than ``1 / NODES_PER_NOISE_STD`` of the noise-driven std
     (:func:`gearpi.grid.response_noise_std`; the default node counts' rule): measured
     inaccurate (B-F3 at 2.8 spacings per std, case D at 0.3-0.5). With the adaptive box: fewer
     nodes than that rule's default (:func:`gearpi.grid.default_xnodes`; D-F2 on 721 x 481,
     0.62 x 0.65 of its default, missed the target)."""
-    if cfg.pi.adapt_box:
-        return _box_resolution(cfg, grid)
+    if problem.pi.adapt_box:
+        return _box_resolution(problem, grid)
     out = []
-    for name, s in zip(("x1", "x2"), response_noise_std(cfg), strict=True):
+    stds = response_noise_std(problem.gear, problem.noise, problem.t_end)
+    for name, s in zip(("x1", "x2"), stds, strict=True):
         ax = grid[name]
         if s > 0 and ax.h * NODES_PER_NOISE_STD > s:
             n = nodes_to_resolve(ax.max - ax.min, s / NODES_PER_NOISE_STD)
@@ -218,11 +213,12 @@ def _response_resolution(cfg: Config, grid: Grid) -> list[str]:
     return out
 
 
-def _box_resolution(cfg: Config, grid: Grid) -> list[str]:
+def _box_resolution(problem: Problem, grid: Grid) -> list[str]:
     """The adaptive box's part of :func:`_response_resolution`."""
     a1, a2 = grid["x1"], grid["x2"]
     n_filter = math.prod(a.n for a in grid.axes[2:])
-    want = default_xnodes(cfg, (a1.min, a1.max, a2.min, a2.max), n_filter)
+    want = default_xnodes(problem.gear, problem.noise, problem.t_end, problem.pi,
+                          (a1.min, a1.max, a2.min, a2.max), n_filter)
     return [f"warning: {ax.name} has {ax.n} nodes, fewer than the {n} of the default rule with "
             f"the adaptive box ({BOX_NODES_PER_NOISE_STD:g} spacings per noise-driven std, at "
             f"most {MAX_DEFAULT_NODES_BOX:.3g} nodes; measured inaccurate below): narrow "
@@ -230,27 +226,41 @@ def _box_resolution(cfg: Config, grid: Grid) -> list[str]:
             for ax, n in zip((a1, a2), want, strict=True) if ax.n < n]
 
 
-def resolution_warnings(cfg: Config, grid: Grid | None = None) -> list[str]:
+def resolution_warnings(problem: Problem | Config) -> list[str]:
     """Warnings (one line each, with a suggested value) for a PI step whose noise kernel is
     narrower than a cell of its axis, or whose flow crosses more than ``CFL_MAX`` cells, and for
-    (x1, x2) spacings too coarse for the noise-driven spread."""
-    grid = resolve_grid(cfg) if grid is None else grid
-    dt, dt_key = longest_pi_step(cfg)
+    (x1, x2) spacings too coarse for the noise-driven spread.
+
+    Parameters
+    ----------
+    problem : Problem or Config
+        The run, on its grid (``problem.grid``); a config is turned into its problem
+        (:func:`gearpi.problem.as_problem`).
+
+    Returns
+    -------
+    list of str
+        The warnings; empty where the step and the grid resolve the run.
+    """
+    problem = as_problem(problem)
+    grid = problem.grid
+    dt, dt_key = longest_pi_step(problem.pi)
     out = []
-    axis, sigma = noise_spread(cfg, dt)
+    axis, sigma = noise_spread(problem, dt)
     ax = grid[axis]
     if sigma > 0 and sigma / ax.h < KERNEL_RATIO_MIN:
         n = math.ceil((ax.max - ax.min) / sigma) + 1
         out.append(f"warning: noise spread per step {sigma:.3g} < node spacing {ax.h:.3g} of "
-                   f"{axis} ({dt_key} = {dt / cfg.time_scale:g}): the step's kernel is "
+                   f"{axis} ({dt_key} = {dt / problem.time_scale:g}): the step's kernel is "
                    f"sub-grid; suggested grid.{axis}.n >= {n}")
-    out += _case_c_phase(cfg, dt, dt_key)
-    out += _response_resolution(cfg, grid) + _case_c_realignment(cfg, grid)
-    speeds = {"x1": max(abs(grid["x2"].min), abs(grid["x2"].max)), "x2": _max_accel(cfg, grid)}
+    out += _case_c_phase(problem, dt, dt_key)
+    out += _response_resolution(problem, grid) + _case_c_realignment(problem, grid)
+    speeds = {"x1": max(abs(grid["x2"].min), abs(grid["x2"].max)),
+              "x2": _max_accel(problem, grid)}
     for name, v in speeds.items():
         h = grid[name].h
         if v * dt / h > CFL_MAX:
-            dt_ok = CFL_MAX * h / v / cfg.time_scale
+            dt_ok = CFL_MAX * h / v / problem.time_scale
             out.append(f"warning: flow crosses {v * dt / h:.3g} cells of {name} per step "
                        f"(> {CFL_MAX:g}, the largest ratio verified); suggested "
                        f"{dt_key} <= {dt_ok:.3g}")

@@ -16,38 +16,13 @@ from dataclasses import dataclass
 
 from .config import Config
 from .defaults import REFERENCE_MAX_STEPS, REFERENCE_REFINEMENT
-from .grid import Grid, resolve_grid
+from .grid import Grid, build_grid
 from .model import GearModel, NoiseFilter
 from .model.physical import derived_attrs
+from .options import PIOptions, pi_options
 
 __all__ = ["FirstPassageEvent", "MCSOptions", "PIOptions", "Problem", "SteadyOptions",
            "as_problem"]
-
-
-@dataclass(frozen=True)
-class PIOptions:
-    """Path integration options (``[pi]``), steps in model time.
-
-    Attributes
-    ----------
-    stepping : {"fixed", "adaptive", "event"}
-    pullback : {"backward", "newton"}
-    spline_order : {3, 5}
-    adapt_box : bool
-    box_tail : float
-        Mass dropped per side and axis when the adaptive box shrinks.
-    dt, dt_min, dt_max : float
-        The fixed step and the bounds of eq. (21)'s adaptive one (model time).
-    """
-
-    stepping: str
-    pullback: str
-    spline_order: int
-    adapt_box: bool
-    box_tail: float
-    dt: float
-    dt_min: float
-    dt_max: float
 
 
 @dataclass(frozen=True)
@@ -108,7 +83,7 @@ class Problem:
         Model time per config time unit (``t_p`` for periods, else 1).
     case : {"A", "B", "C", "D"}
     grid : Grid
-        The resolved grid (:func:`gearpi.grid.resolve_grid`).
+        The resolved grid (:func:`gearpi.grid.build_grid`).
     steady : SteadyOptions or None
         The steady-state criterion; None for a run to a numeric end.
     first_passage : FirstPassageEvent or None
@@ -144,6 +119,11 @@ class Problem:
         return self.steady is not None
 
     @property
+    def t_end(self) -> float:
+        """The end of the run (model time): the last save time (the grid's rules' end)."""
+        return max(self.save_times)
+
+    @property
     def t_p(self) -> float:
         """The mesh period (model time)."""
         return self.gear.t_p
@@ -171,12 +151,14 @@ class Problem:
                   else None)
         fp = cfg.first_passage
         noise = cfg.noise
+        gear, flt, pi = cfg.gear(), cfg.noise_filter(), pi_options(cfg)
+        mean, std, times = tuple(cfg.initial.mean), tuple(cfg.initial.std), tuple(cfg.save_times())
         return cls(
-            gear=cfg.gear(), noise=cfg.noise_filter(), initial_mean=tuple(cfg.initial.mean),
-            initial_std=tuple(cfg.initial.std), save_times=tuple(cfg.save_times()),
-            time_scale=scale, case=cfg.model.case, grid=resolve_grid(cfg), steady=steady,
+            gear=gear, noise=flt, initial_mean=mean, initial_std=std, save_times=times,
+            time_scale=scale, case=cfg.model.case,
+            grid=build_grid(cfg.grid, gear, flt, mean, std, max(times), pi), steady=steady,
             first_passage=None if fp is None else FirstPassageEvent(fp.event, fp.level),
-            pi=_pi_options(cfg, scale), mcs=_mcs_options(cfg, scale),
+            pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p),
             noise_label=noise.preset if noise.preset not in (None, "none") else noise.kind,
             config_toml=cfg.to_toml(),
             derived=() if cfg.physical is None else tuple(derived_attrs(
@@ -184,21 +166,16 @@ class Problem:
         )
 
 
-def _pi_options(cfg: Config, scale: float) -> PIOptions:
-    p = cfg.pi
-    return PIOptions(p.stepping, p.pullback, p.spline_order, p.adapt_box, p.box_tail,
-                     p.dt * scale, p.dt_min * scale, p.dt_max * scale)
-
-
-def _mcs_options(cfg: Config, scale: float) -> MCSOptions:
+def _mcs_options(cfg: Config, scale: float, t_p: float) -> MCSOptions:
     """``[mcs]`` with its step resolved: ``[mcs] dt`` if set; else ``rkm`` steps as PI's
     ``[pi] dt``, ``reference`` PI's dt / :data:`~gearpi.defaults.REFERENCE_REFINEMENT` but
-    no finer than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS`."""
+    no finer than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS` (``t_p``: the mesh
+    period, model time)."""
     m = cfg.mcs
     if m.dt is not None:
         dt = m.dt * scale
     elif m.scheme == "reference":
-        dt = max(cfg.pi.dt * scale / REFERENCE_REFINEMENT, cfg.gear().t_p / REFERENCE_MAX_STEPS)
+        dt = max(cfg.pi.dt * scale / REFERENCE_REFINEMENT, t_p / REFERENCE_MAX_STEPS)
     else:
         dt = cfg.pi.dt * scale
     return MCSOptions(int(m.n_samples), m.scheme, dt, int(m.seed), int(m.chunk_size))

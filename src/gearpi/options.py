@@ -1,0 +1,54 @@
+"""Path integration's options in model time (:class:`PIOptions`), below the grid whose default
+rules read them (:mod:`gearpi.grid`); :mod:`gearpi.problem` builds them once with the rest of
+the :class:`~gearpi.problem.Problem` and exports them with the other method options.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .config import Config
+
+__all__ = ["PIOptions", "pi_options"]
+
+
+@dataclass(frozen=True)
+class PIOptions:
+    """Path integration options (``[pi]``), steps in model time.
+
+    Attributes
+    ----------
+    stepping : {"fixed", "adaptive", "event"}
+    pullback : {"backward", "newton"}
+    spline_order : {3, 5}
+    adapt_box : bool
+    box_tail : float
+        Mass dropped per side and axis when the adaptive box shrinks.
+    dt, dt_min, dt_max : float
+        The fixed step and the bounds of eq. (21)'s adaptive one (model time).
+    """
+
+    stepping: str
+    pullback: str
+    spline_order: int
+    adapt_box: bool
+    box_tail: float
+    dt: float
+    dt_min: float
+    dt_max: float
+
+
+def pi_options(cfg: Config) -> PIOptions:
+    """The :class:`PIOptions` of ``cfg``'s ``[pi]``, its steps in model time.
+
+    Parameters
+    ----------
+    cfg : Config
+
+    Returns
+    -------
+    PIOptions
+    """
+    p, scale = cfg.pi, cfg.time_scale
+    return PIOptions(p.stepping, p.pullback, p.spline_order, p.adapt_box, p.box_tail,
+                     p.dt * scale, p.dt_min * scale, p.dt_max * scale)
