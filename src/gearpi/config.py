@@ -250,13 +250,18 @@ class PIConfig(_Section):
     RK4 gear step by one backward RK4 step or by Newton on the forward step; ``spline_order``
     is the degree of the B-splines interpolating in (x1, x2) (3 or 5); ``adapt_box``: the
     (x1, x2) grid follows the PDF's support inside the ``[grid]`` box, dropping at most
-    ``box_tail`` of mass per side and axis when it shrinks (:mod:`gearpi.pi.box`)."""
+    ``box_tail`` of mass per side and axis when it shrinks (:mod:`gearpi.pi.box`);
+    ``active_threshold``: compute only on tiles of (x1, x2) nodes: each step drops the
+    smallest tiles holding together at most this fraction of the mass, unless within one
+    step's reach of a tile kept, and books their mass as the loss ``dropped``
+    (:mod:`gearpi.pi.active`; None or 0: the dense engine)."""
 
     stepping: Literal["fixed", "adaptive", "event"] = "fixed"
     pullback: Literal["backward", "newton"] = "backward"
     spline_order: Literal[3, 5] = 5
     adapt_box: bool = False
     box_tail: Annotated[float, Field(gt=0.0, lt=1e-3)] = 1e-9
+    active_threshold: Annotated[float, Field(ge=0.0, lt=1e-2)] | None = None
     dt: Pos = 0.01
     dt_max: Pos = 0.02
     dt_min: Pos = 0.002

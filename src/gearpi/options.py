@@ -26,6 +26,9 @@ class PIOptions:
         Mass dropped per side and axis when the adaptive box shrinks.
     dt, dt_min, dt_max : float
         The fixed step and the bounds of eq. (21)'s adaptive one (model time).
+    active_threshold : float or None
+        The active set's mass budget dropped per step (:mod:`gearpi.pi.active`); None or
+        0: the dense engine.
     """
 
     stepping: str
@@ -36,6 +39,7 @@ class PIOptions:
     dt: float
     dt_min: float
     dt_max: float
+    active_threshold: float | None = None
 
 
 def pi_options(cfg: Config) -> PIOptions:
@@ -51,4 +55,4 @@ def pi_options(cfg: Config) -> PIOptions:
     """
     p, scale = cfg.pi, cfg.time_scale
     return PIOptions(p.stepping, p.pullback, p.spline_order, p.adapt_box, p.box_tail,
-                     p.dt * scale, p.dt_min * scale, p.dt_max * scale)
+                     p.dt * scale, p.dt_min * scale, p.dt_max * scale, p.active_threshold)
