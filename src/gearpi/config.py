@@ -263,6 +263,12 @@ class PIConfig(_Section):
     dt: Pos = 0.01
     dt_max: Pos = 0.02
     dt_min: Pos = 0.002
+    #: the chain's gear step X(dt) as this many RK4 steps of dt / substeps (F_s frozen over
+    #: the step); 1: one RK4 step (issue 17, :mod:`gearpi.model.sde`)
+    substeps: Annotated[int, Field(ge=1, le=64)] = 1
+    #: how X(dt) sees case C's filter output over the step: "frozen" (the chain of
+    #: :mod:`gearpi.model.sde`), "bridge" or "matched" (:func:`gearpi.model.sde.chain_factors`)
+    chain: Literal["frozen", "bridge", "matched"] = "frozen"
 
     @model_validator(mode="after")
     def _dts(self):
@@ -526,6 +532,7 @@ class Config(_Section):
                 "inside the cosine of cases C and D is undefined; use case A or B, or a filter"
             )
         self._resolvable_times()
+        self._chain_options()
         if self.first_passage is not None and self.time.stationary:
             raise ValueError("first_passage with time.end = 'stationary': not supported yet; "
                              "give a numeric time.end")
@@ -537,6 +544,21 @@ class Config(_Section):
             for message in self.physical.build().plausibility():
                 warnings.warn(message, PlausibilityWarning, stacklevel=2)
         return self
+
+    def _chain_options(self):
+        """``[pi] chain`` and ``substeps`` (issue 17): only where they are defined."""
+        chain = self.pi.chain
+        if chain != "frozen" and self.model.case != "C":
+            raise ValueError(f"pi.chain = {chain!r} follows case C's load phase; case "
+                             f"{self.model.case!r} has pi.chain = 'frozen' only")
+        if chain == "bridge" and self.noise_filter().kind != "first_order":
+            raise ValueError("pi.chain = 'bridge' needs a first-order filter (its conditional "
+                             "law given the slice is derived for that only); use "
+                             "pi.chain = 'matched'")
+        if (self.pi.substeps > 1 or chain != "frozen") and self.pi.stepping == "event":
+            raise ValueError("pi.substeps > 1 or pi.chain != 'frozen' with pi.stepping = "
+                             "'event': the event pullback splits one frozen RK4 step at the "
+                             "kink and has neither; use stepping = 'fixed' or 'adaptive'")
 
     def _resolvable_times(self):
         """Save times (and 0) closer than the schedule's resolution would be merged into one

@@ -111,7 +111,8 @@ def _store(times, t, y, d, out_m, out_P):
 
 def chain_moments(cfg: Config, step_times) -> tuple[np.ndarray, np.ndarray]:
     """Exact mean (n, d) and covariance (n, d, d) of THE discrete chain of
-    :mod:`gearpi.model.sde` (Strang: ``Z(dt/2) X(dt) Z(dt/2)``) at ``step_times``."""
+    :mod:`gearpi.model.sde` (Strang: ``Z(dt/2) X(dt) Z(dt/2)``) at ``step_times``, with
+    ``X(dt)`` as ``[pi] substeps`` RK4 steps of ``dt / substeps`` (issue 17)."""
     _require_linear(cfg)
     step_times = np.asarray(step_times, dtype=float)
     gp = cfg.gear().params()
@@ -121,7 +122,7 @@ def chain_moments(cfg: Config, step_times) -> tuple[np.ndarray, np.ndarray]:
     out_m, out_P = [m], [P]
     for t, t1 in zip(step_times[:-1], step_times[1:], strict=True):
         dt = t1 - t
-        G, g = _affine_gear_step(t, dt, gp, flt.out, d)
+        G, g = _affine_gear_step(t, dt, gp, flt.out, d, cfg.pi.substeps)
         m, P = _z_half_step(cfg, t, 0.5 * dt, m, P)
         m, P = G @ m + g, G @ P @ G.T
         m, P = _z_half_step(cfg, t + 0.5 * dt, 0.5 * dt, m, P)
@@ -142,12 +143,18 @@ def _z_half_step(cfg, t, h, m, P):
     return G @ m, G @ P @ G.T + noise
 
 
-def _affine_gear_step(t, dt, gp, out, d):
-    """``X(dt)`` of the linear model as ``x -> G x + g`` on the full state (z unchanged)."""
+def _affine_gear_step(t, dt, gp, out, d, m=1):
+    """``X(dt)`` of the linear model as ``x -> G x + g`` on the full state (z unchanged), in
+    ``m`` RK4 steps of ``dt / m`` (each with the stiffness piece of the whole step: a step
+    never straddles a switch; :func:`gearpi.model.gear.mesh_stiffness_piece` picks the piece by
+    the sub-step's own midpoint, inside the step's piece)."""
+    h = dt / m
+
     def step(x):
         fs = x[2 + out] if d > 2 else 0.0
         y = x.copy()
-        y[:2] = gear_rk4_step(t, dt, x[0], x[1], fs, gp)
+        for j in range(m):
+            y[:2] = gear_rk4_step(t + j * h, h, y[0], y[1], fs, gp)
         return y
 
     g = step(np.zeros(d))

@@ -288,7 +288,11 @@ def make_plan(cfg: Config, grid: Grid, step_times=None, *, times=None, save=None
     x1 = grid["x1"]
     scheme = K.SCHEMES.index(cfg.mcs.scheme)
     flt, gp = cfg.noise_filter(), cfg.gear().params()
-    consts = K.step_constants(times, gp, flt, scheme, post=save_at[1:] >= 0, cache=cache)
+    # rkm is PI's chain: its options are [pi]'s (issue 17); the reference scheme has none
+    chain_opts = ({"substeps": cfg.pi.substeps, "chain": cfg.pi.chain}
+                  if scheme == K.SCHEME_RKM else {})
+    consts = K.step_constants(times, gp, flt, scheme, post=save_at[1:] >= 0, cache=cache,
+                              **chain_opts)
     init = np.zeros(8)
     init[:2], init[2:4] = cfg.initial.mean, cfg.initial.std
     if flt.n_states:

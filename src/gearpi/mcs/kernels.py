@@ -58,7 +58,15 @@ C_G_PRE, C_G_POST = 14, 15  # white noise: std of the increment added to x2 (els
 # 3 x 3 row-major blocks. rkm: filter transition (z0, z1) before / after the gear step;
 # reference: the augmented transition of (z0, z1, I) (first order: z1 unused)
 C_PRE_PHI, C_PRE_S, C_POST_PHI, C_POST_S = 16, 25, 34, 43
-N_CONST = 52
+# the chain's options (issue 17; rkm only). C_FAC: a case C chain's per-stage factors (c, a) of
+# :func:`gearpi.model.sde.chain_factors` at the stages t, t + dt/2, t + dt (6 columns);
+# C_SUB: the number m of RK4 sub-steps of X(dt); C_CHAIN: 1.0 where the factors apply
+C_FAC, C_SUB, C_CHAIN = 52, 58, 59
+N_CONST = 60
+#: with m > 1 sub-steps, sub-step j's constants follow the table's N_CONST columns in a block
+#: of SUB_BLOCK at N_CONST + SUB_BLOCK j: L0 (3), L1 (3), K (3) and the factors c (3), a (3)
+#: at its stage times t + j h + (0, h/2, h), h = dt / m
+SUB_BLOCK = 15
 #: samples advanced together (state kept in L1 cache, independent iterations for the CPU)
 BLOCK = 256
 
@@ -99,6 +107,44 @@ def _stage_constants(times, gp, out):
             out[i, C_K + s] = mesh_stiffness_piece(ts, tm, gp)
 
 
+@nb.njit(cache=True)
+def _substage_constants(times, m, gp, out):
+    """The sub-step blocks (L0, L1, K) of ``out`` for ``m`` sub-steps of every step: stiffness
+    on the piece of the step's midpoint (a step never straddles a switch, so its sub-steps
+    do not either)."""
+    for i in range(times.size - 1):
+        t, t1 = times[i], times[i + 1]
+        tm = 0.5 * (t + t1)
+        h = (t1 - t) / m
+        for j in range(m):
+            b = N_CONST + SUB_BLOCK * j
+            ts0 = t + j * h
+            stages = (ts0, ts0 + 0.5 * h, ts0 + h)
+            for s in range(3):
+                ts = stages[s]
+                l0 = loading(ts, 0.0, gp)
+                out[i, b + s] = l0
+                out[i, b + 3 + s] = loading(ts, 1.0, gp) - l0
+                out[i, b + 6 + s] = mesh_stiffness_piece(ts, tm, gp)
+
+
+def _chain_columns(c, times, m, gp, flt, chain) -> None:
+    """Fill the chain factor columns (C_FAC, or each sub-step block's) and set C_CHAIN."""
+    from ..model.sde import chain_factors, substep_stage_times
+
+    c[:, C_CHAIN] = 1.0
+    for i in range(times.size - 1):
+        t, dt = times[i], times[i + 1] - times[i]
+        st = substep_stage_times(t, dt, m)[:, [0, 1, 3]]  # (m, 3): t, t + h/2, t + h
+        cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, st)
+        if m == 1:
+            c[i, C_FAC : C_FAC + 3], c[i, C_FAC + 3 : C_FAC + 6] = cf[0], af[0]
+        else:
+            for j in range(m):
+                b = N_CONST + SUB_BLOCK * j + 9
+                c[i, b : b + 3], c[i, b + 3 : b + 6] = cf[j], af[j]
+
+
 def _put(row: np.ndarray, col: int, mat: np.ndarray, idx, noise: bool = False) -> None:
     """Store ``mat`` as a 3 x 3 block: rows (and, for a transition, columns) at state slots
     ``idx``; the columns of a noise factor stay 0, 1, .. (the normals a sample draws)."""
@@ -108,18 +154,35 @@ def _put(row: np.ndarray, col: int, mat: np.ndarray, idx, noise: bool = False) -
 
 
 def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
-                   cache: dict | None = None) -> np.ndarray:
+                   cache: dict | None = None, substeps: int = 1,
+                   chain: str = "frozen") -> np.ndarray:
     """Per-step constants (n_steps, N_CONST) for steps between ``times`` (model time).
 
     ``post[i]``: step ``i`` ends at a save time (rkm: apply the trailing half step there; the
     next step then starts with a plain half step instead of a merged one). ``cache``: the
     factored filter transitions by step length, kept by a caller that builds the constants
     piece by piece (:mod:`gearpi.mcs.stationary`, one mesh period at a time).
+    ``substeps`` (m) and ``chain`` (rkm only; :func:`gearpi.model.sde.chain_factors`): the
+    chain's ``X(dt)`` as m RK4 steps of ``dt / m`` (the table then has ``N_CONST + SUB_BLOCK
+    m`` columns) and a case C chain's stage factors. ``m = 1``, ``"frozen"``: the chain of
+    :mod:`gearpi.model.sde`, the same table and kernels as before these options.
     """
     times = np.asarray(times, dtype=float)
     n = times.size - 1
     nf = flt.n_states
-    c = np.zeros((n, N_CONST))
+    m = int(substeps)
+    if scheme == SCHEME_REFERENCE and (m != 1 or chain != "frozen"):
+        raise ValueError("substeps / chain: options of the chain (scheme 'rkm'), not of the "
+                         "reference scheme")
+    c = np.zeros((n, N_CONST + (SUB_BLOCK * m if m > 1 else 0)))
+    c[:, C_SUB] = m
+    if m > 1:
+        _substage_constants(times, m, gp, c)
+    if chain != "frozen":
+        if gp.case != 2:
+            raise ValueError(f"chain = {chain!r}: a chain of case C's load phase; case "
+                             f"{'ABCD'[gp.case]} has chain = 'frozen' only")
+        _chain_columns(c, times, m, gp, flt, chain)
     c[:, C_T] = times[:-1]
     c[:, C_DT] = np.diff(times)
     c[:, C_POST] = post
@@ -207,6 +270,56 @@ def advance_rkm(c, x1, x2, z0, z1, w0, w1, gp, lin):
 
 
 @nb.njit(cache=True, inline="always")
+def _chain_load(s, fs, c, f, k, gp, ch):
+    """Loading at stage time ``s`` for the sample value ``fs``: the model's, or with the chain
+    factors ``c[f + k]`` (on F_s) and ``c[f + 3 + k]`` (on the harmonic load) of case C."""
+    if not ch:
+        return loading(s, fs, gp)
+    return gp.F_m + c[f + 3 + k] * (loading(s, c[f + k] * fs, gp) - gp.F_m)
+
+
+@nb.njit(cache=True, inline="always")
+def gear_step_chain(c, x1, x2, fs, gp, lin):
+    """The chain's gear step ``X(dt)`` with the options of issue 17: ``m = c[C_SUB]`` RK4
+    steps of ``dt / m`` with ``F_s = fs`` (and, where ``c[C_CHAIN]``, the case C stage factors
+    of :func:`gearpi.model.sde.chain_factors`). With ``m = 1`` and no factors it is
+    :func:`gear_step` with ``F_s`` frozen, operation for operation."""
+    m = np.int64(c[C_SUB])
+    dt = c[C_DT]
+    h = dt / m
+    t = c[C_T]
+    ch = c[C_CHAIN] != 0.0
+    for j in range(m):
+        b = C_L0 if m == 1 else N_CONST + SUB_BLOCK * j
+        f = C_FAC if m == 1 else b + 9
+        kb = C_K if m == 1 else b + 6
+        if lin:
+            la = c[b] + c[b + 3] * fs
+            lm = c[b + 1] + c[b + 4] * fs
+            ld = c[b + 2] + c[b + 5] * fs
+        else:
+            ts = t + j * h
+            la = _chain_load(ts, fs, c, f, 0, gp, ch)
+            lm = _chain_load(ts + 0.5 * h, fs, c, f, 1, gp, ch)
+            ld = _chain_load(ts + h, fs, c, f, 2, gp, ch)
+        x1, x2 = rk4_gear_stages(h, x1, x2, la, lm, ld, c[kb], c[kb + 1], c[kb + 2],
+                                 gp.zeta, gp.backlash)
+    return x1, x2
+
+
+@nb.njit(cache=True, inline="always")
+def advance_rkm_chain(c, x1, x2, z0, z1, w0, w1, gp, lin):
+    """:func:`advance_rkm` with the gear step :func:`gear_step_chain`."""
+    p, s = C_PRE_PHI, C_PRE_S
+    y0 = c[p] * z0 + c[p + 1] * z1 + c[s] * w0 + c[s + 1] * w1
+    y1 = c[p + 3] * z0 + c[p + 4] * z1 + c[s + 3] * w0 + c[s + 4] * w1
+    x2 = x2 + c[C_G_PRE] * w0
+    fs = c[C_OUT] * y0 + c[C_OUT + 1] * y1
+    x1, x2 = gear_step_chain(c, x1, x2, fs, gp, lin)
+    return x1, x2, y0, y1
+
+
+@nb.njit(cache=True, inline="always")
 def trailing_rkm(c, x2, z0, z1, w0, w1):
     """The trailing half step ``Z(dt/2)`` of an rkm step that ends at a save time."""
     p, s = C_POST_PHI, C_POST_S
@@ -250,6 +363,13 @@ def _rkm_loop(c, m, X1, X2, Z0, Z1, W, gp, lin):
 
 
 @nb.njit(cache=True, inline="always")
+def _rkm_chain_loop(c, m, X1, X2, Z0, Z1, W, gp, lin):
+    for i in range(m):
+        X1[i], X2[i], Z0[i], Z1[i] = advance_rkm_chain(c, X1[i], X2[i], Z0[i], Z1[i],
+                                                       W[0, i], W[1, i], gp, lin)
+
+
+@nb.njit(cache=True, inline="always")
 def _reference_loop(c, m, X1, X2, Z0, Z1, W, gp, lin):
     for i in range(m):
         X1[i], X2[i], Z0[i], Z1[i] = advance_reference(c, X1[i], X2[i], Z0[i], Z1[i],
@@ -262,7 +382,12 @@ def advance_block(c, m, X1, X2, Z0, Z1, W, gp, scheme, lin):
     ``lin`` is passed as a literal to each loop copy: without the ``cos`` call of cases C/D
     in its body, the loop of cases A/B vectorises (measured 3x faster)."""
     if scheme == SCHEME_RKM:
-        if lin:
+        if c[C_SUB] != 1.0 or c[C_CHAIN] != 0.0:  # the chain's options (issue 17)
+            if lin:
+                _rkm_chain_loop(c, m, X1, X2, Z0, Z1, W, gp, True)
+            else:
+                _rkm_chain_loop(c, m, X1, X2, Z0, Z1, W, gp, False)
+        elif lin:
             _rkm_loop(c, m, X1, X2, Z0, Z1, W, gp, True)
         else:
             _rkm_loop(c, m, X1, X2, Z0, Z1, W, gp, False)

@@ -66,3 +66,80 @@ def gear_rk4_step(t, dt, x1, x2, fs, gp):
         mesh_stiffness_piece(t, tm, gp), mesh_stiffness_piece(tm, tm, gp),
         mesh_stiffness_piece(t1, tm, gp), gp.zeta, gp.backlash,
     )
+
+
+# -- the chain's options: sub-steps and case C's load phase (issue 17) ------------------------
+#: ``[pi] chain``: how the gear step ``X(dt)`` sees the filter output over the step
+CHAINS = ("frozen", "bridge", "matched")
+
+
+def substep_stage_times(t: float, dt: float, m: int):
+    """Stage times of ``X(dt)`` as ``m`` RK4 steps of ``h = dt / m`` from ``t`` (``dt < 0``:
+    backward): (m, 4) array, row ``j`` = ``t + j h + (0, h/2, h/2, h)``."""
+    import numpy as np
+
+    h = dt / m
+    t0 = t + h * np.arange(m)
+    return t0[:, None] + np.array([0.0, 0.5, 0.5, 1.0])[None, :] * h
+
+
+def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times):
+    """Per-stage factors ``(c, a)`` (each shaped like ``times``) of a case C chain: the RK4
+    stage at time ``s`` of the step ``[t_mid - dt/2, t_mid + dt/2]`` uses the loading
+
+        L(s) = F_m + a(s) F_ah c_h cos((Omega_h + lambda c(s) z) s)
+
+    for the slice (sample) value ``z = F_s(t_mid)`` of the Strang midpoint.
+
+    ``"frozen"``: ``c = a = 1`` (the chain of the module docstring).
+
+    ``"bridge"`` (first-order filter only): the conditional law of ``F(s)`` given
+    ``F(t_mid) = z`` is ``N(e^{-alpha |u|} z, sigma^2 (1 - e^{-2 alpha |u|}))``, ``u = s - t_mid``
+    (forward: the transition; backward: the stationary OU is reversible), and for Gaussian
+    ``F``, ``E cos(b + lambda s F) = cos(b + lambda s E F) exp(-lambda^2 s^2 Var F / 2)``: so
+    ``c = e^{-alpha |u|}``, ``a = exp(-lambda^2 s^2 sigma^2 (1 - e^{-2 alpha |u|}) / 2)``, the
+    conditional mean load given the slice.
+
+    ``"matched"`` (first and second order): ``c = 1`` and ``a = sqrt(tanh(x) / x)``,
+    ``x = lambda^2 t_mid^2 V / 4``, ``V = Var(F(t + dt) - F(t)) = 2 (P - Phi_dt P)_oo``
+    (stationary covariance ``P``, transition ``Phi_dt``). The frozen chain's load envelope
+    ``e^{i lambda s F}`` is constant over a step and correlated ``rho = e^{-2x}`` from one step
+    to the next, so its power at frequencies well below ``1/dt`` is ``a^2 dt (1 + rho) /
+    (1 - rho)``; the model's envelope (phase diffusing at the rate ``lambda^2 t^2 V / dt``)
+    has ``2 dt / (2x)`` there. Equal for ``a^2 = tanh(x) / x``: the chain keeps the frozen
+    phase but scales the harmonic load so that its spectrum near the gear's frequencies is
+    the model's (``a -> 1`` as ``x -> 0``: the frozen chain wherever its phase error per step
+    is small).
+
+    ``lambda = 0`` or a frozen filter (``gamma = 0``) gives ``c = a = 1`` in both.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``kind``, or ``"bridge"`` with a filter other than first order.
+    """
+    import math
+
+    import numpy as np
+
+    times = np.asarray(times, dtype=float)
+    one = np.ones_like(times)
+    if kind == "frozen":
+        return one, one.copy()
+    if kind not in CHAINS:
+        raise ValueError(f"chain = {kind!r}: allowed: {', '.join(CHAINS)}")
+    P = flt.stationary_covariance()
+    o = flt.out
+    if kind == "bridge":
+        if flt.kind != "first_order":
+            raise ValueError(f"chain = 'bridge' needs a first-order filter, not {flt.kind!r} "
+                             "(use chain = 'matched')")
+        u = np.abs(times - t_mid)
+        c = np.exp(-flt.alpha * u)
+        var = P[o, o] * (1.0 - np.exp(-2.0 * flt.alpha * u))
+        return c, np.exp(-0.5 * lam**2 * times**2 * var)
+    Phi, _ = flt.transition(abs(dt))
+    V = max(2.0 * (P[o, o] - (Phi @ P)[o, o]), 0.0)
+    x = 0.25 * lam**2 * t_mid**2 * V
+    a = math.sqrt(math.tanh(x) / x) if x > 1e-12 else 1.0
+    return one, np.full_like(times, a)

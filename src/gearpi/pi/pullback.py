@@ -81,6 +81,34 @@ def stage_constants(t, dt, fs, gp):
     return L, k
 
 
+@nb.njit(cache=True)
+def stage_constants_chain(t, dt, fs, gp, m, cf, af, ch):
+    """:func:`stage_constants` of the chain's options (issue 17): ``X(dt)`` as ``m`` RK4 steps
+    of ``dt / m`` from ``t`` -> loadings (S, 4 m) and stiffness (4 m,), sub-step ``j`` in
+    columns ``4 j .. 4 j + 3``, the stiffness on the piece of the whole step's midpoint (the
+    step never straddles a switch, nor do its sub-steps). ``ch``: apply a case C chain's stage
+    factors ``cf``, ``af`` (4 m,) of :func:`gearpi.model.sde.chain_factors`,
+    ``L = F_m + af (L(s, cf F_s) - F_m)``."""
+    t = float(t)
+    tm = t + 0.5 * dt
+    h = dt / m
+    k = np.empty(4 * m)
+    L = np.empty((fs.shape[0], 4 * m))
+    for j in range(m):
+        t0 = t + j * h
+        times = (t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h)
+        for i in range(4):
+            col = 4 * j + i
+            k[col] = mesh_stiffness_piece(times[i], tm, gp)
+            for s in range(fs.shape[0]):
+                if ch:
+                    L[s, col] = gp.F_m + af[col] * (loading(times[i], cf[col] * fs[s], gp)
+                                                    - gp.F_m)
+                else:
+                    L[s, col] = loading(times[i], fs[s], gp)
+    return L, k
+
+
 @nb.njit(cache=True, inline="always")
 def rk4_frozen(x1, x2, dt, L, k, zeta2, bl):
     """:func:`gear_rk4_step` with precomputed stage loadings ``L`` (4,) and stiffness ``k``
@@ -130,6 +158,48 @@ def rk4_frozen_tangent(x1, x2, dt, L, k, zeta2, bl):
             1.0 + s * (A1a + 2.0 * B1a + 2.0 * C1a + D1a), s * (A1b + 2.0 * B1b + 2.0 * C1b + D1b),
             s * (A2a + 2.0 * B2a + 2.0 * C2a + D2a),
             1.0 + s * (A2b + 2.0 * B2b + 2.0 * C2b + D2b))
+
+
+@nb.njit(cache=True, inline="always")
+def rk4_sub(x1, x2, dt, L, k, zeta2, bl):
+    """``X(dt)`` as ``m = L.size // 4`` RK4 steps of ``dt / m`` (constants of
+    :func:`stage_constants_chain`)."""
+    m = L.shape[0] // 4
+    h = dt / m
+    for j in range(m):
+        x1, x2 = rk4_frozen(x1, x2, h, L[4 * j : 4 * j + 4], k[4 * j : 4 * j + 4], zeta2, bl)
+    return x1, x2
+
+
+@nb.njit(cache=True, inline="always")
+def rk4_sub_tangent(x1, x2, dt, L, k, zeta2, bl):
+    """:func:`rk4_sub` and its Jacobian (the product of the sub-steps' Jacobians), as
+    :func:`rk4_frozen_tangent` returns them."""
+    m = L.shape[0] // 4
+    h = dt / m
+    j11, j12, j21, j22 = 1.0, 0.0, 0.0, 1.0
+    for j in range(m):
+        x1, x2, a11, a12, a21, a22 = rk4_frozen_tangent(x1, x2, h, L[4 * j : 4 * j + 4],
+                                                         k[4 * j : 4 * j + 4], zeta2, bl)
+        j11, j12, j21, j22 = (a11 * j11 + a12 * j21, a11 * j12 + a12 * j22,
+                              a21 * j11 + a22 * j21, a21 * j12 + a22 * j22)
+    return x1, x2, j11, j12, j21, j22
+
+
+@nb.njit(cache=True, inline="always")
+def _newton_inverse_sub(y1, y2, x1, x2, dt, L, k, zeta2, bl):
+    """:func:`_newton_inverse` of the sub-stepped forward map :func:`rk4_sub`."""
+    for _ in range(NEWTON_ITERS):
+        f1, f2, j11, j12, j21, j22 = rk4_sub_tangent(x1, x2, dt, L, k, zeta2, bl)
+        r1, r2 = f1 - y1, f2 - y2
+        det = j11 * j22 - j12 * j21
+        d1 = (j22 * r1 - j12 * r2) / det
+        d2 = (j11 * r2 - j21 * r1) / det
+        x1 -= d1
+        x2 -= d2
+        if abs(d1) + abs(d2) < NEWTON_TOL:
+            break
+    return x1, x2
 
 
 @nb.njit(cache=True, inline="always")
@@ -210,6 +280,7 @@ def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order)
     ih1, ih2 = 1.0 / h1, 1.0 / h2
     zeta2 = 2.0 * gp.zeta
     rows = S * m1
+    sub = Lb.shape[1] > 4  # X(dt) in sub-steps (issue 17): constants of stage_constants_chain
     for task in nb.prange((rows + ROWS_PER_TASK - 1) // ROWS_PER_TASK):
         u1, u2 = np.empty(m2), np.empty(m2)
         off = np.empty(m2, np.uint64)
@@ -227,6 +298,18 @@ def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order)
                     if bl and backlash_region(x1) != r0:  # crossed a kink: split the step there
                         x1, x2 = event_inverse(t + dt, dt, y1, y2, fs[s], gp)
                     u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+            elif sub and mode == MODE_NEWTON:
+                lf = Lf[s]
+                for i2 in range(m2):
+                    y2 = y2min + i2 * k2
+                    x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
+                    x1, x2 = _newton_inverse_sub(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
+                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+            elif sub:
+                for i2 in range(m2):
+                    y2 = y2min + i2 * k2
+                    x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
+                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
             elif mode == MODE_NEWTON:
                 lf = Lf[s]
                 for i2 in range(m2):
@@ -243,10 +326,22 @@ def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order)
             spline_gather(coef[s].reshape(-1), w, order, off, wa, wb, q[s, i1])
 
 
-def step_constants(t: float, dt: float, fs: np.ndarray, gp):
+def step_constants(t: float, dt: float, fs: np.ndarray, gp, substeps: int = 1,
+                   chain: str = "frozen", flt=None):
     """Stage constants of the backward step (from ``t + dt`` over ``-dt``) and of the forward
-    step (from ``t``): ``(Lb, kb, Lf, kf)`` for :func:`pullback`."""
+    step (from ``t``): ``(Lb, kb, Lf, kf)`` for :func:`pullback`, shapes (S, 4) and (4,) or,
+    with ``substeps = m > 1`` or a case C ``chain`` other than ``"frozen"`` (issue 17; ``flt``
+    the noise filter then), (S, 4 m) and (4 m,) of :func:`stage_constants_chain`."""
     fs = np.ascontiguousarray(fs, dtype=float)
-    Lb, kb = stage_constants(t + dt, -dt, fs, gp)
-    Lf, kf = stage_constants(t, dt, fs, gp)
-    return Lb, kb, Lf, kf
+    if substeps == 1 and chain == "frozen":
+        Lb, kb = stage_constants(t + dt, -dt, fs, gp)
+        Lf, kf = stage_constants(t, dt, fs, gp)
+        return Lb, kb, Lf, kf
+    from ..model.sde import chain_factors, substep_stage_times
+
+    out = []
+    for t0, h in ((t + dt, -dt), (t, dt)):
+        times = substep_stage_times(t0, h, substeps).ravel()
+        cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, times)
+        out += stage_constants_chain(t0, h, fs, gp, substeps, cf, af, chain != "frozen")
+    return tuple(out)  # m = 1 with factors: (S, 4), the one-step kernels take them as they are

@@ -314,7 +314,8 @@ class PIEngine:
         """The gear step: prefilter, then pull the nodes of the next box (the current one, or
         :func:`~gearpi.pi.box.next_box` with ``adapt_box``) back into the current spline."""
         t0 = time.perf_counter()
-        Lb, kb, Lf, kf = step_constants(t, dt, self.fs, self.gp)
+        Lb, kb, Lf, kf = step_constants(t, dt, self.fs, self.gp, self.cfg.pi.substeps,
+                                        self.cfg.pi.chain, self.flt)
         old = self.box
         new = self._next_box(t, dt, Lf, kf) if self.adapt else old
         losses = advective_losses(self, dt, Lf, kf, new)
