@@ -163,12 +163,13 @@ def test_save_times_below_the_time_resolution_are_refused():
 # -- case C's PI defaults ---------------------------------------------------------------------
 def test_case_c_steps_follow_the_phase_rule():
     """``t_p / n`` is the largest multiple-of-100 divisor of the period that keeps the chain's
-    phase error per step within the bound (it fails for ``n - 100``), and grows with the
-    filter's speed and the end time: 10 t_p gives the steps measured accurate against the
-    reference MCS in BENCHMARKS.md (F2: t_p/400, F3: t_p/2000)."""
+    phase error per step within its chain's bound (it fails for ``n - 100``), and grows with
+    the filter's speed and the end time: 10 t_p gives the steps measured accurate against the
+    oracle in BENCHMARKS.md (frozen chain: F2 t_p/400, F3 t_p/2000; matched chain, case C's
+    default: F1 and F2 t_p/100, F3 t_p/400)."""
     from gearpi.defaults import (
-        CASE_C_PHASE_MAX,
         CASE_C_STEP_DIVISOR,
+        case_c_phase_max,
         case_c_phase_per_step,
         case_c_steps_per_period,
     )
@@ -176,18 +177,22 @@ def test_case_c_steps_follow_the_phase_rule():
 
     t_p = 2.0 * math.pi / 0.65
     got = {}
-    for preset in ("F1", "F2", "F3", "F_alpha3", "F_beta1"):
-        flt = filter_preset(preset)
-        for periods in (1.0, 10.0, 37.0):
-            n = case_c_steps_per_period(flt, 0.05, t_p, periods * t_p)
-            assert n % CASE_C_STEP_DIVISOR == 0
-            assert case_c_phase_per_step(flt, 0.05, periods * t_p, t_p / n) <= CASE_C_PHASE_MAX
-            if n > CASE_C_STEP_DIVISOR:
-                coarser = t_p / (n - CASE_C_STEP_DIVISOR)
-                assert case_c_phase_per_step(flt, 0.05, periods * t_p, coarser) > CASE_C_PHASE_MAX
-            got[preset, periods] = n
-    assert got["F1", 10.0] == 100 and got["F2", 10.0] == 400 and got["F3", 10.0] == 2000
-    assert got["F3", 1.0] < got["F3", 10.0] < got["F3", 37.0]
+    for chain in ("frozen", "matched"):
+        bound = case_c_phase_max(chain)
+        for preset in ("F1", "F2", "F3", "F_alpha3", "F_beta1"):
+            flt = filter_preset(preset)
+            for periods in (1.0, 10.0, 37.0):
+                n = case_c_steps_per_period(flt, 0.05, t_p, periods * t_p, bound)
+                assert n % CASE_C_STEP_DIVISOR == 0
+                assert case_c_phase_per_step(flt, 0.05, periods * t_p, t_p / n) <= bound
+                if n > CASE_C_STEP_DIVISOR:
+                    coarser = t_p / (n - CASE_C_STEP_DIVISOR)
+                    assert case_c_phase_per_step(flt, 0.05, periods * t_p, coarser) > bound
+                got[chain, preset, periods] = n
+    assert [got["frozen", p, 10.0] for p in ("F1", "F2", "F3")] == [100, 400, 2000]
+    assert [got["matched", p, 10.0] for p in ("F1", "F2", "F3")] == [100, 100, 400]
+    assert got["frozen", "F3", 1.0] < got["frozen", "F3", 10.0] < got["frozen", "F3", 37.0]
+    assert case_c_steps_per_period(filter_preset("F3"), 0.05, t_p, 10 * t_p) == 2000
 
 
 def test_case_c_gets_its_pi_defaults_where_not_given():
@@ -195,7 +200,11 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
     given take case C's defaults (and are stored in the result's TOML); given ones are kept;
     other cases, white noise and ``end = "stationary"`` keep the general defaults."""
     c3 = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'"])
-    assert c3.pi.dt == pytest.approx(1 / 2000) and c3.pi.adapt_box is True
+    assert c3.pi.dt == pytest.approx(1 / 400) and c3.pi.adapt_box is True
+    assert c3.pi.chain == "matched"
+    frozen = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'",
+                                      "pi.chain='frozen'"])
+    assert frozen.pi.dt == pytest.approx(1 / 2000)
     assert c3.pi.box_tail == 1e-6
     again = config_from_dict(tomllib.loads(c3.to_toml()))
     assert again == c3
@@ -204,7 +213,7 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
     assert kept.pi.dt == 0.01 and kept.pi.adapt_box is False and kept.pi.box_tail == 1e-9
     in_time = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F2'", "time.unit='time'",
                                        f"time.end={10 * 2 * math.pi / 0.65}"])
-    assert in_time.pi.dt == pytest.approx(2 * math.pi / 0.65 / 400)
+    assert in_time.pi.dt == pytest.approx(2 * math.pi / 0.65 / 100)  # matched chain
     short = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'", "time.end=1"])
     assert short.pi.dt == 0.01 and short.pi.adapt_box is True
     for other in (["model.case='A'", "noise.preset='F3'"], ["model.case='B'"],

@@ -37,12 +37,12 @@ L1_FACTOR = 1.4
 Z_MAX = 4.5
 
 
-def _gearpi(case: str, scheme: str, end: int, n: int, step: str) -> object:
+def _gearpi(case: str, scheme: str, end: int, n: int, step: str, *extra: str) -> object:
     cfg = load_config(PAPER_TOML, [
         f"model.case='{case}'", "noise.preset='F2'", f"time.end={end}", f"time.save=[1,{end}]",
         f"grid.x1={{min={X1[0]},max={X1[1]},n={X1[2]}}}",
         f"grid.x2={{min={X2[0]},max={X2[1]},n={X2[2]}}}",
-        f"mcs.n_samples={n}", f"mcs.scheme='{scheme}'", "mcs.seed=23", step])
+        f"mcs.n_samples={n}", f"mcs.scheme='{scheme}'", "mcs.seed=23", step, *extra])
     return solve_mcs(cfg, progress=False)
 
 
@@ -75,13 +75,18 @@ def oracle_3_periods():
     return get
 
 
-@pytest.mark.parametrize("case, scheme, step", [("C", "reference", "mcs.dt=0.002"),
-                                                ("C", "rkm", "pi.dt=0.0025"),
-                                                ("D", "reference", "mcs.dt=0.002")])
-def test_mcs_matches_independent_oracle_at_3_periods(case, scheme, step, oracle_3_periods):
+@pytest.mark.parametrize("case, scheme, step, chain", [
+    ("C", "reference", "mcs.dt=0.002", ()),
+    ("C", "rkm", "pi.dt=0.0025", ("pi.chain='frozen'",)),
+    ("C", "rkm", "pi.dt=0.01", ("pi.chain='matched'",)),
+    ("D", "reference", "mcs.dt=0.002", ())])
+def test_mcs_matches_independent_oracle_at_3_periods(case, scheme, step, chain,
+                                                     oracle_3_periods):
     """3 t_p, F2, 4e4 paths each (pair noise in x1 ~0.03): gearpi's schemes at t_p/500
-    (reference) and t_p/400 (rkm) against the oracle at t_p/500."""
-    _check(_gearpi(case, scheme, 3, N_FAST, step), oracle_3_periods(case), N_FAST, N_FAST)
+    (reference), t_p/400 (rkm, the frozen chain) and t_p/100 (rkm, the matched chain, case
+    C's default; issue 17) against the oracle at t_p/500."""
+    _check(_gearpi(case, scheme, 3, N_FAST, step, *chain), oracle_3_periods(case), N_FAST,
+           N_FAST)
 
 
 def test_oracle_converges_in_its_own_step():
@@ -132,4 +137,16 @@ def test_case_c_mcs_matches_independent_oracle_at_10_periods(scheme, step, oracl
     oracle"; here x2 0.0122 against 1.4 x 0.0086), which is the chain's error, not the
     model's that this test is for."""
     n = 200_000
-    _check(_gearpi("C", scheme, 10, n, step), oracle_10_periods, n, n)
+    _check(_gearpi("C", scheme, 10, n, step, "pi.chain='frozen'"), oracle_10_periods, n, n)
+
+
+@pytest.mark.slow
+def test_matched_chain_matches_independent_oracle_at_10_periods(oracle_10_periods):
+    """The matched chain (issue 17) at C-F2's default step t_p/100, 10 t_p, 2e5 paths each:
+    within the pair's noise where the frozen chain at that step is 5x the noise (MCS rkm
+    against the oracle: frozen 0.073 / 0.049 in x1 / x2, matched 0.0118 / 0.0101, noise
+    0.0136 / 0.0120 with 1e5 paths; BENCHMARKS.md "The chain: sub-steps and case C's load
+    phase")."""
+    n = 200_000
+    _check(_gearpi("C", "rkm", 10, n, "pi.dt=0.01", "pi.chain='matched'"), oracle_10_periods,
+           n, n)

@@ -430,13 +430,17 @@ def test_resolution_warnings_fire_with_suggested_values():
     dt = min(float(m.rsplit("<= ", 1)[1]) for m in msgs)
     assert resolution_warnings(load_config(PAPER_TOML, [f"pi.dt={dt * 0.99}"])) == []
     assert CFL_MAX > 72.23  # the largest ratio measured accurate (D-F3, BENCHMARKS) passes
-    # case C: the chain's frozen-F_s phase error; F2: t_p/100 measured inaccurate, t_p/400
-    # (case C's default step at 10 t_p) not
-    c_coarse = load_config(PAPER_TOML, ["model.case='C'", "pi.dt=0.01"])
+    # case C: the chain's phase error per step against its chain's bound; F2, frozen chain:
+    # t_p/100 measured inaccurate, t_p/400 not; matched chain (the default): t_p/100 accurate,
+    # t_p/50 (3.9 rad) beyond what was measured
+    c_coarse = load_config(PAPER_TOML, ["model.case='C'", "pi.dt=0.01", "pi.chain='frozen'"])
     (msg,) = [m for m in resolution_warnings(c_coarse) if "case C" in m]
-    assert "suggested pi.dt = 0.0025 (case C's default step)" in msg
+    assert "suggested pi.dt = 0.0025 (case C's default step for that chain)" in msg
+    m_coarse = load_config(PAPER_TOML, ["model.case='C'", "pi.dt=0.02"])
+    (msg,) = [m for m in resolution_warnings(m_coarse) if "case C" in m]
+    assert "pi.chain = 'matched'" in msg and "suggested pi.dt = 0.01 " in msg
     quiet = load_config(PAPER_TOML, ["model.case='C'"])
-    assert quiet.pi.dt == 0.0025
+    assert quiet.pi.dt == 0.01 and quiet.pi.chain == "matched"
     assert not any("case C" in m for m in resolution_warnings(quiet))
     # (x1, x2) too coarse for the noise-driven std: F3 (std 0.069 in x1) on 241 nodes (2.8
     # spacings per std, measured inaccurate in case B); its default grid has >= 4 and is quiet

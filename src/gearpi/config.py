@@ -27,7 +27,7 @@ from pydantic import (
     model_validator,
 )
 
-from .defaults import case_c_steps_per_period
+from .defaults import CASE_C_CHAIN, case_c_phase_max, case_c_steps_per_period
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
 from .model.presets import FILTER_PRESETS
@@ -451,9 +451,11 @@ def _phase_case_defaults(data: dict) -> dict:
     ``box_tail`` (and in case C ``dt``), where not given, get the defaults measured for them (a
     new dict; invalid sections are left to the field validation).
 
-    - case C, ``dt = t_p / n``, ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period`:
-      the load's phase ``lambda t F_s`` moves by at most ``CASE_C_PHASE_MAX`` per step at the
-      end time (t_p/100 for F1, t_p/400 for F2, t_p/2000 for F3 at 10 t_p);
+    - case C, ``chain = "matched"`` (:data:`~gearpi.defaults.CASE_C_CHAIN`) and ``dt = t_p /
+      n``, ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period`: the load's phase
+      ``lambda t F_s`` moves by at most the chain's bound per step at the end time
+      (:func:`~gearpi.defaults.case_c_phase_max`: matched t_p/100 for F1 and F2, t_p/400 for
+      F3 at 10 t_p; frozen t_p/100, t_p/400, t_p/2000);
     - ``adapt_box = true``. Case C: as ``lambda t`` grows the phase noise washes the harmonic
       load out and the response contracts onto the no-impact equilibrium, far narrower than
       the default grid resolves (C-F3 at 10 t_p, dt = t_p/800: L1 against its own chain 0.27
@@ -469,7 +471,7 @@ def _phase_case_defaults(data: dict) -> dict:
       lower than with 1e-9). D-F2 on 361 x 241: 0.152 with 1e-6, 0.185 with 1e-9.
     """
     pi = _explicit(data.get("pi", {}))
-    if all(k in pi for k in ("dt", *PHASE_CASE_PI_DEFAULTS)):
+    if all(k in pi for k in ("dt", "chain", *PHASE_CASE_PI_DEFAULTS)):
         return data
     try:
         model = ModelConfig.model_validate(_explicit(data.get("model", {})))
@@ -486,7 +488,9 @@ def _phase_case_defaults(data: dict) -> dict:
         scale = t_p if time.unit == "periods" else 1.0
         save = time.save if time.save is not None else [time.end]
         t_end = max([time.end, *save]) * scale
-        n = case_c_steps_per_period(flt, gear.params().lam, t_p, t_end)
+        pi.setdefault("chain", CASE_C_CHAIN)
+        n = case_c_steps_per_period(flt, gear.params().lam, t_p, t_end,
+                                    case_c_phase_max(pi["chain"]))
         pi.setdefault("dt", t_p / n / scale)
     for key, value in PHASE_CASE_PI_DEFAULTS.items():
         pi.setdefault(key, value)

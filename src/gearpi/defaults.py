@@ -1,9 +1,9 @@
 """The measured defaults of gearpi, one section per case (issue 16): the grid's node-count
 and box rules and the guards' thresholds, each with the study it comes from (BENCHMARKS.md,
 the section named). The grid (:mod:`gearpi.grid`) and the guards (:mod:`gearpi.guards`) take
-them from here, and so do the [pi] defaults of case C (its step rule, below). Rules measured
-elsewhere and not yet moved: the [pi] defaults of cases C and D (:mod:`gearpi.config`), the
-MCS reference scheme's sub-step (:mod:`gearpi.mcs.engine`).
+them from here, and so do the [pi] defaults of case C (its chain and step rule, below).
+Rules measured elsewhere and not yet moved: the [pi] defaults of cases C and D
+(:mod:`gearpi.config`), the MCS reference scheme's sub-step (:mod:`gearpi.mcs.engine`).
 """
 
 from __future__ import annotations
@@ -30,6 +30,9 @@ __all__ = [
     "CFL_MAX",
     "CASE_C_PHASE_MAX",
     "CASE_C_STEP_DIVISOR",
+    "CASE_C_CHAIN",
+    "CASE_C_PHASE_MAX_MATCHED",
+    "case_c_phase_max",
     "case_c_phase_per_step",
     "case_c_steps_per_period",
 ]
@@ -94,6 +97,26 @@ MAX_DEFAULT_N3 = 121
 CASE_C_PHASE_MAX = 1.5
 
 
+#: case C's default chain (``[pi] chain``, :func:`gearpi.model.sde.chain_factors`): the
+#: frozen phase with the harmonic load scaled so that its spectrum below ``1/dt`` is the
+#: model's. Measured against the independent oracle at 10 t_p (BENCHMARKS.md, "The chain:
+#: sub-steps and case C's load phase"), MCS rkm, L1 x1 / x2 (the pair's sampling noise):
+#: F3 at t_p/400 frozen 0.047 / 0.039, matched 0.0118 / 0.0130 (0.0144 / 0.0133); F2 at
+#: t_p/100 frozen 0.073 / 0.049, matched 0.0118 / 0.0101 (0.0136 / 0.0120). The brief's
+#: conditional-mean "bridge" missed it: F3 at t_p/400 0.030 / 0.028, F2 at t_p/100 0.053 / 0.050
+CASE_C_CHAIN = "matched"
+#: the phase error per step (:func:`case_c_phase_per_step`) up to which the matched chain was
+#: measured accurate: F3 at t_p/400 (3.17 rad) and F2 at t_p/100 (2.87 rad) at the sampling
+#: noise (above); F3 at t_p/200 (4.23 rad) 0.0160 / 0.0087 against noise 0.0144 / 0.0133
+CASE_C_PHASE_MAX_MATCHED = 3.2
+
+
+def case_c_phase_max(chain: str) -> float:
+    """The phase error per step allowed with ``[pi] chain = chain``: the measured bound of the
+    matched chain, the frozen one's (:data:`CASE_C_PHASE_MAX`) for the others."""
+    return CASE_C_PHASE_MAX_MATCHED if chain == "matched" else CASE_C_PHASE_MAX
+
+
 def case_c_phase_per_step(flt, lam: float, t: float, dt: float) -> float:
     """``lambda t sqrt(2 Q_dt)`` (rad): the case C chain's phase error in one step of ``dt``
     (model time) at time ``t``; ``Q_dt`` is the filter output's transition variance
@@ -109,19 +132,21 @@ def case_c_phase_per_step(flt, lam: float, t: float, dt: float) -> float:
 CASE_C_STEP_DIVISOR = 100
 
 
-def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float) -> int:
+def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float,
+                            phase_max: float = CASE_C_PHASE_MAX) -> int:
     """The smallest multiple ``n`` of :data:`CASE_C_STEP_DIVISOR` whose step ``t_p / n`` keeps
-    :func:`case_c_phase_per_step` at ``t_end`` within :data:`CASE_C_PHASE_MAX` (bisection: the
-    phase grows with the step). ``Q_dt <= g^2 dt`` (``g`` the noise's gain on F_s) gives an
+    :func:`case_c_phase_per_step` at ``t_end`` within ``phase_max`` (default: the frozen
+    chain's :data:`CASE_C_PHASE_MAX`; :func:`case_c_phase_max` gives a chain's) by bisection:
+    the phase grows with the step. ``Q_dt <= g^2 dt`` (``g`` the noise's gain on F_s) gives an
     upper bound to start from."""
     def ok(n):
-        return case_c_phase_per_step(flt, lam, t_end, t_p / n) <= CASE_C_PHASE_MAX
+        return case_c_phase_per_step(flt, lam, t_end, t_p / n) <= phase_max
 
     lo = 1
     if ok(lo * CASE_C_STEP_DIVISOR):
         return CASE_C_STEP_DIVISOR
     g2 = float(flt.diffusion_vector[flt.out]) ** 2
-    dt_safe = (CASE_C_PHASE_MAX / (lam * t_end)) ** 2 / (2.0 * g2)
+    dt_safe = (phase_max / (lam * t_end)) ** 2 / (2.0 * g2)
     hi = math.ceil(t_p / dt_safe / CASE_C_STEP_DIVISOR)
     while hi - lo > 1:  # ok(hi), not ok(lo)
         mid = (lo + hi) // 2

@@ -19,13 +19,13 @@ import numpy as np
 from .config import Config
 from .defaults import (  # the measured thresholds (the section of each: gearpi.defaults)
     BOX_NODES_PER_NOISE_STD,
-    CASE_C_PHASE_MAX,
     CFL_MAX,
     KERNEL_RATIO_MIN,
     LOSS_HARD,
     LOSS_WARN,
     MAX_DEFAULT_NODES_BOX,
     NODES_PER_NOISE_STD,
+    case_c_phase_max,
     case_c_phase_per_step,
     case_c_steps_per_period,
 )
@@ -183,21 +183,24 @@ def _max_accel(cfg: Config, grid: Grid) -> float:
 
 
 def _case_c_phase(cfg: Config, dt: float, dt_key: str) -> list[str]:
-    """Case C: the frozen-F_s phase error of the chain's last step (:data:`CASE_C_PHASE_MAX`)."""
+    """Case C: the phase error of the chain's last step against the bound measured for its
+    ``[pi] chain`` (:func:`~gearpi.defaults.case_c_phase_max`)."""
     flt = cfg.noise_filter()
     if cfg.model.case != "C" or flt.n_states == 0:
         return []
     gp = cfg.gear().params()
     t_end = max(cfg.save_times())
     phase = case_c_phase_per_step(flt, gp.lam, t_end, dt)
-    if phase <= CASE_C_PHASE_MAX:
+    chain = cfg.pi.chain
+    phase_max = case_c_phase_max(chain)
+    if phase <= phase_max:
         return []
     t_p = cfg.gear().t_p
-    dt_default = t_p / case_c_steps_per_period(flt, gp.lam, t_p, t_end)
+    dt_default = t_p / case_c_steps_per_period(flt, gp.lam, t_p, t_end, phase_max)
     return [f"warning: case C: the load's phase moves by {phase:.2g} rad per step at the end "
-            f"(lambda t F_s, F_s frozen over a step; > {CASE_C_PHASE_MAX:g}, measured "
-            f"inaccurate); suggested {dt_key} = {dt_default / cfg.time_scale:.3g} (case C's "
-            "default step)"]
+            f"(lambda t F_s, pi.chain = {chain!r}; > {phase_max:g}, measured inaccurate); "
+            f"suggested {dt_key} = {dt_default / cfg.time_scale:.3g} (case C's default step "
+            "for that chain)"]
 
 
 def _case_c_realignment(cfg: Config, grid: Grid) -> list[str]:
