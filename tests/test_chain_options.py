@@ -231,7 +231,7 @@ def test_case_c_chains_at_lambda_zero_are_frozen(chain):
     moves no sample across a bin edge in 4000 paths over 1 t_p)."""
     base = ['model.case="C"', "model.noise_intensity=0", "time.end=1", "mcs.n_samples=4000",
             'mcs.scheme="rkm"', "pi.dt=0.01", "grid.x3={min=-5,max=5,n=11}"]
-    a = solve_mcs(load_config(PAPER_TOML, base), progress=False)
+    a = solve_mcs(load_config(PAPER_TOML, [*base, 'pi.chain="frozen"']), progress=False)
     b = solve_mcs(load_config(PAPER_TOML, [*base, f'pi.chain="{chain}"']), progress=False)
     np.testing.assert_array_equal(a.pdf_x1.values, b.pdf_x1.values)
     np.testing.assert_allclose(a.state_mean.values, b.state_mean.values, rtol=1e-12)
