@@ -17,20 +17,20 @@ import pytest
 from conftest import PAPER_TOML, linear_cfg
 from gearpi.config import load_config
 from gearpi.exact import chain_moments, gaussian_moments, initial_moments
-from gearpi.grid import resolve_grid
 from gearpi.mcs import kernels as K
 from gearpi.mcs import make_plan, solve_mcs
 from gearpi.model import NoiseFilter
 from gearpi.model.sde import chain_factors, gear_rk4_step, substep_stage_times
 from gearpi.pi.pullback import pullback, step_constants
 from gearpi.pi.spline import new_coefficients
+from gearpi.problem import Problem
 from gearpi.schedule import fixed_schedule
 
 
 def _kernel_moments(cfg):
     """Exact moments at the save times of the rkm kernel with the chain's options, for the
     linear model (each step affine in state and normals: tests/test_mcs.py)."""
-    plan, times, _ = make_plan(cfg, resolve_grid(cfg))
+    plan, times, _ = make_plan(Problem.from_config(cfg))
 
     def f(c, s, w):
         x1, x2, z0, z1 = K.advance_rkm_chain(c, *s, w[0], w[1], plan.gp, plan.lin)
@@ -76,7 +76,7 @@ def test_rkm_substeps_is_the_chain(m, extra):
 def test_rkm_one_substep_is_the_old_kernel():
     """substeps = 1 through the general kernel equals the one-step kernel bit for bit."""
     cfg = linear_cfg('mcs.scheme="rkm"', "time.end=1")
-    plan, _, _ = make_plan(cfg, resolve_grid(cfg))
+    plan, _, _ = make_plan(Problem.from_config(cfg))
     rng = np.random.default_rng(3)
     for c in plan.consts[:50]:
         s = rng.normal(size=6)

@@ -5,7 +5,7 @@ Every result carries ``attrs["status"]`` (:data:`STATUSES`: ``"ok"`` or ``"warni
 one-line ``status_message`` and the guard's figures (``status_max_face_loss``, the largest
 probability lost through one face, and ``status_face``, that face); every warning is one line
 of ``attrs["warnings"]``. A run that gives no result raises: a guard's refusal is a
-:class:`~gearpi.guards.GuardError` (status ``"refused"``, its ``figures``), anything else is
+:class:`~gearpi.errors.GuardError` (status ``"refused"``, its ``figures``), anything else is
 ``"failed"``; :func:`status_of` turns either into ``(status, message, figures)``, which the
 CLI, sweeps and the paper runner report alike.
 """
@@ -19,7 +19,6 @@ import xarray as xr
 
 from .checkpoint import Checkpointer
 from .config import Config
-from .grid import resolve_grid
 from .guards import (
     GuardError,
     StepGuard,
@@ -32,6 +31,7 @@ from .mcs import solve_mcs
 from .mcs.stationary import solve_mcs_stationary
 from .pi import solve_pi
 from .pi.stationary import solve_pi_stationary
+from .problem import Problem
 from .reliability import add_reliability
 
 METHODS = ("pi", "mcs")
@@ -94,25 +94,17 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     log = log or (lambda line: None)
-    grid = resolve_grid(cfg)
+    problem = Problem.from_config(cfg)  # the engines see the problem, never the config
+    grid = problem.grid
     if checkpoint is None:
         checkpoint = Checkpointer(None, cfg.to_toml(), method)
     resumed = checkpoint.resume and checkpoint.exists()
     notes = resolution_warnings(cfg, grid) if method == "pi" else []
     for line in notes:
         log(line)
-    step_guard, own = StepGuard(grid, t_p=cfg.gear().t_p, allow=allow_loss), checkpoint.guard
-
-    def both(stats: dict) -> None:  # a guard the caller set runs after the loss guard
-        step_guard(stats)
-        own(stats)
-
-    checkpoint.guard = step_guard if own is None else both
-    try:
-        ds = ENGINES[method, cfg.time.stationary](cfg, progress=progress,
-                                                  checkpoint=checkpoint, grid=grid, **options)
-    finally:  # the caller's checkpoint as it was: a second solve with it guards once again
-        checkpoint.guard = own
+    ds = _run_guarded(ENGINES[method, problem.stationary], problem, checkpoint,
+                      StepGuard(grid, t_p=problem.t_p, allow=allow_loss), progress=progress,
+                      **options)
     check_finite_result(ds)
     losses = face_losses(ds)
     loss_lines = loss_messages(losses, grid, allow=allow_loss)
@@ -127,6 +119,24 @@ def solve(cfg: Config, method: str = "pi", *, progress: bool = True, reliability
     if reliability:
         ds = add_reliability(ds)
     return ds
+
+
+def _run_guarded(engine: Callable, problem: Problem, checkpoint: Checkpointer,
+                 step_guard: StepGuard, **options) -> xr.Dataset:
+    """``engine(problem, checkpoint=checkpoint, **options)`` with ``step_guard`` checking
+    every step before the guard the caller set on ``checkpoint``, which is put back after the
+    run (a second solve with the same checkpoint control guards once again)."""
+    own = checkpoint.guard
+
+    def both(stats: dict) -> None:  # a guard the caller set runs after the loss guard
+        step_guard(stats)
+        own(stats)
+
+    checkpoint.guard = step_guard if own is None else both
+    try:
+        return engine(problem, checkpoint=checkpoint, **options)
+    finally:
+        checkpoint.guard = own
 
 
 def _set_status(ds: xr.Dataset, losses: dict[str, float], loss_lines: list[str]) -> None:
@@ -148,7 +158,7 @@ def status_of(result: xr.Dataset | BaseException) -> tuple[str, str, dict]:
     ----------
     result : xarray.Dataset or BaseException
         What :func:`solve` returned (a result without a ``status`` attribute, e.g. an older
-        cached file, counts as ``"ok"``) or raised (:class:`~gearpi.guards.GuardError`:
+        cached file, counts as ``"ok"``) or raised (:class:`~gearpi.errors.GuardError`:
         ``"refused"``; anything else ``"failed"``, the message led by the error's type).
 
     Returns

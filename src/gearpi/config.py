@@ -27,7 +27,13 @@ from pydantic import (
     model_validator,
 )
 
-from .defaults import CASE_C_CHAIN, case_c_phase_max, case_c_steps_per_period
+from .defaults import (
+    CASE_C_CHAIN,
+    PHASE_CASE_PI_DEFAULTS,
+    case_c_phase_max,
+    case_c_steps_per_period,
+)
+from .errors import ConfigError
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
 from .model.presets import FILTER_PRESETS
@@ -35,10 +41,6 @@ from .tolerances import SAME_INSTANT_RTOL
 
 #: relative tolerance under which two instants of a schedule are taken as one
 MERGE_RTOL = SAME_INSTANT_RTOL
-
-
-class ConfigError(ValueError):
-    """Invalid configuration; ``str(err)`` is one line for the user."""
 
 
 def _holds_bool(value) -> bool:
@@ -441,34 +443,15 @@ def _fill_stiffness(raw, eps: float) -> dict:
     return st
 
 
-#: the ``[pi]`` defaults of the phase-noise cases C and D besides case C's ``dt``
-#: (:func:`_phase_case_defaults`)
-PHASE_CASE_PI_DEFAULTS = {"adapt_box": True, "box_tail": 1e-6}
-
-
 def _phase_case_defaults(data: dict) -> dict:
     """Cases C and D with a filter and a numeric ``[time] end``: ``[pi] adapt_box`` and
-    ``box_tail`` (and in case C ``dt``), where not given, get the defaults measured for them (a
-    new dict; invalid sections are left to the field validation).
-
-    - case C, ``chain = "matched"`` (:data:`~gearpi.defaults.CASE_C_CHAIN`) and ``dt = t_p /
-      n``, ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period`: the load's phase
-      ``lambda t F_s`` moves by at most the chain's bound per step at the end time
-      (:func:`~gearpi.defaults.case_c_phase_max`: matched t_p/100 for F1 and F2, t_p/400 for
-      F3 at 10 t_p; frozen t_p/100, t_p/400, t_p/2000);
-    - ``adapt_box = true``. Case C: as ``lambda t`` grows the phase noise washes the harmonic
-      load out and the response contracts onto the no-impact equilibrium, far narrower than
-      the default grid resolves (C-F3 at 10 t_p, dt = t_p/800: L1 against its own chain 0.27
-      on the fixed 241 x 161 box, 0.0098 with the adaptive one). Case D: the phase noise is
-      weak (``F_ah lambda F_s``), the PDF runs along thin filaments onto two near-singular
-      attractors; with the box the error falls steeply with the node count (D-F2: 0.16, 0.039,
-      0.0115, 0.0072 on 361, 541, 721, 1081 x1 nodes; on the fixed box 0.25 and 0.16 on 361 and
-      541). BENCHMARKS.md;
-    - ``box_tail = 1e-6``: the positive remainder of the clipped spline ringing spreads about a
-      node per step, and over the 20000 steps of C-F3 at t_p/2000 it filled the 1e-9 tails of
-      the whole domain, so the box never shrank (L1 0.44 against the reference MCS); with 1e-6
-      it follows the PDF (0.0064, at the sampling noise; the run's mass at the end is 5e-5
-      lower than with 1e-9). D-F2 on 361 x 241: 0.152 with 1e-6, 0.185 with 1e-9.
+    ``box_tail`` (and in case C ``chain`` and ``dt``), where not given, get the rules measured
+    for them (a new dict; invalid sections are left to the field validation): case C's
+    ``chain = "matched"`` (:data:`~gearpi.defaults.CASE_C_CHAIN`) and ``dt = t_p / n`` with
+    ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period` under the chain's phase bound
+    (:func:`~gearpi.defaults.case_c_phase_max`), and
+    :data:`~gearpi.defaults.PHASE_CASE_PI_DEFAULTS` (the measurements: docs/methods.md,
+    "Cases C and D: defaults of their own").
     """
     pi = _explicit(data.get("pi", {}))
     if all(k in pi for k in ("dt", "chain", *PHASE_CASE_PI_DEFAULTS)):
@@ -543,7 +526,7 @@ class Config(_Section):
         if self.physical is not None:  # valid SI input that looks like a unit mistake
             import warnings
 
-            from .model.physical import PlausibilityWarning
+            from .errors import PlausibilityWarning
 
             for message in self.physical.build().plausibility():
                 warnings.warn(message, PlausibilityWarning, stacklevel=2)

@@ -1,9 +1,9 @@
 """The measured defaults of gearpi, one section per case (issue 16): the grid's node-count
 and box rules and the guards' thresholds, each with the study it comes from (BENCHMARKS.md,
 the section named). The grid (:mod:`gearpi.grid`) and the guards (:mod:`gearpi.guards`) take
-them from here, and so do the [pi] defaults of case C (its chain and step rule, below).
-Rules measured elsewhere and not yet moved: the [pi] defaults of cases C and D
-(:mod:`gearpi.config`), the MCS reference scheme's sub-step (:mod:`gearpi.mcs.engine`).
+them from here, and so do the [pi] defaults of cases C and D (:mod:`gearpi.config`; case C's
+chain and step rule, below), the MCS reference scheme's default step (:mod:`gearpi.problem`)
+and the tolerances of the exact Gaussian (:mod:`gearpi.exact`).
 """
 
 from __future__ import annotations
@@ -35,6 +35,11 @@ __all__ = [
     "case_c_phase_max",
     "case_c_phase_per_step",
     "case_c_steps_per_period",
+    "PHASE_CASE_PI_DEFAULTS",
+    "REFERENCE_REFINEMENT",
+    "REFERENCE_MAX_STEPS",
+    "EXACT_RTOL",
+    "EXACT_ATOL",
 ]
 
 
@@ -76,9 +81,20 @@ MAX_DEFAULT_N_BOX = {"x1": 2001, "x2": 1201}
 #: for 10 t_p at t_p/100 on 2 cores)
 MAX_DEFAULT_NODES_BOX = 25_000_000
 
+# -- Cases C and D: the [pi] defaults ------------------------------------------------------------
+# Measured in BENCHMARKS.md, "Session 4: case C's own defaults (step rule, adaptive box); case D"
+# and "Session 5: case D's defaults"; the figures: docs/methods.md, "The defaults of cases C and
+# D". gearpi.config fills them in where a case C or D run with a filter and a numeric end does
+# not give them.
+#: ``[pi]`` defaults of the phase-noise cases C and D (besides case C's ``dt``,
+#: :func:`case_c_steps_per_period`): the adaptive box, which follows the PDF as case C's
+#: response contracts onto the no-impact equilibrium and case D's onto thin filaments; and a
+#: box tail of 1e-6, above the clipped spline ringing that filled the 1e-9 tails over C-F3's
+#: 20000 steps
+PHASE_CASE_PI_DEFAULTS = {"adapt_box": True, "box_tail": 1e-6}
+
 # -- Case C ---------------------------------------------------------------------------------------
-# Measured in BENCHMARKS.md, "Session 4: case C's own defaults (step rule, adaptive box); case D";
-# the [pi] defaults the step rule sets are gearpi.config's (PHASE_CASE_PI_DEFAULTS).
+# Measured in BENCHMARKS.md, "Session 4: case C's own defaults (step rule, adaptive box); case D".
 #: case C: default x3 nodes so that the loading phases (Omega_h + lambda x3) t of neighbouring
 #: nodes differ by at most this at the end (rad): C-F1 at t_p/400 missed the target with 1.6
 #: (31 nodes, L1 0.028) and met it with 0.8 (61 nodes, 0.0091); BENCHMARKS
@@ -165,6 +181,22 @@ def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float,
 CASE_D_SHIFT_PER_NODE = 0.23
 #: the fewest default x3 nodes in case D (the fewest measured: 11, +-5 std at 1 std spacing)
 MIN_N3_CASE_D = 11
+
+# -- MCS: the reference scheme's default step ------------------------------------------------------
+# Measured in BENCHMARKS.md, "Session 3: the default node-count rule, case C at finer steps" (the
+# reference scheme's convergence in h, C-F3) and "Case C against an independent oracle".
+#: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
+REFERENCE_REFINEMENT = 10
+#: ... but no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
+#: otherwise make it t_p/20000): the hardest case measured, C-F3 at 10 t_p, is converged at
+#: t_p/1000 to within the sampling noise (L1 0.013 from t_p/2500, noise of the pair 0.011)
+REFERENCE_MAX_STEPS = 4000
+
+# -- The exact Gaussian of the linear model (gearpi.exact) -----------------------------------------
+# Compared with in BENCHMARKS.md, "Accuracy: linear model against the exact Gaussian".
+#: relative and absolute tolerances of its moment-ODE integration (DOP853): far below the
+#: smallest error a method reaches against it there (L1 5.4e-5, x1 at 1 t_p)
+EXACT_RTOL, EXACT_ATOL = 1e-11, 1e-13
 
 # -- Guards: probability loss, kernel and flow resolution -----------------------------------------
 # Measured in BENCHMARKS.md, "Accuracy: linear model against the exact Gaussian", "4D (second-order
