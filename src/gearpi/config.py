@@ -27,7 +27,12 @@ from pydantic import (
     model_validator,
 )
 
-from .defaults import PHASE_CASE_PI_DEFAULTS, case_c_steps_per_period
+from .defaults import (
+    CASE_C_CHAIN,
+    PHASE_CASE_PI_DEFAULTS,
+    case_c_phase_max,
+    case_c_steps_per_period,
+)
 from .errors import ConfigError
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
 from .model.physical import GearPhysical, TorqueNoise
@@ -265,6 +270,12 @@ class PIConfig(_Section):
     dt: Pos = 0.01
     dt_max: Pos = 0.02
     dt_min: Pos = 0.002
+    #: the chain's gear step X(dt) as this many RK4 steps of dt / substeps (F_s frozen over
+    #: the step); 1: one RK4 step (issue 17, :mod:`gearpi.model.sde`)
+    substeps: Annotated[int, Field(ge=1, le=64)] = 1
+    #: how X(dt) sees case C's filter output over the step: "frozen" (the chain of
+    #: :mod:`gearpi.model.sde`), "bridge" or "matched" (:func:`gearpi.model.sde.chain_factors`)
+    chain: Literal["frozen", "bridge", "matched"] = "frozen"
 
     @model_validator(mode="after")
     def _dts(self):
@@ -439,14 +450,16 @@ def _fill_stiffness(raw, eps: float) -> dict:
 
 def _phase_case_defaults(data: dict) -> dict:
     """Cases C and D with a filter and a numeric ``[time] end``: ``[pi] adapt_box`` and
-    ``box_tail`` (and in case C ``dt``), where not given, get the rules measured for them (a
-    new dict; invalid sections are left to the field validation): case C's ``dt = t_p / n``
-    with ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period`, and
+    ``box_tail`` (and in case C ``chain`` and ``dt``), where not given, get the rules measured
+    for them (a new dict; invalid sections are left to the field validation): case C's
+    ``chain = "matched"`` (:data:`~gearpi.defaults.CASE_C_CHAIN`) and ``dt = t_p / n`` with
+    ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period` under the chain's phase bound
+    (:func:`~gearpi.defaults.case_c_phase_max`), and
     :data:`~gearpi.defaults.PHASE_CASE_PI_DEFAULTS` (the measurements: docs/methods.md,
     "Cases C and D: defaults of their own").
     """
     pi = _explicit(data.get("pi", {}))
-    if all(k in pi for k in ("dt", *PHASE_CASE_PI_DEFAULTS)):
+    if all(k in pi for k in ("dt", "chain", *PHASE_CASE_PI_DEFAULTS)):
         return data
     try:
         model = ModelConfig.model_validate(_explicit(data.get("model", {})))
@@ -463,7 +476,9 @@ def _phase_case_defaults(data: dict) -> dict:
         scale = t_p if time.unit == "periods" else 1.0
         save = time.save if time.save is not None else [time.end]
         t_end = max([time.end, *save]) * scale
-        n = case_c_steps_per_period(flt, gear.params().lam, t_p, t_end)
+        pi.setdefault("chain", CASE_C_CHAIN)
+        n = case_c_steps_per_period(flt, gear.params().lam, t_p, t_end,
+                                    case_c_phase_max(pi["chain"]))
         pi.setdefault("dt", t_p / n / scale)
     for key, value in PHASE_CASE_PI_DEFAULTS.items():
         pi.setdefault(key, value)
@@ -509,6 +524,7 @@ class Config(_Section):
                 "inside the cosine of cases C and D is undefined; use case A or B, or a filter"
             )
         self._resolvable_times()
+        self._chain_options()
         if self.first_passage is not None and self.time.stationary:
             raise ValueError("first_passage with time.end = 'stationary': not supported yet; "
                              "give a numeric time.end")
@@ -520,6 +536,25 @@ class Config(_Section):
             for message in self.physical.build().plausibility():
                 warnings.warn(message, PlausibilityWarning, stacklevel=2)
         return self
+
+    def _chain_options(self):
+        """``[pi] chain`` and ``substeps`` (issue 17): only where they are defined."""
+        chain = self.pi.chain
+        if chain != "frozen" and self.model.case != "C":
+            raise ValueError(f"pi.chain = {chain!r} follows case C's load phase; case "
+                             f"{self.model.case!r} has pi.chain = 'frozen' only")
+        if chain == "bridge" and self.noise_filter().kind != "first_order":
+            raise ValueError("pi.chain = 'bridge' needs a first-order filter (its conditional "
+                             "law given the slice is derived for that only); use "
+                             "pi.chain = 'matched'")
+        if (self.pi.substeps > 1 or chain != "frozen") and self.pi.stepping == "event":
+            raise ValueError("pi.substeps > 1 or pi.chain != 'frozen' with pi.stepping = "
+                             "'event': the event pullback splits one frozen RK4 step at the "
+                             "kink and has neither; use stepping = 'fixed' or 'adaptive'")
+        if self.pi.substeps > 1 and self.pi.active_threshold:
+            raise ValueError("pi.substeps > 1 with pi.active_threshold: the active set's "
+                             "tile pullback takes one RK4 step per gear step; use one of "
+                             "the two")
 
     def _resolvable_times(self):
         """Save times (and 0) closer than the schedule's resolution would be merged into one

@@ -29,6 +29,11 @@ class PIOptions:
     active_threshold : float or None
         The active set's mass budget dropped per step (:mod:`gearpi.pi.active`); None or
         0: the dense engine.
+    substeps : int
+        RK4 steps per gear step ``X(dt)`` of the chain (issue 17; MCS ``rkm`` and
+        :func:`gearpi.exact.chain_moments` follow it too).
+    chain : {"frozen", "bridge", "matched"}
+        How ``X(dt)`` sees case C's filter output (:func:`gearpi.model.sde.chain_factors`).
     """
 
     stepping: str
@@ -40,6 +45,8 @@ class PIOptions:
     dt_min: float
     dt_max: float
     active_threshold: float | None = None
+    substeps: int = 1
+    chain: str = "frozen"
 
 
 def pi_options(cfg: Config) -> PIOptions:
@@ -55,4 +62,5 @@ def pi_options(cfg: Config) -> PIOptions:
     """
     p, scale = cfg.pi, cfg.time_scale
     return PIOptions(p.stepping, p.pullback, p.spline_order, p.adapt_box, p.box_tail,
-                     p.dt * scale, p.dt_min * scale, p.dt_max * scale, p.active_threshold)
+                     p.dt * scale, p.dt_min * scale, p.dt_max * scale, p.active_threshold,
+                     p.substeps, p.chain)

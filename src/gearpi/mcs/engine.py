@@ -290,7 +290,11 @@ def make_plan(problem: Problem, step_times=None, *, times=None, save=None,
     x1 = grid["x1"]
     scheme = K.SCHEMES.index(opt.scheme)
     flt, gp = problem.noise, problem.gear.params()
-    consts = K.step_constants(times, gp, flt, scheme, post=save_at[1:] >= 0, cache=cache)
+    # rkm is PI's chain: its options are [pi]'s (issue 17); the reference scheme has none
+    chain_opts = ({"substeps": problem.pi.substeps, "chain": problem.pi.chain}
+                  if scheme == K.SCHEME_RKM else {})
+    consts = K.step_constants(times, gp, flt, scheme, post=save_at[1:] >= 0, cache=cache,
+                              **chain_opts)
     init = np.zeros(8)
     init[:2], init[2:4] = problem.initial_mean, problem.initial_std
     if flt.n_states:
