@@ -47,19 +47,61 @@ def _weights(*coords) -> np.ndarray:
 
 def l1_distance(p, q, *coords) -> float:
     """``int |p - q|`` on the grid ``coords`` (one array per axis of ``p``); in [0, 2] for
-    normalised densities."""
+    normalised densities.
+
+    Parameters
+    ----------
+    p, q : array_like
+        Two densities on the same nodes, shape ``(n_1, ..., n_d)`` (one axis per coordinate),
+        in the inverse units of the coordinates' product.
+    *coords : array_like
+        The node coordinates of each axis, shapes ``(n_1,)`` ... ``(n_d,)``, equally spaced;
+        integrated with the trapezoid weights.
+
+    Returns
+    -------
+    float
+        The L1 distance (dimensionless).
+    """
     return float((np.abs(np.asarray(p) - np.asarray(q)) * _weights(*coords)).sum())
 
 
 def hellinger_distance(p, q, *coords) -> float:
     """Hellinger distance ``sqrt(1/2 int (sqrt p - sqrt q)^2)``; in [0, 1] for normalised
-    densities (negative values, e.g. of PI's interpolation, are clipped to 0)."""
+    densities (negative values, e.g. of PI's interpolation, are clipped to 0).
+
+    Parameters
+    ----------
+    p, q : array_like
+        Two densities on the same nodes, shape ``(n_1, ..., n_d)``.
+    *coords : array_like
+        The node coordinates of each axis, shapes ``(n_1,)`` ... ``(n_d,)``, equally spaced;
+        integrated with the trapezoid weights.
+
+    Returns
+    -------
+    float
+        The Hellinger distance (dimensionless).
+    """
     sp, sq = (np.sqrt(np.clip(np.asarray(a, dtype=float), 0.0, None)) for a in (p, q))
     return float(math.sqrt(0.5 * ((sp - sq) ** 2 * _weights(*coords)).sum()))
 
 
 def binomial_mad(n: int, prob) -> np.ndarray:
-    """Exact ``E|X - n p|`` for ``X ~ Binomial(n, p)`` (de Moivre), elementwise in ``p``."""
+    """Exact ``E|X - n p|`` for ``X ~ Binomial(n, p)`` (de Moivre), elementwise in ``p``.
+
+    Parameters
+    ----------
+    n : int
+        Number of trials.
+    prob : array_like
+        Success probabilities ``p``, any shape; clipped to [0, 1].
+
+    Returns
+    -------
+    numpy.ndarray
+        The mean absolute deviations, in counts, shape of ``prob``.
+    """
     prob = np.clip(np.asarray(prob, dtype=float), 0.0, 1.0)
     nu = np.floor(n * prob) + 1.0
     mad = 2.0 * nu * (1.0 - prob) * binom.pmf(nu, n, prob)
@@ -74,6 +116,26 @@ def sampling_l1(p_hat, n_samples: int, *coords, n_other: int | None = None,
     Against an exact density (``n_other=None``): de Moivre's exact binomial deviation per bin,
     with bin probabilities from ``p_true`` if given, else the plug-in ``p_hat``. Against a
     second, independent MCS histogram of ``n_other`` samples: normal approximation.
+
+    Parameters
+    ----------
+    p_hat : array_like
+        Histogram density, shape ``(n_1, ..., n_d)``, on the bin centres ``coords``.
+    n_samples : int
+        Number of samples behind ``p_hat``.
+    *coords : array_like
+        The bin centres of each axis, shapes ``(n_1,)`` ... ``(n_d,)``, equally spaced.
+    n_other : int, optional
+        Number of samples of a second, independent MCS histogram; ``None`` compares against
+        an exact density.
+    p_true : array_like, optional
+        The exact density, shape of ``p_hat``, whose bin probabilities are used instead of
+        the plug-in ``p_hat`` (only where ``n_other`` is ``None``).
+
+    Returns
+    -------
+    float
+        The expected L1 distance (dimensionless, in [0, 2]).
     """
     p_hat = np.asarray(p_hat, dtype=float)
     cell = np.prod([(c[-1] - c[0]) / (len(c) - 1) for c in coords])
@@ -92,7 +154,20 @@ def sampling_l1(p_hat, n_samples: int, *coords, n_other: int | None = None,
 def poisson_difference_mad(prob, n_a: int, n_b: int) -> np.ndarray:
     """``E|a/n_a - b/n_b|`` for independent ``a ~ Poisson(n_a p)``, ``b ~ Poisson(n_b p)``,
     for each ``p`` of ``prob`` (exact sum over both laws, truncated where the tails are
-    below 1e-30): one matrix product over the distinct values of ``prob``."""
+    below 1e-30): one matrix product over the distinct values of ``prob``.
+
+    Parameters
+    ----------
+    prob : array_like
+        Bin probabilities ``p``, any shape (flattened).
+    n_a, n_b : int
+        Sample counts of the two histograms.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``E|a/n_a - b/n_b|`` (a difference of probabilities), shape ``(prob.size,)``.
+    """
     prob = np.asarray(prob, dtype=float).ravel()
     if prob.size == 0:
         return prob
@@ -218,6 +293,11 @@ def compare_results(a: xr.Dataset, b: xr.Dataset) -> str:
         PDF: the time in mesh periods and in the units of the files (``time [ms]`` for
         physical ones), L1, Hellinger and the L1 expected from MCS sampling noise where a
         side is MCS; a note when two MCS runs share their seed.
+
+    Raises
+    ------
+    gearpi.errors.ResultError
+        Different grids, or no common save time (:func:`compare_rows`).
     """
     rows = compare_rows(a, b)
     head = (f"A: {a.attrs.get('method', '?')}"

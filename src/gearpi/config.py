@@ -89,6 +89,13 @@ class StiffnessConfig(_Section):
         return self
 
     def build(self) -> Stiffness:
+        """The stiffness law of this section.
+
+        Returns
+        -------
+        gearpi.model.Stiffness
+            The law (dimensionless stiffness; table phases in fractions of the mesh period).
+        """
         if self.kind == "square":
             return Stiffness.square(self.low, self.high, self.duty)
         if self.kind == "constant":
@@ -114,6 +121,13 @@ class ModelConfig(_Section):
     backlash: BacklashConfig = BacklashConfig()
 
     def build(self) -> GearModel:
+        """The dimensionless gear model of this section.
+
+        Returns
+        -------
+        gearpi.model.GearModel
+            The model (``zeta``, ``F_m``, ``F_ah``, ``Omega_h`` dimensionless).
+        """
         return GearModel(
             zeta=self.zeta, F_m=self.F_m, F_ah=self.F_ah, Omega_h=self.Omega_h,
             case=self.case, excitation=self.excitation, noise_intensity=self.noise_intensity,
@@ -132,6 +146,13 @@ class NoiseConfig(_Section):
     gamma: NonNeg = math.sqrt(2.0)
 
     def build(self) -> NoiseFilter:
+        """The noise model of this section (the preset if one is named).
+
+        Returns
+        -------
+        gearpi.model.NoiseFilter
+            The filter, or white noise.
+        """
         if self.preset not in (None, "none"):
             return filter_preset(self.preset)
         if self.kind == "white":
@@ -345,6 +366,13 @@ class PhysicalConfig(_Section):
         return self
 
     def build(self) -> GearPhysical:
+        """The gear pair in SI units of this section.
+
+        Returns
+        -------
+        gearpi.model.physical.GearPhysical
+            The gear pair, with its torque noise when ``noise_kind`` is given.
+        """
         noise = None
         if self.noise_kind is not None:
             noise = TorqueNoise(self.noise_kind, rms=self.noise_torque_rms,
@@ -534,9 +562,23 @@ class Config(_Section):
 
     # -- derived objects ------------------------------------------------------------------
     def gear(self) -> GearModel:
+        """The dimensionless gear model of ``[model]``.
+
+        Returns
+        -------
+        gearpi.model.GearModel
+            The model.
+        """
         return self.model.build()
 
     def noise_filter(self) -> NoiseFilter:
+        """The noise model of ``[noise]``.
+
+        Returns
+        -------
+        gearpi.model.NoiseFilter
+            The filter, or white noise.
+        """
         return self.noise.build()
 
     @property
@@ -548,7 +590,13 @@ class Config(_Section):
         """Save times in model time (``[time] save``, or just ``end``). With ``end =
         "stationary"``: every instant the run may save, ``j t_p / save_phases`` for ``j = 0 ..
         max_periods * save_phases`` (the period samples and the phases between them; the
-        engines keep only the final period, :mod:`gearpi.stationary`)."""
+        engines keep only the final period, :mod:`gearpi.stationary`).
+
+        Returns
+        -------
+        list of float
+            The save times, dimensionless (units of ``1/omega_n``), in the order given.
+        """
         if self.time.stationary:
             k = self.time.save_phases
             t_p = self.gear().t_p
@@ -557,7 +605,13 @@ class Config(_Section):
         return [s * self.time_scale for s in save]
 
     def to_toml(self) -> str:
-        """The full configuration, defaults included, as TOML (stored in every result)."""
+        """The full configuration, defaults included, as TOML (stored in every result).
+
+        Returns
+        -------
+        str
+            The TOML text (keys whose value is None left out).
+        """
         return dumps_toml(self.model_dump(mode="json", exclude_none=True))
 
 
@@ -606,7 +660,25 @@ def _section_class(cls, loc):
 
 def parse_override(item: str) -> tuple[list[str], Any]:
     """``"section.key=value"`` -> (["section", "key"], value); the value is read as TOML
-    (``1.5``, ``true``, ``"A"``, ``[0, 1]``), or as a bare string when it is not valid TOML."""
+    (``1.5``, ``true``, ``"A"``, ``[0, 1]``), or as a bare string when it is not valid TOML.
+
+    Parameters
+    ----------
+    item : str
+        One ``--set`` item, ``"section.key=value"``.
+
+    Returns
+    -------
+    path : list of str
+        The dotted key, split.
+    value : object
+        The value.
+
+    Raises
+    ------
+    gearpi.errors.ConfigError
+        No ``=``, or an empty key part.
+    """
     if "=" not in item:
         raise ConfigError(f"--set {item!r}: expected section.key=value")
     key, raw = item.split("=", 1)
@@ -621,7 +693,25 @@ def parse_override(item: str) -> tuple[list[str], Any]:
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
-    """Set each ``section.key=value`` of ``overrides`` in the nested dict ``data``."""
+    """Set each ``section.key=value`` of ``overrides`` in the nested dict ``data``.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML; changed in place.
+    overrides : list of str
+        ``"section.key=value"`` items (:func:`parse_override`), applied in order.
+
+    Returns
+    -------
+    dict
+        ``data``.
+
+    Raises
+    ------
+    gearpi.errors.ConfigError
+        A malformed item, or a key under a value that is not a section.
+    """
     for item in overrides:
         path, value = parse_override(item)
         node = data
@@ -636,7 +726,23 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
 def config_from_dict(data: dict) -> Config:
     """Validate a configuration given as nested dicts (the parsed TOML of
     :func:`load_config`); numbers may be numpy scalars, booleans only where a key is one.
-    Raises :class:`ConfigError` (one line)."""
+    Raises :class:`ConfigError` (one line).
+
+    Parameters
+    ----------
+    data : dict
+        The configuration as nested dicts, section by section.
+
+    Returns
+    -------
+    Config
+        The validated configuration, defaults filled in.
+
+    Raises
+    ------
+    gearpi.errors.ConfigError
+        An unknown key, a wrong type or a value out of range, in one line naming the key.
+    """
     try:
         cfg = Config.model_validate(data)
     except ValidationError as err:
@@ -702,7 +808,25 @@ def _toml_value(v) -> str:
 
 
 def dumps_toml(data: dict, prefix: str = "") -> str:
-    """Nested dict of scalars, lists and tables -> TOML text (tables as ``[a.b]`` headers)."""
+    """Nested dict of scalars, lists and tables -> TOML text (tables as ``[a.b]`` headers).
+
+    Parameters
+    ----------
+    data : dict
+        Booleans, numbers, strings, lists and nested dicts.
+    prefix : str
+        The dotted table name of ``data`` (empty at the top level).
+
+    Returns
+    -------
+    str
+        The TOML text.
+
+    Raises
+    ------
+    TypeError
+        A value of another type.
+    """
     flat = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
     out = []
     if flat:

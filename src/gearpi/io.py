@@ -68,6 +68,7 @@ def make_result(
     Returns
     -------
     xarray.Dataset
+        The result, following the contract of ``docs/results.md``.
     """
     problem = as_problem(problem)
     coords = {"time": np.asarray(times, dtype=float)}
@@ -110,7 +111,25 @@ def write_result(ds: xr.Dataset, path: str | Path) -> Path:
     The NetCDF is serialised in memory first (results are small: marginals and one joint
     per save time), so a full disk is a plain ``OSError`` from ``os.write``. HDF5 writing
     into a full file system itself failed inside a destructor (no clean exception) in one try
-    and crashed the process (segfault) in another (16 KiB tmpfs, issue 8)."""
+    and crashed the process (segfault) in another (16 KiB tmpfs, issue 8).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result (:func:`make_result`).
+    path : str or pathlib.Path
+        The NetCDF file to write (replaced if present).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        The file or the folder could not be written (e.g. a full disk).
+    """
     import dask
 
     path = Path(path)
@@ -124,7 +143,24 @@ def write_result(ds: xr.Dataset, path: str | Path) -> Path:
 
 
 def read_result(path: str | Path) -> xr.Dataset:
-    """Open a gearpi result (loaded into memory); :class:`ResultError` if it is not one."""
+    """Open a gearpi result (loaded into memory); :class:`ResultError` if it is not one.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A NetCDF file written by :func:`write_result`.
+
+    Returns
+    -------
+    xarray.Dataset
+        The result, loaded into memory.
+
+    Raises
+    ------
+    gearpi.errors.ResultError
+        The file is missing, is not a readable NetCDF file, or lacks ``pdf_x1``, ``mass``
+        or the ``method`` and ``gearpi_version`` attributes.
+    """
     path = Path(path)
     if not path.is_file():
         raise ResultError(f"result error: file {str(path)!r} not found")
@@ -143,7 +179,20 @@ def read_result(path: str | Path) -> xr.Dataset:
 
 def read_cached(path: str | Path, method: str) -> xr.Dataset | None:
     """A cached result at ``path`` made by ``method``, or None when it is absent, unreadable
-    or another method's (the caller then computes it again)."""
+    or another method's (the caller then computes it again).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The cached NetCDF file.
+    method : str
+        The method (``attrs["method"]``) the result must have been made by.
+
+    Returns
+    -------
+    xarray.Dataset or None
+        The result, or None.
+    """
     path = Path(path)
     if not path.is_file():
         return None

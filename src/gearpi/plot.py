@@ -26,7 +26,22 @@ KIND_LABELS = {"no_impact": "no impact", "single_sided_impact": "single-sided im
 
 
 def new_axes(figsize=(6.4, 4.8), ax=None):
-    """``(fig, ax)``: ``ax``'s figure, or a new Agg figure with one axes."""
+    """``(fig, ax)``: ``ax``'s figure, or a new Agg figure with one axes.
+
+    Parameters
+    ----------
+    figsize : (float, float)
+        Size of a new figure, inches.
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw on; None: a new Agg figure.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure of ``ax``.
+    ax : matplotlib.axes.Axes
+        The axes drawn on.
+    """
     if ax is not None:
         return ax.figure, ax
     fig = Figure(figsize=figsize, layout="constrained")
@@ -35,7 +50,22 @@ def new_axes(figsize=(6.4, 4.8), ax=None):
 
 
 def save(fig, path: str | Path, dpi: int = 150) -> Path:
-    """Write ``fig`` to ``path`` (folders created)."""
+    """Write ``fig`` to ``path`` (folders created).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or pathlib.Path
+        The file; its suffix chooses the format (``.png``, ``.pdf``, ``.svg``, ...).
+    dpi : int
+        Resolution of raster formats, dots per inch.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
@@ -58,7 +88,22 @@ def _backlash_lines(ax):
 def fig02a_attractors(result, ax=None):
     """Fig. 2a: phase portraits ``(q, dq/dt)`` of the deterministic attractors of
     :func:`gearpi.deterministic.compute_basins` (``result``), their Poincare points at
-    ``t = k t_p`` (dots) and the backlash boundaries ``q = +-1`` (dashed)."""
+    ``t = k t_p`` (dots) and the backlash boundaries ``q = +-1`` (dashed).
+
+    Parameters
+    ----------
+    result : gearpi.deterministic.BasinResult
+        The attractors and basins (:func:`gearpi.deterministic.compute_basins`).
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw on; None: a new Agg figure.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure of ``ax``.
+    ax : matplotlib.axes.Axes
+        The axes drawn on.
+    """
     fig, ax = new_axes(ax=ax)
     _backlash_lines(ax)
     for k, a in enumerate(result.attractors):
@@ -78,7 +123,24 @@ def fig02a_attractors(result, ax=None):
 def fig02b_basins(result, ax=None, contour_sigmas=(1.0, 2.0, 3.0)):
     """Fig. 2b: basins of attraction on the grid of initial conditions (one colour per
     attractor, grey: unassigned), the attractors, and contours of the initial Gaussian PDF,
-    eq. (20), at ``contour_sigmas`` (Mahalanobis radii)."""
+    eq. (20), at ``contour_sigmas`` (Mahalanobis radii).
+
+    Parameters
+    ----------
+    result : gearpi.deterministic.BasinResult
+        The attractors and basins (:func:`gearpi.deterministic.compute_basins`).
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw on; None: a new Agg figure.
+    contour_sigmas : sequence of float
+        Mahalanobis radii of the contours of the initial PDF (standard deviations).
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure of ``ax``.
+    ax : matplotlib.axes.Axes
+        The axes drawn on.
+    """
     fig, ax = new_axes(ax=ax)
     n = len(result.attractors)
     cmap = ListedColormap([UNASSIGNED_COLOR] + [_color(k) for k in range(n)])
@@ -125,7 +187,20 @@ FILTER_COLORS = ("tab:blue", "tab:orange", "tab:green")
 
 def axis_label(name: str, n_filter: int = 1) -> str:
     """The paper's symbol of state ``name`` (``x1 = q``, ``x2 = dq/dt``, then the filter:
-    first order ``x3 = F_s``; second order ``x3 = G``, ``x4 = F_s``)."""
+    first order ``x3 = F_s``; second order ``x3 = G``, ``x4 = F_s``).
+
+    Parameters
+    ----------
+    name : {"x1", "x2", "x3", "x4"}
+        The state.
+    n_filter : int
+        Number of filter states (1: first order, 2: second order).
+
+    Returns
+    -------
+    str
+        The label, in matplotlib's TeX.
+    """
     sym = {"x1": "q", "x2": "\\dot q",
            "x3": "F_s" if n_filter == 1 else "G", "x4": "F_s"}[name]
     return f"$x_{name[1]} = {sym}$"
@@ -142,7 +217,20 @@ def _at(ds, var: str, period: float):
 
 def filter_energy(flt, omega_max: float = math.inf) -> float:
     """``int S(w) dw`` over ``(-omega_max, omega_max)`` by adaptive quadrature: the variance
-    of ``F_s`` (eqs. 9, 12), so "equal energy" is checked numerically, not assumed."""
+    of ``F_s`` (eqs. 9, 12), so "equal energy" is checked numerically, not assumed.
+
+    Parameters
+    ----------
+    flt : gearpi.model.NoiseFilter
+        The filter.
+    omega_max : float
+        The integration bound, in units of ``omega_n`` (``inf``: the real line).
+
+    Returns
+    -------
+    float
+        The integral of the two-sided PSD (variance of F_s, dimensionless).
+    """
     from scipy.integrate import quad
 
     half, _ = quad(lambda w: float(flt.psd(w)), 0.0, omega_max, limit=400)
@@ -152,7 +240,26 @@ def filter_energy(flt, omega_max: float = math.inf) -> float:
 def psd_panel(filters: dict, ax=None, omega_max: float = 4.0, title: str | None = None):
     """PSDs ``S(w)`` of the named filters (``name -> NoiseFilter``) for ``w`` in
     ``[0, omega_max]``, each labelled with its parameters and its numerically integrated
-    energy ``int S dw`` over the real line."""
+    energy ``int S dw`` over the real line.
+
+    Parameters
+    ----------
+    filters : dict of str to gearpi.model.NoiseFilter
+        The filters, by preset name (up to three colours, then repeated).
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw on; None: a new Agg figure.
+    omega_max : float
+        The right end of the frequency axis, in units of ``omega_n``.
+    title : str, optional
+        The panel's title.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure of ``ax``.
+    ax : matplotlib.axes.Axes
+        The axes drawn on.
+    """
     fig, ax = new_axes(ax=ax)
     w = np.linspace(0.0, omega_max, 801)
     energies = []
@@ -190,7 +297,32 @@ def _preset_tex(name: str) -> str:
 def marginal_panel(var: str, period: float, pi=None, mcs=None, ax=None, n_filter: int = 1,
                    title: str | None = None, annotation: str | None = None):
     """Marginal PDF ``p(var)`` at ``period`` mesh periods: PI (line) and MCS (markers); either
-    may be None. ``annotation`` (e.g. the L1 distance) is written in the upper left corner."""
+    may be None. ``annotation`` (e.g. the L1 distance) is written in the upper left corner.
+
+    Parameters
+    ----------
+    var : {"x1", "x2", "x3", "x4"}
+        The state whose marginal ``pdf_<var>`` is drawn.
+    period : float
+        The time, in mesh periods ``t_p``; the save time nearest it is drawn.
+    pi, mcs : xarray.Dataset, optional
+        Results in model units (PI drawn as a line, MCS as markers).
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw on; None: a new Agg figure.
+    n_filter : int
+        Number of filter states, for the axis label (:func:`axis_label`).
+    title : str, optional
+        The panel's title.
+    annotation : str, optional
+        Text for the upper left corner.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure of ``ax``.
+    ax : matplotlib.axes.Axes
+        The axes drawn on.
+    """
     fig, ax = new_axes(ax=ax)
     for ds, style in ((pi, PI_STYLE), (mcs, MCS_STYLE)):
         if ds is not None:
@@ -211,7 +343,28 @@ def marginal_panel(var: str, period: float, pi=None, mcs=None, ax=None, n_filter
 def joint_panel(ds, period: float, ax=None, attractors=(), title: str | None = None):
     """Joint PDF ``p(x1, x2)`` of ``ds`` at ``period`` mesh periods (square-root colour
     scale so both attractors' peaks show), with deterministic attractor orbits (dashed) and
-    their Poincare points at whole mesh periods (dots) overlaid."""
+    their Poincare points at whole mesh periods (dots) overlaid.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result in model units with ``pdf_x1_x2``, shape ``(time, x1, x2)``.
+    period : float
+        The time, in mesh periods ``t_p``; the save time nearest it is drawn.
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw on; None: a new Agg figure.
+    attractors : sequence of gearpi.deterministic.Attractor
+        Deterministic attractors to overlay (none by default).
+    title : str, optional
+        The panel's title.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure of ``ax``.
+    ax : matplotlib.axes.Axes
+        The axes drawn on.
+    """
     from matplotlib.colors import PowerNorm
 
     fig, ax = new_axes(ax=ax)
@@ -245,7 +398,30 @@ def fig_marginals(case: str, rows, period: float, variables=("x1", "x2", "x3"),
                   note: str = "", annotations=None):
     """Figs. 4-7: one row per filter (``rows`` = ``[(preset, pi_ds | None, mcs_ds)]``), one
     column per marginal of ``variables`` at ``period`` mesh periods; ``annotations[preset]
-    [var]``: text for the panel (distances)."""
+    [var]``: text for the panel (distances).
+
+    Parameters
+    ----------
+    case : str
+        The loading case, for the titles.
+    rows : sequence of (str, xarray.Dataset or None, xarray.Dataset or None)
+        ``(preset, pi, mcs)`` per row, results in model units.
+    period : float
+        The time, in mesh periods ``t_p``; the save time nearest it is drawn.
+    variables : sequence of str
+        The states, one column each.
+    note : str
+        Text appended to the figure title.
+    annotations : dict, optional
+        ``annotations[preset][var]``: text for that panel.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The new figure.
+    axes : numpy.ndarray of matplotlib.axes.Axes
+        The panels, shape ``(nrows, ncols)``.
+    """
     fig, axes = _grid_figure(len(rows), len(variables), 3.6, 2.7)
     annotations = annotations or {}
     for r, (preset, pi, mcs) in enumerate(rows):
@@ -260,7 +436,28 @@ def fig_marginals(case: str, rows, period: float, variables=("x1", "x2", "x3"),
 
 def fig_joint(case: str, panels, period: float, attractors=(), note: str = ""):
     """Figs. 8-11: the joint PDF of ``(x1, x2)`` at ``period`` mesh periods for each
-    ``(preset, ds, method)`` of ``panels``, deterministic attractors overlaid."""
+    ``(preset, ds, method)`` of ``panels``, deterministic attractors overlaid.
+
+    Parameters
+    ----------
+    case : str
+        The loading case, for the titles.
+    panels : sequence of (str, xarray.Dataset, str)
+        ``(preset, result, method name)`` per panel, results in model units.
+    period : float
+        The time, in mesh periods ``t_p``; the save time nearest it is drawn.
+    attractors : sequence of gearpi.deterministic.Attractor
+        Deterministic attractors to overlay.
+    note : str
+        Text appended to the figure title.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The new figure.
+    axes : numpy.ndarray of matplotlib.axes.Axes
+        The panels, shape ``(nrows, ncols)``.
+    """
     fig, axes = _grid_figure(1, len(panels), 4.4, 3.6)
     for c, (preset, ds, method) in enumerate(panels):
         _, t = _at(ds, "pdf_x1_x2", period)
@@ -274,7 +471,28 @@ def fig_joint(case: str, panels, period: float, attractors=(), note: str = ""):
 def fig_4d(preset: str, period: float, pi=None, mcs=None, note: str = "", annotations=None):
     """Figs. 13-15, 17-19: the four marginals (PI line, MCS markers) and the joint PDFs of
     ``(x1, x2)`` of PI and MCS at ``period`` mesh periods, second-order filter ``preset``;
-    ``annotations[var]``: text for the panel (distances)."""
+    ``annotations[var]``: text for the panel (distances).
+
+    Parameters
+    ----------
+    preset : str
+        The second-order filter preset, for the titles.
+    period : float
+        The time, in mesh periods ``t_p``; the save time nearest it is drawn.
+    pi, mcs : xarray.Dataset, optional
+        4D results in model units; a missing one leaves its joint panel with a note.
+    note : str
+        Text for the figure title and a missing result's panel.
+    annotations : dict, optional
+        ``annotations[var]``: text for that marginal panel.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The new figure.
+    axes : numpy.ndarray of matplotlib.axes.Axes
+        The panels, shape ``(nrows, ncols)``.
+    """
     fig, axes = _grid_figure(2, 3, 4.3, 3.0)
     annotations = annotations or {}
     for k, var in enumerate(("x1", "x2", "x3", "x4")):
@@ -295,7 +513,20 @@ def fig_4d(preset: str, period: float, pi=None, mcs=None, note: str = "", annota
 
 def fig02(result):
     """Fig. 2: a) attractors (:func:`fig02a_attractors`) and b) basins with the initial PDF
-    (:func:`fig02b_basins`) side by side."""
+    (:func:`fig02b_basins`) side by side.
+
+    Parameters
+    ----------
+    result : gearpi.deterministic.BasinResult
+        The attractors and basins (:func:`gearpi.deterministic.compute_basins`).
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The new figure.
+    axes : numpy.ndarray of matplotlib.axes.Axes
+        The panels, shape ``(nrows, ncols)``.
+    """
     fig, axes = _grid_figure(1, 2, 6.4, 4.8)
     fig02a_attractors(result, ax=axes[0, 0])
     fig02b_basins(result, ax=axes[0, 1])
@@ -322,6 +553,7 @@ def fig_result(ds, index: int = -1, units: str = "model"):
     Returns
     -------
     fig : matplotlib.figure.Figure
+        The new figure.
     axes : numpy.ndarray of Axes, shape (1, n_states + 1)
         One marginal per state, then the joint PDF with its colour bar.
 

@@ -39,7 +39,10 @@ def survival_panel(ds, ax=None, log: bool = False):
 
     Returns
     -------
-    fig, ax
+    fig : matplotlib.figure.Figure
+        The figure of ``ax``.
+    ax : matplotlib.axes.Axes
+        The axes drawn on; time in mesh periods.
     """
     fig, ax = new_axes(ax=ax)
     t = _periods(ds)
@@ -59,7 +62,22 @@ def survival_panel(ds, ax=None, log: bool = False):
 
 def hazard_panel(ds, ax=None):
     """Hazard ``h(t) = f(t) / S(t)`` per mesh period (``t_p h``) of ``ds`` on ``ax``
-    (parameters as :func:`survival_panel`, without ``log``)."""
+    (parameters as :func:`survival_panel`, without ``log``).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result with ``hazard(fp_time)`` (``fp_time`` in model time, ``t_p`` attribute).
+    ax : matplotlib.axes.Axes, optional
+        Where to draw (default: a new figure).
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure of ``ax``.
+    ax : matplotlib.axes.Axes
+        The axes drawn on; time in mesh periods, hazard in events per mesh period.
+    """
     fig, ax = new_axes(ax=ax)
     t = _periods(ds)
     t_p = float(ds["fp_time"].values[-1] / t[-1]) if t[-1] > 0 else 1.0
@@ -76,7 +94,20 @@ def hazard_panel(ds, ax=None):
 
 
 def fig_first_passage(ds):
-    """Survival (left) and hazard (right) of one result; returns ``(fig, axes)`` (2,)."""
+    """Survival (left) and hazard (right) of one result; returns ``(fig, axes)`` (2,).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result with ``survival`` and ``hazard`` (:func:`survival_panel`).
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The new figure.
+    axes : numpy.ndarray of matplotlib.axes.Axes
+        The survival and hazard panels, shape ``(2,)``.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

@@ -25,7 +25,25 @@ def deterministic_response(base: dict, values: Sequence[float], key: str = "mode
                            n1: int = 11, n2: int = 9) -> list[dict]:
     """Attractors of the noise-free gear at each value of ``key`` over the raw config
     ``base``: rows ``{"value", "kind", "period", "q_min", "q_max", "fraction"}`` (``fraction``:
-    initial-PDF mass in the basin, from an ``n1 x n2`` grid of initial conditions)."""
+    initial-PDF mass in the basin, from an ``n1 x n2`` grid of initial conditions).
+
+    Parameters
+    ----------
+    base : dict
+        The raw configuration (parsed TOML).
+    values : sequence of float
+        The values of ``key`` (for the default key: ``Omega_h``, in units of ``omega_n``).
+    key : str
+        The dotted config key swept.
+    n1, n2 : int
+        Number of initial conditions along ``x1`` and ``x2``.
+
+    Returns
+    -------
+    list of dict
+        One row per attractor and value; ``q_min``, ``q_max`` in units of half the
+        backlash, ``period`` in mesh periods, ``fraction`` in [0, 1].
+    """
     from .deterministic import compute_basins
     from .sweep import Param, make_points
 
@@ -53,7 +71,35 @@ def stochastic_frequency_response(ds: xr.Dataset, *, dim: str = "Omega_h", save:
 
     ``ds``: a sweep result with the single swept dimension ``dim`` left; ``save``: index of
     the save time drawn; ``deterministic``: rows of :func:`deterministic_response` drawn as
-    vertical ``[q_min, q_max]`` bars. Returns ``(fig, (ax, ax_probability))``."""
+    vertical ``[q_min, q_max]`` bars. Returns ``(fig, (ax, ax_probability))``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A sweep result (:func:`gearpi.sweep.run_sweep`) with ``x1_quantile``, ``x1_mean``,
+        ``x1_rms``, ``p_contact_loss`` and ``p_backside_impact``, x1 in units of half the
+        backlash.
+    dim : str
+        The swept dimension on the horizontal axis.
+    save : int
+        Index of the save time drawn.
+    deterministic : list of dict, optional
+        Rows of :func:`deterministic_response`.
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw on; None: a new Agg figure.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure.
+    axes : (matplotlib.axes.Axes, matplotlib.axes.Axes)
+        The x1 axes and the twin probability axes.
+
+    Raises
+    ------
+    ValueError
+        Swept dimensions other than ``dim`` are left in ``ds``.
+    """
     fig, ax = new_axes((7.2, 5.4), ax)
     x = ds[dim].values
     q = {p: _curve(ds, "x1_quantile", dim, save, quantile=k)

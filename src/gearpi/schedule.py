@@ -47,6 +47,7 @@ def fixed_schedule(problem: Problem, dt: float | None = None) -> np.ndarray:
     Parameters
     ----------
     problem : Problem
+        Its save times (the last one ends the schedule) and gear model.
     dt : float, optional
         The longest step (model time); default ``problem.pi.dt``.
 

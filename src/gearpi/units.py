@@ -55,7 +55,23 @@ _UNITS = {
 
 
 def result_config(ds: xr.Dataset) -> Config:
-    """The configuration stored in a result (``attrs["config"]``, TOML)."""
+    """The configuration stored in a result (``attrs["config"]``, TOML).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A gearpi result.
+
+    Returns
+    -------
+    gearpi.config.Config
+        The configuration the result was computed with.
+
+    Raises
+    ------
+    gearpi.errors.UnitsError
+        The result holds no readable config.
+    """
     try:
         return config_from_dict(tomllib.loads(ds.attrs["config"]))
     except (KeyError, tomllib.TOMLDecodeError, ConfigError) as err:
@@ -64,7 +80,26 @@ def result_config(ds: xr.Dataset) -> Config:
 
 def axis_scales(cfg: Config) -> dict[str, tuple[float, str, str]]:
     """``name -> (factor, CF unit, long name)`` for ``time`` and the state axes: the shown
-    value is ``factor * dimensionless value`` (table in the module docstring)."""
+    value is ``factor * dimensionless value`` (table in the module docstring).
+
+    Parameters
+    ----------
+    cfg : gearpi.config.Config
+        A configuration with a ``[physical]`` section.
+
+    Returns
+    -------
+    dict of str to (float, str, str)
+        For ``time``, ``x1``, ``x2`` and the filter states ``x3`` (``x4``): the factor from
+        model to shown units (time in ms, x1 in µm, x2 in mm/s, torque states in N m or
+        N m/s; 1 for a filter state without a torque scale), the CF unit string and the
+        long name.
+
+    Raises
+    ------
+    gearpi.errors.UnitsError
+        The config has no ``[physical]`` section.
+    """
     if cfg.physical is None:
         raise UnitsError("units error: the result's config has no [physical] section; "
                          "physical units need the gear data (see docs/physical.md)")
@@ -342,7 +377,25 @@ def axis_label(ds: xr.Dataset, name: str) -> str:
 
 
 def frequency_hz(omega, cfg: Config) -> np.ndarray:
-    """Dimensionless angular frequency -> Hz: ``f = omega omega_n / (2 pi)``."""
+    """Dimensionless angular frequency -> Hz: ``f = omega omega_n / (2 pi)``.
+
+    Parameters
+    ----------
+    omega : array_like
+        Angular frequencies in units of ``omega_n`` (dimensionless), any shape.
+    cfg : gearpi.config.Config
+        A configuration with a ``[physical]`` section (gives ``omega_n``).
+
+    Returns
+    -------
+    numpy.ndarray
+        The frequencies in Hz, shape of ``omega``.
+
+    Raises
+    ------
+    gearpi.errors.UnitsError
+        The config has no ``[physical]`` section.
+    """
     if cfg.physical is None:
         raise UnitsError("units error: the config has no [physical] section")
     return np.asarray(omega, dtype=float) * cfg.physical.build().scales().frequency

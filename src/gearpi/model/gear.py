@@ -50,7 +50,20 @@ class GearParams(NamedTuple):
 
 @nb.njit(cache=True, inline="always")
 def backlash(q, enabled):
-    """Backlash function f(q), eq. (2); ``f(q) = q`` when backlash is disabled (linear model)."""
+    """Backlash function f(q), eq. (2); ``f(q) = q`` when backlash is disabled (linear model).
+
+    Parameters
+    ----------
+    q : float
+        Displacement ``x1`` over half the backlash (dimensionless).
+    enabled : bool
+        Whether the backlash is modelled.
+
+    Returns
+    -------
+    float
+        ``f(q)``, in units of half the backlash.
+    """
     if not enabled:
         return q
     if q > 1.0:
@@ -63,7 +76,18 @@ def backlash(q, enabled):
 @nb.njit(cache=True, inline="always")
 def backlash_region(q):
     """Regime of the backlash function, eq. (2): 1 in contact (q > 1), -1 back side (q < -1),
-    0 inside the backlash (|q| <= 1)."""
+    0 inside the backlash (|q| <= 1).
+
+    Parameters
+    ----------
+    q : float
+        Displacement ``x1`` over half the backlash (dimensionless).
+
+    Returns
+    -------
+    int
+        1, -1 or 0.
+    """
     if q > 1.0:
         return 1
     if q < -1.0:
@@ -80,6 +104,20 @@ def mesh_stiffness_piece(t, tref, p):
     its period) is the one containing ``tref``, continued analytically to ``t``: a time step that
     never straddles a switch evaluates all its stages with ``tref`` = its midpoint, so a stage at
     the step's end sees the left limit of a jump, not the value after it.
+
+    Parameters
+    ----------
+    t : float
+        Dimensionless time (units of ``1/omega_n``).
+    tref : float
+        Dimensionless time that selects the piece of a table law (unused otherwise).
+    p : GearParams
+        The packed model numbers (:meth:`GearModel.params`).
+
+    Returns
+    -------
+    float
+        The dimensionless stiffness ``k_h`` (mean 1 for the paper's laws).
     """
     if p.k_kind == STIFF_CONSTANT:
         return p.k_mean
@@ -105,13 +143,41 @@ def mesh_stiffness_piece(t, tref, p):
 
 @nb.njit(cache=True, inline="always")
 def mesh_stiffness(t, p):
-    """Mesh stiffness k_h(t) (right-continuous at the switches of a table), eq. (22)."""
+    """Mesh stiffness k_h(t) (right-continuous at the switches of a table), eq. (22).
+
+    Parameters
+    ----------
+    t : float
+        Dimensionless time (units of ``1/omega_n``).
+    p : GearParams
+        The packed model numbers (:meth:`GearModel.params`).
+
+    Returns
+    -------
+    float
+        The dimensionless stiffness ``k_h(t)``.
+    """
     return mesh_stiffness_piece(t, t, p)
 
 
 @nb.njit(cache=True, inline="always")
 def loading(t, fs, p):
-    """Loading L(t, F_s) of case A, B, C or D (eqs. 3-6 with ``A = F_ah c``)."""
+    """Loading L(t, F_s) of case A, B, C or D (eqs. 3-6 with ``A = F_ah c``).
+
+    Parameters
+    ----------
+    t : float
+        Dimensionless time (units of ``1/omega_n``).
+    fs : float
+        The noise ``F_s`` (the filter output; dimensionless).
+    p : GearParams
+        The packed model numbers (:meth:`GearModel.params`).
+
+    Returns
+    -------
+    float
+        The dimensionless loading ``L(t, F_s)``.
+    """
     if p.case == 0:
         return p.F_m + p.lam * fs + p.F_ah * p.c * math.cos(p.Omega_h * t)
     if p.case == 1:
@@ -124,20 +190,73 @@ def loading(t, fs, p):
 @nb.njit(cache=True, inline="always")
 def gear_accel_piece(t, tref, x1, x2, fs, p):
     """Acceleration dx2/dt = L(t, F_s) - 2 zeta x2 - k_h(t) f(x1), eq. (8) second line, with
-    the stiffness on the piece containing ``tref`` (see :func:`mesh_stiffness_piece`)."""
+    the stiffness on the piece containing ``tref`` (see :func:`mesh_stiffness_piece`).
+
+    Parameters
+    ----------
+    t : float
+        Dimensionless time (units of ``1/omega_n``).
+    tref : float
+        Dimensionless time that selects the stiffness piece.
+    x1 : float
+        Displacement over half the backlash.
+    x2 : float
+        Its velocity (dimensionless).
+    fs : float
+        The noise ``F_s``.
+    p : GearParams
+        The packed model numbers (:meth:`GearModel.params`).
+
+    Returns
+    -------
+    float
+        ``dx2/dt`` (dimensionless).
+    """
     k = mesh_stiffness_piece(t, tref, p)
     return loading(t, fs, p) - 2.0 * p.zeta * x2 - k * backlash(x1, p.backlash)
 
 
 @nb.njit(cache=True, inline="always")
 def gear_accel(t, x1, x2, fs, p):
-    """Acceleration dx2/dt = L(t, F_s) - 2 zeta x2 - k_h(t) f(x1), eq. (8) second line."""
+    """Acceleration dx2/dt = L(t, F_s) - 2 zeta x2 - k_h(t) f(x1), eq. (8) second line.
+
+    Parameters
+    ----------
+    t : float
+        Dimensionless time (units of ``1/omega_n``).
+    x1 : float
+        Displacement over half the backlash.
+    x2 : float
+        Its velocity (dimensionless).
+    fs : float
+        The noise ``F_s``.
+    p : GearParams
+        The packed model numbers (:meth:`GearModel.params`).
+
+    Returns
+    -------
+    float
+        ``dx2/dt`` (dimensionless).
+    """
     return gear_accel_piece(t, t, x1, x2, fs, p)
 
 
 @nb.njit(cache=True)
 def white_noise_gain(t, p):
-    """Factor multiplying white noise N_t in dx2 (white-noise model, cases A and B only)."""
+    """Factor multiplying white noise N_t in dx2 (white-noise model, cases A and B only).
+
+    Parameters
+    ----------
+    t : float
+        Dimensionless time (units of ``1/omega_n``).
+    p : GearParams
+        The packed model numbers (:meth:`GearModel.params`).
+
+    Returns
+    -------
+    float
+        ``lam`` (case A) or ``lam c cos(Omega_h t)`` (case B).
+    """
     if p.case == 0:
         return p.lam
     return p.lam * p.c * math.cos(p.Omega_h * t)
@@ -146,7 +265,22 @@ def white_noise_gain(t, p):
 @nb.njit(cache=True)
 def white_noise_variance(t, h, p):
     """Variance of ``int_t^{t+h} g(s) dW(s)`` with ``g`` = :func:`white_noise_gain` (exact):
-    ``lam^2 h`` (case A) or ``lam^2 c^2 int cos^2(Omega_h s) ds`` (case B)."""
+    ``lam^2 h`` (case A) or ``lam^2 c^2 int cos^2(Omega_h s) ds`` (case B).
+
+    Parameters
+    ----------
+    t : float
+        Dimensionless time (units of ``1/omega_n``).
+    h : float
+        The step length (dimensionless time).
+    p : GearParams
+        The packed model numbers (:meth:`GearModel.params`).
+
+    Returns
+    -------
+    float
+        The variance of the noise increment of ``x2``.
+    """
     if p.case == 0:
         return p.lam * p.lam * h
     w = p.Omega_h
@@ -161,7 +295,21 @@ def _accel_loop(t, x1, x2, fs, p, out):
 
 
 def gear_accel_array(t, x1, x2, fs, p: GearParams) -> np.ndarray:
-    """:func:`gear_accel` on broadcast numpy arrays (same kernel, looped in numba)."""
+    """:func:`gear_accel` on broadcast numpy arrays (same kernel, looped in numba).
+
+    Parameters
+    ----------
+    t, x1, x2, fs : array_like
+        Dimensionless time, displacement over half the backlash, velocity and noise
+        ``F_s``; broadcast against each other.
+    p : GearParams
+        The packed model numbers (:meth:`GearModel.params`).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``dx2/dt``, of the broadcast shape.
+    """
     t, x1, x2, fs = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (t, x1, x2, fs)))
     out = np.empty(t.size)
     _accel_loop(t.ravel(), x1.ravel(), x2.ravel(), fs.ravel(), p, out)
@@ -175,7 +323,20 @@ def _backlash_loop(q, enabled, out):
 
 
 def backlash_array(q, enabled: bool) -> np.ndarray:
-    """:func:`backlash` on a numpy array (same kernel, looped in numba)."""
+    """:func:`backlash` on a numpy array (same kernel, looped in numba).
+
+    Parameters
+    ----------
+    q : array_like
+        Displacements over half the backlash, any shape.
+    enabled : bool
+        Whether the backlash is modelled.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``f(q)``, shape of ``q``.
+    """
     q = np.asarray(q, dtype=float)
     out = np.empty(q.size)
     _backlash_loop(q.ravel(), enabled, out)
@@ -189,7 +350,20 @@ def _stiffness_loop(t, p, out):
 
 
 def mesh_stiffness_array(t, p: GearParams) -> np.ndarray:
-    """:func:`mesh_stiffness` on a numpy array of times."""
+    """:func:`mesh_stiffness` on a numpy array of times.
+
+    Parameters
+    ----------
+    t : array_like
+        Dimensionless times, any shape.
+    p : GearParams
+        The packed model numbers (:meth:`GearModel.params`).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``k_h(t)``, shape of ``t``.
+    """
     t = np.asarray(t, dtype=float)
     out = np.empty(t.size)
     _stiffness_loop(t.ravel(), p, out)
@@ -210,26 +384,87 @@ class Stiffness:
     @classmethod
     def square(cls, low: float = 0.8, high: float = 1.2, duty: float = 0.5) -> Stiffness:
         """Square wave, eq. (22): ``low`` on the first ``duty`` of each mesh period, then
-        ``high``."""
+        ``high``.
+
+        Parameters
+        ----------
+        low, high : float
+            The dimensionless stiffness on the two parts of the period.
+        duty : float
+            The fraction of the mesh period, in (0, 1), at ``low``.
+
+        Returns
+        -------
+        Stiffness
+            A piecewise-constant table law.
+        """
         return cls(STIFF_TABLE_CONSTANT, knots=(0.0, duty), values=(low, high))
 
     @classmethod
     def constant(cls, value: float = 1.0) -> Stiffness:
+        """Constant stiffness.
+
+        Parameters
+        ----------
+        value : float
+            The dimensionless stiffness.
+
+        Returns
+        -------
+        Stiffness
+            The constant law.
+        """
         return cls(STIFF_CONSTANT, mean=value)
 
     @classmethod
     def harmonic(cls, mean: float = 1.0, eps: float = 0.2) -> Stiffness:
-        """``mean (1 + eps cos(Omega_h t))``."""
+        """``mean (1 + eps cos(Omega_h t))``.
+
+        Parameters
+        ----------
+        mean : float
+            The dimensionless mean stiffness.
+        eps : float
+            The relative amplitude of the harmonic.
+
+        Returns
+        -------
+        Stiffness
+            The harmonic law.
+        """
         return cls(STIFF_HARMONIC, mean=mean, eps=eps)
 
     @classmethod
     def table(cls, phase, values, interpolation: str = "constant") -> Stiffness:
-        """Periodic table: ``phase`` in fractions of the mesh period (increasing, from 0)."""
+        """Periodic table: ``phase`` in fractions of the mesh period (increasing, from 0).
+
+        Parameters
+        ----------
+        phase : sequence of float
+            The knots, shape ``(n,)``, in fractions of the mesh period in ``[0, 1)``,
+            increasing, ``phase[0] == 0``.
+        values : sequence of float
+            The dimensionless stiffness at (from) each knot, shape ``(n,)``.
+        interpolation : {"constant", "linear"}
+            Piecewise constant from each knot, or linear between knots (periodically).
+
+        Returns
+        -------
+        Stiffness
+            The table law.
+        """
         kind = STIFF_TABLE_CONSTANT if interpolation == "constant" else STIFF_TABLE_LINEAR
         return cls(kind, knots=tuple(map(float, phase)), values=tuple(map(float, values)))
 
     def switch_phases(self) -> np.ndarray:
-        """Phases (fractions of a period) where k_h jumps (or kinks, for a linear table)."""
+        """Phases (fractions of a period) where k_h jumps (or kinks, for a linear table).
+
+        Returns
+        -------
+        numpy.ndarray
+            The knots, shape ``(n,)``, in fractions of the mesh period; empty for a constant
+            or harmonic law, or a one-knot table.
+        """
         if self.kind in (STIFF_TABLE_CONSTANT, STIFF_TABLE_LINEAR) and len(self.knots) > 1:
             return np.asarray(self.knots)
         return np.empty(0)
@@ -266,6 +501,14 @@ class GearModel:
         return 1.0 if self.excitation == "force" else self.Omega_h**2
 
     def params(self) -> GearParams:
+        """The model packed for the numba kernels.
+
+        Returns
+        -------
+        GearParams
+            The numbers of this model, with the case as its index 0..3 and the stiffness
+            table as float64 arrays.
+        """
         s = self.stiffness
         return GearParams(
             float(self.zeta), float(self.F_m), float(self.F_ah), float(self.c),
@@ -275,7 +518,18 @@ class GearModel:
         )
 
     def switch_times(self, t0: float, t1: float) -> np.ndarray:
-        """Times in the open interval ``(t0, t1)`` where the stiffness switches (sorted)."""
+        """Times in the open interval ``(t0, t1)`` where the stiffness switches (sorted).
+
+        Parameters
+        ----------
+        t0, t1 : float
+            The interval, in dimensionless time (units of ``1/omega_n``).
+
+        Returns
+        -------
+        numpy.ndarray
+            The switch times, shape ``(k,)``, dimensionless; empty without a table law.
+        """
         phases = self.stiffness.switch_phases()
         if phases.size == 0:
             return np.empty(0)

@@ -45,18 +45,52 @@ class NoiseFilter:
     # -- constructors ---------------------------------------------------------------------
     @classmethod
     def white(cls) -> NoiseFilter:
+        """White noise (no filter state).
+
+        Returns
+        -------
+        NoiseFilter
+            ``kind="white"``.
+        """
         return cls("white", 0.0, 0.0, 1.0)
 
     @classmethod
     def first_order_equal_energy(cls, alpha: float, variance: float = 1.0) -> NoiseFilter:
-        """First-order filter with stationary variance ``gamma**2 / (2 alpha) = variance``."""
+        """First-order filter with stationary variance ``gamma**2 / (2 alpha) = variance``.
+
+        Parameters
+        ----------
+        alpha : float
+            The filter's rate, eq. (7), in units of ``omega_n``.
+        variance : float
+            The stationary variance of F_s (dimensionless).
+
+        Returns
+        -------
+        NoiseFilter
+            The first-order filter.
+        """
         return cls("first_order", alpha, 0.0, math.sqrt(2.0 * alpha * variance))
 
     @classmethod
     def second_order_equal_energy(
         cls, alpha: float, beta: float, variance: float = 1.0
     ) -> NoiseFilter:
-        """Second-order filter with ``Var F = gamma**2 / (2 beta) = variance``."""
+        """Second-order filter with ``Var F = gamma**2 / (2 beta) = variance``.
+
+        Parameters
+        ----------
+        alpha, beta : float
+            The filter's coefficients, eq. (10) (the PSD peaks near ``sqrt(alpha)``, in units
+            of ``omega_n``; ``beta`` sets its width).
+        variance : float
+            The stationary variance of F_s (dimensionless).
+
+        Returns
+        -------
+        NoiseFilter
+            The second-order filter.
+        """
         return cls("second_order", alpha, beta, math.sqrt(2.0 * beta * variance))
 
     # -- linear-system form ---------------------------------------------------------------
@@ -88,6 +122,13 @@ class NoiseFilter:
         return np.zeros(0)
 
     def params(self) -> FilterParams:
+        """The filter packed for the numba kernels.
+
+        Returns
+        -------
+        FilterParams
+            ``nf``, the drift embedded in a 2 x 2 array, and ``out``.
+        """
         A = np.zeros((2, 2))
         n = self.n_states
         A[:n, :n] = self.drift_matrix
@@ -96,7 +137,19 @@ class NoiseFilter:
     # -- statistics -----------------------------------------------------------------------
     def psd(self, omega) -> np.ndarray:
         """Two-sided PSD of F_s, eq. (9) (first order) or eq. (12) (second order); white
-        noise has ``1 / (2 pi)``. Integrates over the real line to :attr:`variance`."""
+        noise has ``1 / (2 pi)``. Integrates over the real line to :attr:`variance`.
+
+        Parameters
+        ----------
+        omega : array_like
+            Angular frequencies in units of ``omega_n``, any shape.
+
+        Returns
+        -------
+        numpy.ndarray
+            The PSD (variance of F_s per unit of dimensionless angular frequency), shape of
+            ``omega``.
+        """
         w2 = np.asarray(omega, dtype=float) ** 2
         g2 = self.gamma**2 / (2.0 * math.pi)
         if self.kind == "first_order":
@@ -120,7 +173,14 @@ class NoiseFilter:
         return math.sqrt(self.alpha) if self.kind == "second_order" else 0.0
 
     def stationary_covariance(self) -> np.ndarray:
-        """Solution P of the Lyapunov equation ``A P + P A^T + b b^T = 0``, shape (nf, nf)."""
+        """Solution P of the Lyapunov equation ``A P + P A^T + b b^T = 0``, shape (nf, nf).
+
+        Returns
+        -------
+        numpy.ndarray
+            The stationary covariance of the filter state, shape ``(nf, nf)`` (``(0, 0)`` for
+            white noise).
+        """
         A, b = self.drift_matrix, self.diffusion_vector
         if A.size == 0:
             return np.zeros((0, 0))
@@ -131,6 +191,17 @@ class NoiseFilter:
 
         ``Phi = expm(A dt)``, ``Q = int_0^dt expm(A s) b b^T expm(A s)^T ds`` by Van Loan's
         block exponential (accurate also for ``dt`` much smaller than the filter's time scale).
+
+        Parameters
+        ----------
+        dt : float
+            The time step (dimensionless time, units of ``1/omega_n``).
+
+        Returns
+        -------
+        Phi, Q : numpy.ndarray
+            The transition matrix and the covariance of the increment, each of shape
+            ``(nf, nf)`` (``(0, 0)`` for white noise).
         """
         if self.n_states == 0:
             return np.zeros((0, 0)), np.zeros((0, 0))
@@ -140,7 +211,23 @@ class NoiseFilter:
 def van_loan(A: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact transition ``(Phi, Q)`` over ``h`` of the linear SDE ``dy = A y dt + b dW``
     (A: (n, n), b: (n,)): ``Phi = expm(A h)``, ``Q = int_0^h expm(A s) b b^T expm(A s)^T ds``,
-    from one block exponential (Van Loan 1978)."""
+    from one block exponential (Van Loan 1978).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        The drift matrix, shape ``(n, n)``.
+    b : numpy.ndarray
+        The diffusion vector, shape ``(n,)``.
+    h : float
+        The time step (dimensionless time).
+
+    Returns
+    -------
+    Phi, Q : numpy.ndarray
+        The transition matrix and the (symmetrised) covariance of the increment, shape
+        ``(n, n)`` each.
+    """
     n = A.shape[0]
     M = np.zeros((2 * n, 2 * n))
     M[:n, :n] = -A

@@ -124,16 +124,76 @@ class TorqueNoise:
 
     @classmethod
     def white(cls, psd: float) -> TorqueNoise:
+        """White torque noise.
+
+        Parameters
+        ----------
+        psd : float
+            The flat one-sided PSD level, (N m)^2/Hz.
+
+        Returns
+        -------
+        TorqueNoise
+
+        Raises
+        ------
+        ValueError
+            A value is not a finite number > 0, or the rms/psd choice is not exactly one.
+        """
         return cls("white", psd=psd)
 
     @classmethod
     def first_order(cls, bandwidth: float, rms: float | None = None,
                     psd: float | None = None) -> TorqueNoise:
+        """First-order (low-pass) torque noise.
+
+        Parameters
+        ----------
+        bandwidth : float
+            The corner (half-power) frequency, Hz.
+        rms : float, optional
+            RMS torque ``sigma_T``, N m.
+        psd : float, optional
+            One-sided PSD level, (N m)^2/Hz. Exactly one of ``rms`` and ``psd``.
+            For this kind ``psd`` is the level ``G(0)``.
+
+        Returns
+        -------
+        TorqueNoise
+
+        Raises
+        ------
+        ValueError
+            A value is not a finite number > 0, or the rms/psd choice is not exactly one.
+        """
         return cls("first_order", rms=rms, psd=psd, bandwidth=bandwidth)
 
     @classmethod
     def second_order(cls, centre: float, bandwidth: float, rms: float | None = None,
                      psd: float | None = None) -> TorqueNoise:
+        """Second-order (band-pass) torque noise.
+
+        Parameters
+        ----------
+        centre : float
+            The peak frequency ``f_0``, Hz.
+        bandwidth : float
+            The half-power bandwidth, Hz.
+        rms : float, optional
+            RMS torque ``sigma_T``, N m.
+        psd : float, optional
+            One-sided PSD level, (N m)^2/Hz. Exactly one of ``rms`` and ``psd``.
+            For this kind ``psd`` is the peak level ``G(f_0)``.
+
+        Returns
+        -------
+        TorqueNoise
+
+        Raises
+        ------
+        ValueError
+            A value is not a finite number > 0, or the rms/psd choice is not exactly one.
+        """
         return cls("second_order", rms=rms, psd=psd, bandwidth=bandwidth, centre=centre)
 
     @property
@@ -186,7 +246,14 @@ class Dimensionless:
     stiffness_variation: float | None = None
 
     def model_values(self) -> dict[str, float | str]:
-        """The ``[model]`` keys this fixes (``noise_intensity`` only with a noise)."""
+        """The ``[model]`` keys this fixes (``noise_intensity`` only with a noise).
+
+        Returns
+        -------
+        dict of str to float or str
+            ``zeta``, ``F_m``, ``F_ah``, ``Omega_h``, ``excitation`` (and
+            ``noise_intensity``), all dimensionless.
+        """
         out = {"zeta": self.zeta, "F_m": self.F_m, "F_ah": self.F_ah,
                "Omega_h": self.Omega_h, "excitation": self.excitation}
         if self.noise_intensity is not None:
@@ -194,7 +261,13 @@ class Dimensionless:
         return out
 
     def noise_values(self) -> dict[str, float | str]:
-        """The ``[noise]`` keys this fixes (empty without a noise; white: only ``kind``)."""
+        """The ``[noise]`` keys this fixes (empty without a noise; white: only ``kind``).
+
+        Returns
+        -------
+        dict of str to float or str
+            ``kind``, ``alpha``, ``gamma`` (and ``beta`` for the second order), dimensionless.
+        """
         if self.noise is None:
             return {}
         if self.noise.kind == "white":
@@ -207,13 +280,39 @@ class Dimensionless:
 
 def equivalent_mass(I_g1: float, I_g2: float, d_g1: float, d_g2: float) -> float:
     """``m_c1 = 4 I_g1 I_g2 / (d_g2^2 I_g1 + d_g1^2 I_g2)``, eq. (A5a), in kg
-    (inertias in kg m^2, base-circle diameters in m)."""
+    (inertias in kg m^2, base-circle diameters in m).
+
+    Parameters
+    ----------
+    I_g1, I_g2 : float
+        Rotary inertias of pinion and gear, kg m^2.
+    d_g1, d_g2 : float
+        Base-circle diameters of pinion and gear, m.
+
+    Returns
+    -------
+    float
+        The equivalent mass ``m_c1``, kg.
+    """
     return 4.0 * I_g1 * I_g2 / (d_g2**2 * I_g1 + d_g1**2 * I_g2)
 
 
 def mesh_frequency(speed_rpm: float, z_g1: int) -> float:
     """Mesh angular frequency ``Omega_bar_h = 2 pi z_g1 n_g1 / 60`` in rad/s (pinion speed
-    ``n_g1`` in rpm, ``z_g1`` pinion teeth)."""
+    ``n_g1`` in rpm, ``z_g1`` pinion teeth).
+
+    Parameters
+    ----------
+    speed_rpm : float
+        Pinion speed ``n_g1``, rev/min.
+    z_g1 : int
+        Number of pinion teeth.
+
+    Returns
+    -------
+    float
+        ``Omega_bar_h``, rad/s.
+    """
     return 2.0 * math.pi * z_g1 * speed_rpm / 60.0
 
 
@@ -338,7 +437,15 @@ class GearPhysical:
         return mesh_frequency(self.speed_rpm, self.z_g1)
 
     def scales(self) -> Scales:
-        """The SI units of the dimensionless quantities (text after eq. A10)."""
+        """The SI units of the dimensionless quantities (text after eq. A10).
+
+        Returns
+        -------
+        Scales
+            Length ``b`` (m), time ``1/omega_n`` (s), velocity ``b omega_n`` (m/s),
+            ``omega_n`` (rad/s), force ``b k_hm`` (N), ``m_c1`` (kg) and the torque unit
+            ``sigma_T`` (N m; None without a filtered torque noise).
+        """
         wn = self.omega_n
         sigma = self.noise.sigma if self.noise is not None else math.inf
         return Scales(length=self.b, time=1.0 / wn, velocity=self.b * wn, omega_n=wn,
@@ -346,7 +453,23 @@ class GearPhysical:
                       torque=sigma if math.isfinite(sigma) else None)
 
     def dimensionless(self, excitation: str = "force") -> Dimensionless:
-        """zeta, F_m, F_ah, Omega_h, lambda and the filter (module docstring, A5-A11)."""
+        """zeta, F_m, F_ah, Omega_h, lambda and the filter (module docstring, A5-A11).
+
+        Parameters
+        ----------
+        excitation : {"force", "transmission_error"}
+            The convention for ``F_ah`` (``c = 1`` or ``c = Omega_h**2``, docs/model.md).
+
+        Returns
+        -------
+        Dimensionless
+            The dimensionless numbers of this gear pair.
+
+        Raises
+        ------
+        ValueError
+            ``excitation`` is not one of the two conventions.
+        """
         if excitation not in EXCITATIONS:
             raise ValueError(f"excitation = {excitation!r}: allowed: {EXCITATIONS}")
         wn, force = self.omega_n, self.b * self.k_hm
@@ -385,7 +508,38 @@ class GearPhysical:
         whose :meth:`dimensionless` is ``dim`` (inverts A5-A11). ``damping``: store ``"c_h"``
         or ``"damping_ratio"``; ``noise_level``: store ``"rms"`` or ``"psd"`` (filtered
         noise; white noise always has ``psd``). A filtered ``dim.noise`` must have unit
-        variance (our normalisation)."""
+        variance (our normalisation).
+
+        Parameters
+        ----------
+        dim : Dimensionless
+            The dimensionless numbers to reproduce.
+        I_g1, I_g2 : float
+            Rotary inertias, kg m^2.
+        d_g1, d_g2 : float
+            Base-circle diameters, m.
+        k_hm : float
+            Mean mesh stiffness, N/m.
+        b : float
+            Half backlash, m.
+        z_g1 : int
+            Number of pinion teeth.
+        damping : {"c_h", "damping_ratio"}
+            Which damping input to store.
+        noise_level : {"rms", "psd"}
+            Which level of a filtered torque noise to store.
+
+        Returns
+        -------
+        GearPhysical
+            The gear pair (speed in rev/min, mean torque in N m, ``e_a`` in m).
+
+        Raises
+        ------
+        ValueError
+            A filtered ``dim.noise`` without unit variance, or a derived value that the
+            constructor refuses.
+        """
         m = equivalent_mass(I_g1, I_g2, d_g1, d_g2)
         wn, force = math.sqrt(k_hm / m), b * k_hm
         te = dim.F_ah / dim.Omega_h**2 if dim.excitation == "force" else dim.F_ah
@@ -419,7 +573,20 @@ def _torque_noise(dim: Dimensionless, wn: float, torque_unit: float, level: str)
 
 def describe(phys: GearPhysical, excitation: str = "force") -> str:
     """A few lines: the derived equivalent mass, scales and dimensionless numbers, with units
-    (what ``gearpi physical`` prints)."""
+    (what ``gearpi physical`` prints).
+
+    Parameters
+    ----------
+    phys : GearPhysical
+        The gear pair.
+    excitation : {"force", "transmission_error"}
+        The convention for ``F_ah``.
+
+    Returns
+    -------
+    str
+        The lines, joined by newlines.
+    """
     d, s = phys.dimensionless(excitation), phys.scales()
     lines = [
         f"m_c1            = {s.m_c1:.6g} kg  (A5a)",
@@ -450,7 +617,21 @@ def describe(phys: GearPhysical, excitation: str = "force") -> str:
 
 def derived_attrs(phys: GearPhysical) -> dict[str, float]:
     """Flat ``physical_*`` attributes (SI) for a result Dataset: ``m_c1`` (kg), ``omega_n``
-    (rad/s), scales and the mean mesh force."""
+    (rad/s), scales and the mean mesh force.
+
+    Parameters
+    ----------
+    phys : GearPhysical
+        The gear pair.
+
+    Returns
+    -------
+    dict of str to float
+        ``physical_m_c1_kg``, ``physical_omega_n_rad_s``, the length (m), time (s),
+        velocity (m/s) and force (N) units, the mesh frequency (Hz), the mean mesh force (N)
+        and, with a filtered torque noise, ``physical_torque_unit_N_m``; each key names its
+        SI unit.
+    """
     s = phys.scales()
     out = {"physical_m_c1_kg": s.m_c1, "physical_omega_n_rad_s": s.omega_n,
            "physical_length_unit_m": s.length, "physical_time_unit_s": s.time,

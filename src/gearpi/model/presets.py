@@ -31,7 +31,23 @@ PAPER_INITIAL = {"mean": (0.0, 0.0), "std": (0.5, 0.25)}
 
 
 def filter_preset(name: str) -> NoiseFilter:
-    """The unit-variance filter called ``name`` (a key of :data:`FILTER_PRESETS`)."""
+    """The unit-variance filter called ``name`` (a key of :data:`FILTER_PRESETS`).
+
+    Parameters
+    ----------
+    name : str
+        ``"F1"`` ... ``"F3"`` (first order), ``"F_alpha1"`` ... ``"F_beta3"`` (second order).
+
+    Returns
+    -------
+    NoiseFilter
+        The filter, with stationary variance 1 of F_s.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a preset.
+    """
     try:
         kind, alpha, beta = FILTER_PRESETS[name]
     except KeyError:

@@ -1,0 +1,78 @@
+"""Public functions carry numpydoc sections (issue 16): checked by ``numpydoc.validate``.
+
+Only the codes in ``CODES`` are enforced; numpydoc's style codes (summary line length,
+See Also, Examples, ...) are not.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+
+import pytest
+
+validate = pytest.importorskip("numpydoc.validate").validate
+
+#: modules whose public functions (and the public methods of their public classes) are
+#: checked. The rest of the package (gearpi.pi, gearpi.mcs, api, problem, options, guards,
+#: first_passage, reliability, exact, defaults, model.sde, ...) is to be added next.
+MODULES = (
+    "gearpi.analysis",
+    "gearpi.config",
+    "gearpi.errors",
+    "gearpi.io",
+    "gearpi.schedule",
+    "gearpi.units",
+    "gearpi.model.gear",
+    "gearpi.model.noise",
+    "gearpi.model.physical",
+    "gearpi.model.presets",
+    "gearpi.plot",
+    "gearpi.plot_first_passage",
+    "gearpi.plot_sweep",
+)
+#: GL08 no docstring, PR01 a parameter not documented, PR02 a documented parameter that does
+#: not exist, RT01 no Returns section for a function that returns something
+CODES = {"GL08", "PR01", "PR02", "RT01"}
+
+
+def _defined_here(obj, module) -> bool:
+    # numba's njit dispatchers carry the __module__ of the Python function they wrap, and
+    # numpydoc reads their signature and docstring through it (``py_func``)
+    return getattr(obj, "__module__", None) == module.__name__
+
+
+def public_names(module_name: str) -> list[str]:
+    """The dotted names of the public functions and methods of ``module_name``."""
+    module = importlib.import_module(module_name)
+    names = []
+    for name, obj in vars(module).items():
+        if name.startswith("_") or not _defined_here(obj, module):
+            continue
+        if inspect.isclass(obj):
+            if issubclass(obj, BaseException) or hasattr(obj, "_fields"):
+                continue  # exceptions and named tuples: no methods of their own
+            for meth, member in vars(obj).items():
+                if meth.startswith("_"):
+                    continue
+                func = member.__func__ if isinstance(member, (classmethod, staticmethod)) \
+                    else member
+                if inspect.isfunction(func):
+                    names.append(f"{module_name}.{name}.{meth}")
+        elif callable(obj):
+            names.append(f"{module_name}.{name}")
+    return names
+
+
+NAMES = [n for m in MODULES for n in public_names(m)]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_numpydoc_sections(name):
+    errors = [f"{code}: {msg}" for code, msg in validate(name)["errors"] if code in CODES]
+    assert not errors, f"{name}: " + "; ".join(errors)
+
+
+def test_the_check_finds_the_functions():
+    assert "gearpi.model.gear.backlash" in NAMES  # an njit dispatcher
+    assert "gearpi.analysis.l1_distance" in NAMES
