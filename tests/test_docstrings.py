@@ -18,10 +18,16 @@ validate = pytest.importorskip("numpydoc.validate").validate
 #: first_passage, reliability, exact, defaults, model.sde, ...) is to be added next.
 MODULES = (
     "gearpi.analysis",
+    "gearpi.checkpoint",
+    "gearpi.cluster",
     "gearpi.config",
+    "gearpi.deterministic",
     "gearpi.errors",
+    "gearpi.grid",
     "gearpi.io",
     "gearpi.schedule",
+    "gearpi.stationary",
+    "gearpi.sweep",
     "gearpi.units",
     "gearpi.model.gear",
     "gearpi.model.noise",
@@ -30,6 +36,11 @@ MODULES = (
     "gearpi.plot",
     "gearpi.plot_first_passage",
     "gearpi.plot_sweep",
+    "gearpi.paper.cache",
+    "gearpi.paper.catalogue",
+    "gearpi.paper.figures",
+    "gearpi.paper.report",
+    "gearpi.paper.runner",
 )
 #: GL08 no docstring, PR01 a parameter not documented, PR02 a documented parameter that does
 #: not exist, RT01 no Returns section for a function that returns something
@@ -50,8 +61,6 @@ def public_names(module_name: str) -> list[str]:
         if name.startswith("_") or not _defined_here(obj, module):
             continue
         if inspect.isclass(obj):
-            if issubclass(obj, BaseException) or hasattr(obj, "_fields"):
-                continue  # exceptions and named tuples: no methods of their own
             for meth, member in vars(obj).items():
                 if meth.startswith("_"):
                     continue

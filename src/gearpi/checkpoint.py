@@ -47,11 +47,38 @@ _META = "__meta__"
 
 
 def config_hash(config_toml: str, method: str) -> str:
-    """SHA-256 (hex) of the method and the full TOML config: the identity of a run."""
+    """SHA-256 (hex) of the method and the full TOML config: the identity of a run.
+
+    Parameters
+    ----------
+    config_toml : str
+        The run's full configuration as TOML (:meth:`gearpi.config.Config.to_toml`).
+    method : str
+        The method of the run.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
     return hashlib.sha256(f"{method}\n{config_toml}".encode()).hexdigest()
 
 
 def header_for(config_toml: str, method: str) -> dict:
+    """The header a checkpoint of this run carries (and must carry to be resumed).
+
+    Parameters
+    ----------
+    config_toml : str
+        The run's full configuration as TOML (:meth:`gearpi.config.Config.to_toml`).
+    method : str
+        The method of the run.
+
+    Returns
+    -------
+    dict
+        ``format``, ``gearpi_version``, ``method`` and ``config_hash`` (:func:`config_hash`).
+    """
     return {"format": FORMAT_VERSION, "gearpi_version": __version__, "method": method,
             "config_hash": config_hash(config_toml, method)}
 
@@ -72,7 +99,20 @@ def _fsync_dir(folder: Path) -> None:
 
 def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path``: temporary file in the same folder, fsync, rename, fsync of
-    the folder. On any failure the temporary file is removed and ``path`` is untouched."""
+    the folder. On any failure the temporary file is removed and ``path`` is untouched.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file (its folder is created).
+    data : bytes
+        The content.
+
+    Raises
+    ------
+    OSError
+        The write failed (``path`` is then untouched).
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -89,7 +129,24 @@ def write_atomic(path: Path, data: bytes) -> None:
 
 
 def save_npz(path: Path, header: dict, arrays: dict[str, np.ndarray], meta: dict) -> None:
-    """Serialise to memory (``np.savez``, no pickle), then :func:`write_atomic`."""
+    """Serialise to memory (``np.savez``, no pickle), then :func:`write_atomic`.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The checkpoint file.
+    header : dict
+        The run's header (:func:`header_for`), stored as JSON.
+    arrays : dict of str to numpy.ndarray
+        The engine's state, any shapes.
+    meta : dict
+        JSON-able scalars of the state (step, time, ...).
+
+    Raises
+    ------
+    OSError
+        The write failed.
+    """
     buf = io.BytesIO()
     np.savez(buf, **{_HEADER: np.array(json.dumps(header)), _META: np.array(json.dumps(meta))},
              **{k: np.asarray(v) for k, v in arrays.items()})
@@ -97,7 +154,27 @@ def save_npz(path: Path, header: dict, arrays: dict[str, np.ndarray], meta: dict
 
 
 def load_npz(path: Path) -> tuple[dict, dict[str, np.ndarray], dict]:
-    """``(header, arrays, meta)`` of a checkpoint file; :class:`CheckpointError` if damaged."""
+    """``(header, arrays, meta)`` of a checkpoint file; :class:`CheckpointError` if damaged.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        A file written by :func:`save_npz`.
+
+    Returns
+    -------
+    header : dict
+        The stored header.
+    arrays : dict of str to numpy.ndarray
+        The stored arrays.
+    meta : dict
+        The stored scalars.
+
+    Raises
+    ------
+    gearpi.errors.CheckpointRefused
+        The file is not a readable checkpoint.
+    """
     try:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(str(z[_HEADER]))
@@ -111,7 +188,22 @@ def load_npz(path: Path) -> tuple[dict, dict[str, np.ndarray], dict]:
 
 
 def check_header(path: Path, found: dict, wanted: dict) -> None:
-    """Refuse (one line) a checkpoint whose header is not the current run's."""
+    """Refuse (one line) a checkpoint whose header is not the current run's.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The checkpoint file (for the message).
+    found : dict
+        Its header.
+    wanted : dict
+        The current run's header (:func:`header_for`).
+
+    Raises
+    ------
+    gearpi.errors.CheckpointRefused
+        The format, gearpi version, method or config differs.
+    """
     for key, what in (("format", "checkpoint format"), ("gearpi_version", "gearpi version"),
                       ("method", "method"), ("config_hash", "config")):
         if found.get(key) != wanted[key]:
@@ -132,7 +224,23 @@ class Every:
     @classmethod
     def parse(cls, text: str) -> Every:
         """``"100"`` (steps or chunks), ``"30s"``, ``"5m"``; ValueError with a one-line
-        message naming what is allowed."""
+        message naming what is allowed.
+
+        Parameters
+        ----------
+        text : str
+            The ``--checkpoint-every`` value.
+
+        Returns
+        -------
+        Every
+            ``steps`` for a bare integer, else ``seconds``.
+
+        Raises
+        ------
+        ValueError
+            Not a positive integer or a positive number of seconds or minutes.
+        """
         m = re.fullmatch(r"\s*(\d+(?:\.\d*)?)\s*([sm]?)\s*", str(text))
         if m is None or float(m.group(1)) <= 0 or (not m.group(2) and "." in m.group(1)):
             raise ValueError(f"--checkpoint-every = {text!r}: allowed: a positive integer "
@@ -175,9 +283,28 @@ class Checkpointer:
         return None if self.folder is None else self.folder / f"{self.method}.ckpt.npz"
 
     def exists(self) -> bool:
+        """Whether this run's checkpoint file exists.
+
+        Returns
+        -------
+        bool
+            False without a folder.
+        """
         return self.path is not None and self.path.is_file()
 
     def load(self) -> tuple[dict[str, np.ndarray], dict] | None:
+        """The saved state of this run, when resuming.
+
+        Returns
+        -------
+        tuple of (dict of str to numpy.ndarray, dict) or None
+            ``(arrays, meta)``, or None without ``resume`` or without a checkpoint file.
+
+        Raises
+        ------
+        gearpi.errors.CheckpointRefused
+            The file is damaged or was written for another run.
+        """
         if not (self.resume and self.exists()):
             return None
         header, arrays, meta = load_npz(self.path)
@@ -185,6 +312,25 @@ class Checkpointer:
         return arrays, meta
 
     def save(self, arrays: dict[str, np.ndarray], meta: dict) -> Path:
+        """Write the state (atomically) and restart the count towards the next save.
+
+        Parameters
+        ----------
+        arrays : dict of str to numpy.ndarray
+            The engine's state.
+        meta : dict
+            JSON-able scalars of the state.
+
+        Returns
+        -------
+        pathlib.Path
+            The checkpoint file.
+
+        Raises
+        ------
+        gearpi.errors.CheckpointError
+            The file could not be written (the previous checkpoint is intact).
+        """
         assert self.path is not None
         try:
             save_npz(self.path, self.header, arrays, meta)
@@ -197,12 +343,37 @@ class Checkpointer:
         return self.path
 
     def due(self) -> bool:
+        """Whether :attr:`every` steps (chunks) or seconds have passed since the last save.
+
+        Returns
+        -------
+        bool
+            True when a save is due.
+        """
         e = self.every
         return ((e.steps is not None and self._count >= e.steps)
                 or (e.seconds is not None and self.clock() - self._last >= e.seconds))
 
     def after_step(self, state_fn: Callable[[], tuple[dict, dict]], n: int = 1,
                    stats: dict | None = None) -> None:
+        """Count ``n`` steps (chunks), check ``stats``, save when due or signalled.
+
+        Parameters
+        ----------
+        state_fn : callable
+            Returns the state ``(arrays, meta)`` to save; called only when saving.
+        n : int
+            Steps (PI) or chunks (MCS) done since the last call.
+        stats : dict, optional
+            The step's statistics, for :attr:`guard`.
+
+        Raises
+        ------
+        gearpi.errors.Interrupted
+            A SIGINT or SIGTERM arrived (after saving, with a folder).
+        Exception
+            What :attr:`guard` raises (after saving, with a folder, if ``resumable``).
+        """
         self._count += n
         if self.guard is not None and stats is not None:
             try:
@@ -225,7 +396,13 @@ class Checkpointer:
     @contextlib.contextmanager
     def signals(self):
         """While inside: SIGINT and SIGTERM only set ``stop_signal`` (the engine stops at the
-        next step boundary, after saving); the previous handlers come back on exit."""
+        next step boundary, after saving); the previous handlers come back on exit.
+
+        Yields
+        ------
+        Checkpointer
+            ``self``.
+        """
         def handler(signum, _frame):
             self.stop_signal = signum
 

@@ -11,7 +11,20 @@ from contextlib import contextmanager
 def dask_client(workers: int | None, scheduler: str | None):
     """A ``dask.distributed.Client`` for the ``with`` block: to ``scheduler`` (an address) if
     given, else to a ``LocalCluster`` of ``workers`` processes on 127.0.0.1 (None: dask's
-    default); the client, and the cluster it started, are closed on leaving."""
+    default); the client, and the cluster it started, are closed on leaving.
+
+    Parameters
+    ----------
+    workers : int or None
+        Number of single-threaded worker processes of a local cluster.
+    scheduler : str or None
+        The address of a running scheduler (then ``workers`` is ignored).
+
+    Yields
+    ------
+    dask.distributed.Client
+        The client.
+    """
     from dask.distributed import Client, LocalCluster
 
     cluster = None

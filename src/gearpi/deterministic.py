@@ -351,6 +351,25 @@ class PeriodPieces:
 
     @classmethod
     def build(cls, gear: GearModel, steps_per_period: int) -> PeriodPieces:
+        """Cut ``gear``'s mesh period at its stiffness switches.
+
+        Parameters
+        ----------
+        gear : GearModel
+            The gear pair.
+        steps_per_period : int
+            RK4 steps per mesh period (>= 1), spread over the pieces between stiffness switches.
+
+        Returns
+        -------
+        PeriodPieces
+            The pieces, each with at least one step.
+
+        Raises
+        ------
+        ValueError
+            ``steps_per_period`` < 1.
+        """
         if steps_per_period < 1:
             raise ValueError(f"steps_per_period = {steps_per_period}: must be >= 1")
         tp = gear.t_p
@@ -361,6 +380,13 @@ class PeriodPieces:
         return cls(tp, edges[:-1].copy(), lengths / n, n)
 
     def args(self):
+        """The fields as the kernels take them.
+
+        Returns
+        -------
+        tuple
+            ``(t_p, start, h, n)``.
+        """
         return self.t_p, self.start, self.h, self.n
 
 
@@ -372,6 +398,26 @@ def poincare_map(gear: GearModel, x1, x2, n_periods: int = 1, *, steps_per_perio
     ``n_periods t_p``, and over the whole run ``q_min``, ``q_max`` and ``visited`` (bit set:
     1 q > 1, 2 |q| <= 1, 4 q < -1). ``locate_events=False`` steps across the kinks of
     ``f`` (but still not across a stiffness switch): only for the convergence comparison.
+
+    Parameters
+    ----------
+    gear : GearModel
+        The gear pair (its noise is ignored: ``F_s = 0``).
+    x1, x2 : array_like
+        Initial displacements (over half the backlash) and velocities at ``t = 0``,
+        broadcast to a common shape.
+    n_periods : int
+        Number of mesh periods.
+    steps_per_period : int
+        RK4 steps per mesh period (>= 1), spread over the pieces between stiffness switches.
+    locate_events : bool
+        Locate the crossings of ``q = +-1`` within a step.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``x1``, ``x2``, ``q_min``, ``q_max`` (float) and ``visited`` (int), each of the
+        broadcast shape of the initial conditions.
     """
     x1, x2 = np.broadcast_arrays(np.asarray(x1, dtype=float), np.asarray(x2, dtype=float))
     shape = x1.shape
@@ -386,7 +432,18 @@ def poincare_map(gear: GearModel, x1, x2, n_periods: int = 1, *, steps_per_perio
 
 
 def classify(visited: int) -> str:
-    """Attractor kind from the regions its orbit visits (bit set of :func:`poincare_map`)."""
+    """Attractor kind from the regions its orbit visits (bit set of :func:`poincare_map`).
+
+    Parameters
+    ----------
+    visited : int
+        Bit set: 1 ``q > 1``, 2 ``|q| <= 1``, 4 ``q < -1``.
+
+    Returns
+    -------
+    str
+        ``"double_sided_impact"``, ``"single_sided_impact"`` or ``"no_impact"``.
+    """
     if visited & 4:
         return "double_sided_impact"
     if visited & 2:
@@ -409,7 +466,24 @@ class Orbit:
 
 def orbit(gear: GearModel, x1: float, x2: float, n_periods: int, *,
           steps_per_period: int = 200) -> Orbit:
-    """Dense trajectory over ``n_periods`` mesh periods from ``(x1, x2)`` at ``t = 0``."""
+    """Dense trajectory over ``n_periods`` mesh periods from ``(x1, x2)`` at ``t = 0``.
+
+    Parameters
+    ----------
+    gear : GearModel
+        The gear pair (its noise is ignored: ``F_s = 0``).
+    x1, x2 : float
+        Initial displacement (over half the backlash) and velocity.
+    n_periods : int
+        Number of mesh periods.
+    steps_per_period : int
+        RK4 steps per mesh period (>= 1), spread over the pieces between stiffness switches.
+
+    Returns
+    -------
+    Orbit
+        The states at every step end, ``n_periods * steps + 1`` of them (model time).
+    """
     pieces = PeriodPieces.build(gear, steps_per_period)
     out = np.empty((int(n_periods) * int(pieces.n.sum()) + 1, 3))
     lo, hi, vis = _orbit_kernel(float(x1), float(x2), int(n_periods), *pieces.args(),
@@ -440,6 +514,14 @@ class Attractor:
     n_initial: int = 0
 
     def summary(self) -> dict:
+        """JSON-able summary (one entry of :meth:`BasinResult.report`).
+
+        Returns
+        -------
+        dict
+            Kind, period (mesh periods), ``q_min``/``q_max``/``x2_min``/``x2_max`` (model
+            units), basin fraction and its error, the multiplier and the Poincare points.
+        """
         return {
             "kind": self.kind, "period": self.period, "q_min": round(self.q_min, 6),
             "q_max": round(self.q_max, 6), "fraction": self.fraction,
@@ -505,7 +587,14 @@ class BasinResult:
         return float(max(0.0, 1.0 - self.weights.sum()))
 
     def report(self) -> dict:
-        """JSON-able summary (the ``gearpi basins --json`` output)."""
+        """JSON-able summary (the ``gearpi basins --json`` output).
+
+        Returns
+        -------
+        dict
+            The attractors, the unassigned and outside-grid fractions, the grid, the initial
+            PDF, the model and the integration settings.
+        """
         s, g = self.settings, self.gear
         return {
             "attractors": [a.summary() for a in self.attractors],
@@ -603,7 +692,28 @@ def _ordered(labels, attractors):
 
 def default_ic_axes(mean, std, n1: int, n2: int, span: float) -> tuple[np.ndarray, ...]:
     """IC grid nodes: ``mean +- span std`` of the initial PDF (``mean``, ``std``: of (x1, x2),
-    eq. 20) on each axis."""
+    eq. 20) on each axis.
+
+    Parameters
+    ----------
+    mean, std : tuple of float
+        Mean and standard deviations of the initial Gaussian PDF of (x1, x2), eq. (20)
+        (model units).
+    n1, n2 : int
+        Nodes per axis (>= 2).
+    span : float
+        Half-width, in initial standard deviations (> 0).
+
+    Returns
+    -------
+    x1, x2 : numpy.ndarray
+        The nodes, shapes ``(n1,)`` and ``(n2,)``.
+
+    Raises
+    ------
+    ValueError
+        ``n1`` or ``n2`` < 2, or ``span`` <= 0.
+    """
     for key, n in (("n1", n1), ("n2", n2)):
         if n < 2:
             raise ValueError(f"{key} = {n}: the IC grid needs at least 2 nodes per axis")
@@ -674,12 +784,48 @@ def basin_report(gear: GearModel, mean, std, n1: int = 61, n2: int = 41, *, span
                  settings: BasinSettings | None = None) -> dict:
     """JSON-able report of :func:`compute_basins`: ``{"attractors": [{"kind", "period",
     "q_min", "q_max", "fraction", ...}], "unassigned_fraction", "outside_grid_fraction",
-    "grid", "initial", "model", "integration"}``."""
+    "grid", "initial", "model", "integration"}``.
+
+    Parameters
+    ----------
+    gear : GearModel
+        The gear pair (its noise is ignored: ``F_s = 0``).
+    mean, std : tuple of float
+        Mean and standard deviations of the initial Gaussian PDF of (x1, x2), eq. (20)
+        (model units).
+    n1, n2 : int
+        Initial conditions per axis (>= 2).
+    span : float
+        Half-width of the grid of initial conditions, in initial standard deviations.
+    settings : BasinSettings, optional
+        The numerical settings.
+
+    Returns
+    -------
+    dict
+        :meth:`BasinResult.report`.
+
+    Raises
+    ------
+    ValueError
+        ``n1`` or ``n2`` < 2, or ``span`` <= 0.
+    """
     return compute_basins(gear, mean, std, n1, n2, span=span, settings=settings).report()
 
 
 def format_report(report: dict) -> str:
-    """The report of :func:`basin_report` as a readable text table."""
+    """The report of :func:`basin_report` as a readable text table.
+
+    Parameters
+    ----------
+    report : dict
+        A report of :func:`basin_report`.
+
+    Returns
+    -------
+    str
+        The table, lines joined by newlines.
+    """
     m, g, it = report["model"], report["grid"], report["integration"]
     lines = [
         f"Deterministic attractors (noise off): zeta = {m['zeta']}, F_m = {m['F_m']}, "
@@ -720,7 +866,25 @@ def envelope(gear: GearModel, mean, std, periods: float, *, steps_per_period: in
     :data:`ENVELOPE_RING` points on its ``ENVELOPE_STDS``-sigma ellipse. The flow contracts
     area (``exp(-2 zeta t)``), so these orbits bound the deterministic transport of the initial
     PDF's bulk onto its attractors; :func:`gearpi.grid.resolve_grid` adds the noise's spread.
-    ``mean``, ``std``: of the initial PDF of (x1, x2), eq. (20)."""
+    ``mean``, ``std``: of the initial PDF of (x1, x2), eq. (20).
+
+    Parameters
+    ----------
+    gear : GearModel
+        The gear pair (its noise is ignored: ``F_s = 0``).
+    mean, std : tuple of float
+        Mean and standard deviations of the initial Gaussian PDF of (x1, x2), eq. (20)
+        (model units).
+    periods : float
+        The time span, in mesh periods (rounded up to whole periods).
+    steps_per_period : int
+        RK4 steps per mesh period.
+
+    Returns
+    -------
+    tuple of float
+        ``(x1_min, x1_max, x2_min, x2_max)``, model units.
+    """
     m, s = mean, std
     a = 2.0 * math.pi * np.arange(ENVELOPE_RING) / ENVELOPE_RING
     x1 = np.concatenate([[m[0]], m[0] + ENVELOPE_STDS * s[0] * np.cos(a)])

@@ -31,7 +31,18 @@ from .options import PIOptions, pi_options
 
 
 def trapezoid_weights(x) -> np.ndarray:
-    """Trapezoid weights (n,) of the uniform nodes ``x``."""
+    """Trapezoid weights (n,) of the uniform nodes ``x``.
+
+    Parameters
+    ----------
+    x : array_like
+        Equally spaced nodes, shape ``(n,)``, ``n >= 2``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``h/2, h, ..., h, h/2``, shape ``(n,)``, in the units of ``x``.
+    """
     x = np.asarray(x, dtype=float)
     h = (x[-1] - x[0]) / (x.size - 1)
     w = np.full(x.size, h)
@@ -97,7 +108,9 @@ def noise_covariance(gear: GearModel, flt: NoiseFilter, t_end: float) -> np.ndar
     Parameters
     ----------
     gear : GearModel
+        The gear pair.
     flt : NoiseFilter
+        The noise model.
     t_end : float
         The end of the run (model time; case C's gain).
 
@@ -133,7 +146,9 @@ def response_noise_std(gear: GearModel, flt: NoiseFilter, t_end: float) -> tuple
     Parameters
     ----------
     gear : GearModel
+        The gear pair.
     flt : NoiseFilter
+        The noise model.
     t_end : float
         The end of the run (model time).
 
@@ -158,7 +173,9 @@ def conditional_shift_per_x3(gear: GearModel, flt: NoiseFilter, t_end: float) ->
     Parameters
     ----------
     gear : GearModel
+        The gear pair.
     flt : NoiseFilter
+        The noise model.
     t_end : float
         The end of the run (model time).
 
@@ -191,7 +208,9 @@ def default_xbox(gear: GearModel, flt: NoiseFilter, m: tuple[float, float],
     Parameters
     ----------
     gear : GearModel
+        The gear pair.
     flt : NoiseFilter
+        The noise model.
     m, s : tuple of (float, float)
         The initial PDF's mean and std of (x1, x2) (hashable: tuples).
     t_end : float
@@ -213,7 +232,20 @@ def default_xbox(gear: GearModel, flt: NoiseFilter, m: tuple[float, float],
 
 
 def nodes_to_resolve(width: float, spacing: float) -> int:
-    """The fewest odd number of uniform nodes over ``width`` whose spacing is <= ``spacing``."""
+    """The fewest odd number of uniform nodes over ``width`` whose spacing is <= ``spacing``.
+
+    Parameters
+    ----------
+    width : float
+        The axis length (model units).
+    spacing : float
+        The largest spacing allowed (same units, > 0).
+
+    Returns
+    -------
+    int
+        The odd node count.
+    """
     need = math.ceil(width / spacing) + 1
     return need + (need + 1) % 2
 
@@ -231,7 +263,9 @@ def default_xnodes(gear: GearModel, flt: NoiseFilter, t_end: float, pi: PIOption
     Parameters
     ----------
     gear : GearModel
+        The gear pair.
     flt : NoiseFilter
+        The noise model.
     t_end : float
         The end of the run (model time).
     pi : PIOptions
@@ -268,7 +302,20 @@ def default_xnodes(gear: GearModel, flt: NoiseFilter, t_end: float, pi: PIOption
 
 def longest_pi_step(pi: PIOptions) -> tuple[float, str]:
     """The longest PI step of ``pi`` (model time) and the ``[pi]`` key that sets it
-    (``"pi.dt_max"`` with adaptive stepping, else ``"pi.dt"``)."""
+    (``"pi.dt_max"`` with adaptive stepping, else ``"pi.dt"``).
+
+    Parameters
+    ----------
+    pi : PIOptions
+        The PI settings.
+
+    Returns
+    -------
+    dt : float
+        The longest step, model time (units of ``1/omega_n``).
+    key : str
+        ``"pi.dt_max"`` or ``"pi.dt"``.
+    """
     if pi.stepping == "adaptive":
         return pi.dt_max, "pi.dt_max"
     return pi.dt, "pi.dt"
@@ -288,11 +335,13 @@ def default_x3_nodes(gear: GearModel, flt: NoiseFilter, t_end: float, pi: PIOpti
     Parameters
     ----------
     gear : GearModel
+        The gear pair.
     flt : NoiseFilter
         A first-order filter.
     t_end : float
         The end of the run (model time).
     pi : PIOptions
+        The PI settings (its time step and adaptive box).
     width : float
         The x3 axis' width.
 
@@ -331,7 +380,23 @@ def _axis(name: str, given: AxisConfig | None, lo: float, hi: float, n: int) -> 
 
 def resolve_grid(cfg: Config) -> Grid:
     """:func:`build_grid` of ``cfg``'s ``[grid]``, model and ``[pi]`` (for callers that hold a
-    config; :meth:`gearpi.problem.Problem.from_config` builds the run's grid)."""
+    config; :meth:`gearpi.problem.Problem.from_config` builds the run's grid).
+
+    Parameters
+    ----------
+    cfg : gearpi.config.Config
+        The configuration.
+
+    Returns
+    -------
+    Grid
+        The grid (:func:`build_grid`).
+
+    Raises
+    ------
+    gearpi.errors.ConfigError
+        An axis whose ``min`` is not below its ``max`` (:func:`build_grid`).
+    """
     return build_grid(cfg.grid, cfg.gear(), cfg.noise_filter(), tuple(cfg.initial.mean),
                       tuple(cfg.initial.std), max(cfg.save_times()), pi_options(cfg))
 
@@ -349,16 +414,20 @@ def build_grid(g: GridConfig, gear: GearModel, flt: NoiseFilter,
     g : GridConfig
         The ``[grid]`` section (axes given in whole, in part or not at all).
     gear : GearModel
+        The gear pair.
     flt : NoiseFilter
+        The noise model.
     initial_mean, initial_std : tuple of (float, float)
         The initial PDF's mean and std of (x1, x2).
     t_end : float
         The end of the run (model time).
     pi : PIOptions
+        The PI settings (its time step and adaptive box).
 
     Returns
     -------
     Grid
+        The axes ``x1, x2`` and the filter axes.
 
     Raises
     ------

@@ -94,7 +94,25 @@ class Convergence:
     @classmethod
     def of(cls, steady: SteadyOptions | None, method: str) -> Convergence:
         """The test of ``steady`` (:attr:`gearpi.problem.Problem.steady`) for ``method``
-        ("pi" or "mcs"); ValueError for None (a run to a numeric end)."""
+        ("pi" or "mcs"); ValueError for None (a run to a numeric end).
+
+        Parameters
+        ----------
+        steady : SteadyOptions or None
+            The stationary settings (``tol``, ``max_periods``).
+        method : {"pi", "mcs"}
+            The method whose test applies.
+
+        Returns
+        -------
+        Convergence
+            A test with no period recorded.
+
+        Raises
+        ------
+        ValueError
+            ``steady`` is None.
+        """
         if steady is None:
             raise ValueError(f'time.end: a number, not "{STATIONARY}"')
         return cls(steady.tol, steady.max_periods, method)
@@ -107,7 +125,24 @@ class Convergence:
     def check(self, change: float, mass: float, noise: float = 0.0,
               drift: float = 0.0) -> bool:
         """Record period ``n = periods + 1`` (``mass``: on the grid at ``n t_p``); True when
-        the run should stop (met, or the cap)."""
+        the run should stop (met, or the cap).
+
+        Parameters
+        ----------
+        change : float
+            L1 change of the joint (x1, x2) PDF from the previous period sample.
+        mass : float
+            Probability on the grid at ``n t_p``.
+        noise : float
+            MCS: the L1 expected from sampling noise alone (0 for PI).
+        drift : float
+            MCS: the L1 distance between the period samples ``n`` and ``floor(n / 2)``.
+
+        Returns
+        -------
+        bool
+            True when converged or at ``max_periods``.
+        """
         self.changes.append(float(change))
         self.masses.append(float(mass))
         self.noises.append(float(noise))
@@ -120,7 +155,13 @@ class Convergence:
         return self.converged or self.periods >= self.max_periods
 
     def message(self) -> str:
-        """One line: how the run ended (the CLI prints it; a warning when not converged)."""
+        """One line: how the run ended (the CLI prints it; a warning when not converged).
+
+        Returns
+        -------
+        str
+            The line (starting with ``"warning: "`` when not converged).
+        """
         last = self.changes[-1] if self.changes else float("nan")
         if self.method == "mcs":
             noise = (f" + sampling noise {self.noises[-1]:.3g}, drift over the last half "
@@ -142,7 +183,25 @@ class Convergence:
 
     def annotate(self, ds: xr.Dataset) -> xr.Dataset:
         """``ds`` with the convergence history and attributes (module docstring); warns
-        (:class:`StationaryWarning`) when not converged."""
+        (:class:`StationaryWarning`) when not converged.
+
+        Parameters
+        ----------
+        ds : xarray.Dataset
+            The run's result.
+
+        Returns
+        -------
+        xarray.Dataset
+            A copy with the coordinate ``period`` (n,), ``stationary_change`` and
+            ``stationary_mass`` (and, for MCS, ``stationary_noise``, ``stationary_drift``),
+            all dimensionless, and the ``stationary_*`` attributes.
+
+        Warns
+        -----
+        gearpi.errors.StationaryWarning
+            Not converged.
+        """
         period = np.arange(1, self.periods + 1)
         ds = ds.assign_coords(period=("period", period))
         ds["period"].attrs["long_name"] = "mesh period n (the period sample at n t_p)"
@@ -175,20 +234,59 @@ class Convergence:
 
 def phase_index(t: float, t_p: float, k: int) -> int:
     """The save instant ``t`` (model time) as ``j`` in ``t = j t_p / k`` (a period sample
-    when ``j % k == 0``)."""
+    when ``j % k == 0``).
+
+    Parameters
+    ----------
+    t : float
+        The instant, model time (units of ``1/omega_n``).
+    t_p : float
+        The mesh period, model time.
+    k : int
+        Save instants per mesh period.
+
+    Returns
+    -------
+    int
+        ``j``, rounded to the nearest integer.
+    """
     return int(round(t * k / t_p))
 
 
 def final_period(ds: xr.Dataset, k: int) -> xr.Dataset:
     """The saves of ``ds`` kept by a stationary run: its last one (``k = 1``) or its last
-    ``k + 1`` (one whole period)."""
+    ``k + 1`` (one whole period).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result along ``time``.
+    k : int
+        Save instants per mesh period.
+
+    Returns
+    -------
+    xarray.Dataset
+        The last ``1`` or ``k + 1`` saves.
+    """
     keep = 1 if k == 1 else k + 1
     return ds.isel(time=slice(max(ds.sizes["time"] - keep, 0), None))
 
 
 def refuse_checkpoint(checkpoint) -> None:
     """:class:`~gearpi.checkpoint.CheckpointRefused` for a checkpoint folder (PI and MCS
-    stationary runs: their convergence history is not part of the saved state)."""
+    stationary runs: their convergence history is not part of the saved state).
+
+    Parameters
+    ----------
+    checkpoint : gearpi.checkpoint.Checkpointer or None
+        The run's checkpointer; one with a ``folder`` is refused.
+
+    Raises
+    ------
+    gearpi.errors.CheckpointRefused
+        A checkpoint folder is given.
+    """
     if checkpoint is not None and getattr(checkpoint, "folder", None) is not None:
         raise CheckpointRefused(f'checkpoint error: --checkpoint with time.end = "{STATIONARY}"'
                                 " is not supported yet; run without it")

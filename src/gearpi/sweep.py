@@ -79,7 +79,24 @@ def parse_param(text: str) -> Param:
     """``"section.key=start:stop:n"`` -> :class:`Param` with ``numpy.linspace(start, stop,
     n)`` rounded to :data:`SIGNIFICANT` digits (0.85, not 0.8500000000000001: readable
     labels, stable hashes), integers when start and stop are integers and every value is
-    one."""
+    one.
+
+    Parameters
+    ----------
+    text : str
+        One ``--param`` item, ``"section.key=start:stop:n"``.
+
+    Returns
+    -------
+    Param
+        The key and its ``n`` values.
+
+    Raises
+    ------
+    gearpi.errors.SweepError
+        Not of the form ``section.key=start:stop:n``, a bound that is not a finite number,
+        or ``n`` not an integer >= 1.
+    """
     where = f"--param {text!r}"
     if "=" not in text:
         raise SweepError(f"{where}: expected {PARAM_FORMAT}, e.g. model.Omega_h=0.5:1.5:21")
@@ -116,13 +133,36 @@ def _number(key: str, name: str, text: str):
 
 def dim_names(params: Sequence[Param]) -> list[str]:
     """Dimension per param: the key's last component, or the whole key (dots as ``_``) for
-    keys whose last components clash."""
+    keys whose last components clash.
+
+    Parameters
+    ----------
+    params : sequence of Param
+        The swept keys, in order.
+
+    Returns
+    -------
+    list of str
+        One dimension name per param.
+    """
     last = [p.path[-1] for p in params]
     return [n if last.count(n) == 1 else p.key.replace(".", "_") for n, p in
             zip(last, params, strict=True)]
 
 
 def check_params(params: Sequence[Param]) -> None:
+    """Refuse an empty list of params or a key given twice.
+
+    Parameters
+    ----------
+    params : sequence of Param
+        The swept keys, in order.
+
+    Raises
+    ------
+    gearpi.errors.SweepError
+        No param, or a key given twice.
+    """
     keys = [p.key for p in params]
     if not params:
         raise SweepError(f"--param is required: {PARAM_FORMAT}, e.g. model.Omega_h=0.5:1.5:21")
@@ -142,11 +182,36 @@ class Point:
     label: str
 
     def hash(self, method: str) -> str:
+        """The point's cache key (:func:`point_hash`).
+
+        Parameters
+        ----------
+        method : str
+            The method that computes the point.
+
+        Returns
+        -------
+        str
+            16 hex digits.
+        """
         return point_hash(self.cfg, method)
 
 
 def point_hash(cfg: Config, method: str) -> str:
-    """16 hex digits of SHA-256 over the method and the full TOML config of the point."""
+    """16 hex digits of SHA-256 over the method and the full TOML config of the point.
+
+    Parameters
+    ----------
+    cfg : gearpi.config.Config
+        The point's configuration.
+    method : str
+        The method that computes it.
+
+    Returns
+    -------
+    str
+        16 hex digits.
+    """
     return config_hash(cfg.to_toml(), method)[:16]
 
 
@@ -162,7 +227,27 @@ def _set(data: dict, path: list[str], value) -> dict:
 
 def make_points(base: dict, params: Sequence[Param]) -> list[Point]:
     """Every point of the Cartesian product of ``params`` over the raw config ``base``
-    (validated; a bad value is a :class:`SweepError` naming the point)."""
+    (validated; a bad value is a :class:`SweepError` naming the point).
+
+    Parameters
+    ----------
+    base : dict
+        The raw configuration (parsed TOML).
+    params : sequence of Param
+        The swept keys, in order.
+
+    Returns
+    -------
+    list of Point
+        The points, in C order of the param grid (the last param fastest), on common
+        ``(x1, x2)`` axes where the default grid would differ between points.
+
+    Raises
+    ------
+    gearpi.errors.SweepError
+        Bad params, a swept key under a value that is not a section, or a point whose
+        configuration does not validate.
+    """
     check_params(params)
     points = []
     for index in itertools.product(*(range(len(p.values)) for p in params)):
@@ -210,7 +295,25 @@ def _common_xgrid(points: list[Point]) -> list[Point]:
 
 def load_base(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     """The raw config of ``path`` with ``--set`` overrides, validated (:class:`ConfigError`
-    on bad input) but kept as a dict so a swept key may be any key, ``[physical]`` too."""
+    on bad input) but kept as a dict so a swept key may be any key, ``[physical]`` too.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The TOML file.
+    overrides : sequence of str
+        ``"section.key=value"`` items (``--set``).
+
+    Returns
+    -------
+    dict
+        The parsed TOML with the overrides applied.
+
+    Raises
+    ------
+    gearpi.errors.ConfigError
+        The file or an override is not a valid configuration.
+    """
     load_config(path, list(overrides))  # every error, one line, before any work
     data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     return apply_overrides(data, list(overrides))
@@ -230,7 +333,18 @@ class ApiSolver:
 
 
 def require_method(method: str) -> None:
-    """:class:`SweepError` unless ``method`` is one of :data:`gearpi.api.METHODS`."""
+    """:class:`SweepError` unless ``method`` is one of :data:`gearpi.api.METHODS`.
+
+    Parameters
+    ----------
+    method : str
+        The method name.
+
+    Raises
+    ------
+    gearpi.errors.SweepError
+        An unknown method.
+    """
     if method not in METHODS:
         raise SweepError(f"--method = {method!r}: allowed: {', '.join(METHODS)}")
 
@@ -286,6 +400,13 @@ class SweepReport:
     warned: dict[str, str] = field(default_factory=dict)
 
     def summary(self) -> str:
+        """One line: the point counts.
+
+        Returns
+        -------
+        str
+            Points computed, cached, failed (refused by a guard) and with warnings.
+        """
         n = len(self.computed) + len(self.cached) + len(self.failed)
         refused = sum(1 for s in self.status.values() if s == "refused")
         return (f"sweep: {n} points: {len(self.computed)} computed, {len(self.cached)} cached, "
@@ -294,7 +415,18 @@ class SweepReport:
 
 
 def cache_dir(output: str | Path) -> Path:
-    """The folder of per-point results next to ``output``: ``OUT.nc`` -> ``OUT.points``."""
+    """The folder of per-point results next to ``output``: ``OUT.nc`` -> ``OUT.points``.
+
+    Parameters
+    ----------
+    output : str or pathlib.Path
+        The sweep's output file.
+
+    Returns
+    -------
+    pathlib.Path
+        The folder (not created).
+    """
     output = Path(output)
     return output.with_name(output.stem + ".points")
 
@@ -449,7 +581,30 @@ def stack(points: list[Point], params: Sequence[Param], results: dict, failed: d
           base: dict, method: str, status: dict | None = None) -> xr.Dataset:
     """One Dataset over the param grid: dims ``(*params, save, ...)``; failed or missing
     points are NaN with ``point_ok = False``; ``status``: label -> the status of a point
-    without a result (``point_status``; a result's own is read from it)."""
+    without a result (``point_status``; a result's own is read from it).
+
+    Parameters
+    ----------
+    points : list of Point
+        The points (:func:`make_points`).
+    params : sequence of Param
+        The swept keys, in order.
+    results : dict
+        Point index -> its result.
+    failed : dict of str to str
+        Point label -> error message.
+    base : dict
+        The raw base configuration (stored in the attributes).
+    method : str
+        The method of the points.
+    status : dict of str to str, optional
+        Point label -> status, for points without a result.
+
+    Returns
+    -------
+    xarray.Dataset
+        The stacked sweep result.
+    """
     dims = dim_names(params)
     shape = tuple(len(p.values) for p in params)
     oks = [results[pt.index] for pt in points if pt.index in results]

@@ -47,6 +47,13 @@ class Level:
     allow_loss: bool = False
 
     def describe(self) -> str:
+        """One line: the grids, steps, samples and times of this level.
+
+        Returns
+        -------
+        str
+            The line (times in mesh periods).
+        """
         return (f"{self.name}: 3D grid {'x'.join(map(str, self.n3d))}, 4D grid "
                 f"{'x'.join(map(str, self.n4d))}, PI dt = {self.pi_dt} t_p (fixed), MCS "
                 f"{self.mcs_n} samples (reference scheme, dt = {self.mcs_dt} t_p), stationary "
@@ -122,7 +129,23 @@ NUMBERS = tuple(f.number for f in CATALOGUE)
 
 
 def figure(number: int) -> Figure:
-    """The catalogue entry of paper figure ``number``."""
+    """The catalogue entry of paper figure ``number``.
+
+    Parameters
+    ----------
+    number : int
+        The paper's figure number (2-19).
+
+    Returns
+    -------
+    Figure
+        The entry.
+
+    Raises
+    ------
+    ValueError
+        No such figure in :data:`CATALOGUE`.
+    """
     for f in CATALOGUE:
         if f.number == number:
             return f
@@ -144,7 +167,25 @@ class Run:
 
 
 def base_data(case: str, preset: str, level: Level, save: list[int]) -> dict:
-    """The config dict of the paper's model (section 5) for ``case`` and filter ``preset``."""
+    """The config dict of the paper's model (section 5) for ``case`` and filter ``preset``.
+
+    Parameters
+    ----------
+    case : str
+        The loading case, ``"A"`` ... ``"D"``.
+    preset : str
+        The filter preset (:data:`gearpi.model.presets.FILTER_PRESETS`).
+    level : Level
+        The numerical level (:data:`QUICK` or :data:`FULL`).
+    save : list of int
+        The save times, in mesh periods (the last one ends the run).
+
+    Returns
+    -------
+    dict
+        The raw configuration (``[model]``, ``[noise]``, ``[initial]``, ``[time]``,
+        ``[pi]``, ``[mcs]``).
+    """
     return {
         "model": {**PAPER_MODEL, "excitation": "force", "case": case},
         "noise": {"preset": preset},
@@ -159,7 +200,24 @@ def base_data(case: str, preset: str, level: Level, save: list[int]) -> dict:
 
 
 def make_config(case: str, preset: str, level: Level, save: list[int]) -> Config:
-    """Config of one run: gearpi's default axis ranges with the level's node counts."""
+    """Config of one run: gearpi's default axis ranges with the level's node counts.
+
+    Parameters
+    ----------
+    case : str
+        The loading case, ``"A"`` ... ``"D"``.
+    preset : str
+        The filter preset (:data:`gearpi.model.presets.FILTER_PRESETS`).
+    level : Level
+        The numerical level (:data:`QUICK` or :data:`FULL`).
+    save : list of int
+        The save times, in mesh periods (the last one ends the run).
+
+    Returns
+    -------
+    gearpi.config.Config
+        The validated configuration.
+    """
     data = base_data(case, preset, level, save)
     grid = resolve_grid(config_from_dict(data))
     counts = level.n3d if len(grid.axes) == 3 else level.n4d
@@ -169,7 +227,20 @@ def make_config(case: str, preset: str, level: Level, save: list[int]) -> Config
 
 
 def runs_for(fig: Figure, level: Level) -> list[Run]:
-    """The PI and MCS runs ``fig`` needs at ``level`` (none for Figs. 2, 3, 12, 16)."""
+    """The PI and MCS runs ``fig`` needs at ``level`` (none for Figs. 2, 3, 12, 16).
+
+    Parameters
+    ----------
+    fig : Figure
+        The figure.
+    level : Level
+        The numerical level (:data:`QUICK` or :data:`FULL`).
+
+    Returns
+    -------
+    list of Run
+        A PI and an MCS run per preset of the figure.
+    """
     if fig.kind in ("basins", "psd"):
         return []
     runs = []
@@ -185,5 +256,18 @@ def runs_for(fig: Figure, level: Level) -> list[Run]:
 
 
 def with_level(level: Level, **changes) -> Level:
-    """A copy of ``level`` with ``changes`` (e.g. a tiny level for tests)."""
+    """A copy of ``level`` with ``changes`` (e.g. a tiny level for tests).
+
+    Parameters
+    ----------
+    level : Level
+        The numerical level (:data:`QUICK` or :data:`FULL`).
+    **changes
+        Fields of :class:`Level` and their new values.
+
+    Returns
+    -------
+    Level
+        The copy.
+    """
     return replace(level, **changes)

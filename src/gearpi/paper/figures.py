@@ -25,7 +25,28 @@ def _ds(o):
 
 
 def draw_figure(fig: Figure, outcomes, basins, level: Level, out: Path):
-    """Draw ``fig`` into ``out/<stem>.png``; returns ``(path, notes)``."""
+    """Draw ``fig`` into ``out/<stem>.png``; returns ``(path, notes)``.
+
+    Parameters
+    ----------
+    fig : Figure
+        The catalogue entry.
+    outcomes : list of gearpi.paper.runner.Outcome
+        The outcomes of its runs (:func:`gearpi.paper.catalogue.runs_for`).
+    basins : gearpi.deterministic.BasinResult or None
+        The deterministic attractors and basins (Fig. 2, and overlaid on the joint PDFs).
+    level : Level
+        The numerical level.
+    out : pathlib.Path
+        The output folder.
+
+    Returns
+    -------
+    path : pathlib.Path
+        The PNG written.
+    notes : list of str
+        Notes for the report (failed runs, what is shown instead).
+    """
     notes: list[str] = []
     if fig.kind == "basins":
         f, _ = plot.fig02(basins)

@@ -56,7 +56,19 @@ ASSUMPTIONS = (
 
 
 def distance_rows(outcomes) -> list[dict]:
-    """PI vs MCS distances for every filter preset of a figure with both results."""
+    """PI vs MCS distances for every filter preset of a figure with both results.
+
+    Parameters
+    ----------
+    outcomes : list of gearpi.paper.runner.Outcome
+        The outcomes of a figure's runs.
+
+    Returns
+    -------
+    list of dict
+        The rows of :func:`gearpi.analysis.compare_rows` (``period`` in mesh periods, L1,
+        Hellinger, ``noise_l1``) with ``preset`` added.
+    """
     pairs: dict = {}
     for o in outcomes:
         if o.ds is not None:
@@ -165,7 +177,19 @@ padding:2px 6px;text-align:right}th{background:#eee}section{margin-bottom:2.5em}
 
 
 def all_distance_rows(summary) -> list[dict]:
-    """Distances of every PI/MCS pair of the set, each pair once, with its case."""
+    """Distances of every PI/MCS pair of the set, each pair once, with its case.
+
+    Parameters
+    ----------
+    summary : gearpi.paper.runner.Summary
+        The run of the set.
+
+    Returns
+    -------
+    list of dict
+        The rows of :func:`gearpi.analysis.compare_rows` (``period`` in mesh periods, L1,
+        Hellinger, ``noise_l1``) with ``preset`` added and ``case``.
+    """
     seen, rows = set(), []
     for fo in summary.figures:
         for r in distance_rows(fo.outcomes):
@@ -178,7 +202,18 @@ def all_distance_rows(summary) -> list[dict]:
 
 
 def markdown_distances(rows) -> str:
-    """The distance table as Markdown (for the README)."""
+    """The distance table as Markdown (for the README).
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of :func:`all_distance_rows`.
+
+    Returns
+    -------
+    str
+        The table, one line per row.
+    """
     lines = ["| case | filter | t / t_p | PDF | L1 | Hellinger | L1 from MCS noise |",
              "|---|---|---:|---|---:|---:|---:|"]
     lines += [f"| {r['case']} | {r['preset']} | {r['period']:g} | {r['pdf']} | {_num(r['l1'])}"
@@ -188,7 +223,20 @@ def markdown_distances(rows) -> str:
 
 def markdown_summary(rows, period: float = 10.0) -> str:
     """One line per (case, filter) at ``period`` mesh periods: L1 of the x1, x2 and joint
-    PDFs, Hellinger of x1, and the L1 that MCS sampling noise explains for x1 (Markdown)."""
+    PDFs, Hellinger of x1, and the L1 that MCS sampling noise explains for x1 (Markdown).
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of :func:`all_distance_rows`.
+    period : float
+        The time, in mesh periods, of the rows shown.
+
+    Returns
+    -------
+    str
+        The Markdown table.
+    """
     by: dict = {}
     for r in rows:
         if abs(r["period"] - period) < 1e-6:
@@ -204,7 +252,18 @@ def markdown_summary(rows, period: float = 10.0) -> str:
 
 
 def write_report(summary) -> Path:
-    """Write ``report.html`` and ``distances.md`` into ``summary.out``; returns the HTML path."""
+    """Write ``report.html`` and ``distances.md`` into ``summary.out``; returns the HTML path.
+
+    Parameters
+    ----------
+    summary : gearpi.paper.runner.Summary
+        The run of the set.
+
+    Returns
+    -------
+    pathlib.Path
+        ``summary.out / "report.html"``.
+    """
     s = summary
     rows = all_distance_rows(s)
     (s.out / "distances.md").write_text(

@@ -87,13 +87,35 @@ class Summary:
 
 def pi4d_missing(o: Outcome) -> bool:
     """A 4D PI run that failed (the engine for the second-order filter not available; not one
-    a guard refused, which is reported)."""
+    a guard refused, which is reported).
+
+    Parameters
+    ----------
+    o : Outcome
+        The outcome of a run.
+
+    Returns
+    -------
+    bool
+        True for a failed PI run of a 4D (second-order filter) problem.
+    """
     return o.status == "failed" and o.run.method == "pi" and o.run.dim == 4
 
 
 # -- estimate --------------------------------------------------------------------------------
 def run_cost_s(run: Run) -> float:
-    """Expected seconds of ``run`` from :data:`RATES`: PI node-steps, MCS sample-steps."""
+    """Expected seconds of ``run`` from :data:`RATES`: PI node-steps, MCS sample-steps.
+
+    Parameters
+    ----------
+    run : Run
+        The run.
+
+    Returns
+    -------
+    float
+        The expected wall time, s.
+    """
     cfg = run.cfg
     end = cfg.time.end
     if run.method == "pi":
@@ -109,7 +131,18 @@ def run_cost_s(run: Run) -> float:
 
 def measured_rates(cache: ResultCache) -> dict:
     """:data:`RATES`, replaced by the median rate of the results already in the cache (each
-    file holds its config and the wall time measured around its solver call)."""
+    file holds its config and the wall time measured around its solver call).
+
+    Parameters
+    ----------
+    cache : ResultCache
+        The result cache of the set.
+
+    Returns
+    -------
+    dict
+        ``(method, dimension) ->`` node-steps (PI) or sample-steps (MCS) per second.
+    """
     import tomllib
 
     found: dict = {}
@@ -128,7 +161,22 @@ def measured_rates(cache: ResultCache) -> dict:
 
 def estimate_s(figs: Sequence[Figure], level: Level, cache: ResultCache) -> float:
     """Expected wall time of the set: runs not in the cache, counted once each (at the rates
-    measured on the cached results, else :data:`RATES`), plus drawing."""
+    measured on the cached results, else :data:`RATES`), plus drawing.
+
+    Parameters
+    ----------
+    figs : sequence of Figure
+        The figures to produce.
+    level : Level
+        The numerical level.
+    cache : ResultCache
+        The result cache of the set.
+
+    Returns
+    -------
+    float
+        The expected wall time, s.
+    """
     rates = measured_rates(cache)
     seen, total = set(), 0.0
     for fig in figs:
@@ -148,7 +196,24 @@ def estimate_s(figs: Sequence[Figure], level: Level, cache: ResultCache) -> floa
 
 # -- running ---------------------------------------------------------------------------------
 def execute(run: Run, cache: ResultCache, solver: Callable, memo: dict) -> Outcome:
-    """The result of ``run``: from ``memo`` (this session), the cache, or the solver."""
+    """The result of ``run``: from ``memo`` (this session), the cache, or the solver.
+
+    Parameters
+    ----------
+    run : Run
+        The run.
+    cache : ResultCache
+        The result cache of the set.
+    solver : callable
+        ``solver(cfg, method, progress=False)`` returning a result.
+    memo : dict
+        Outcomes of this session by result path; the new outcome is added.
+
+    Returns
+    -------
+    Outcome
+        The outcome (a solver error is caught and recorded, not raised).
+    """
     path = cache.path(run)
     if path in memo:
         return memo[path]
@@ -175,7 +240,22 @@ def execute(run: Run, cache: ResultCache, solver: Callable, memo: dict) -> Outco
 
 
 def basins_for(level: Level, cache: ResultCache):
-    """Deterministic attractors and basins of the paper's gear (cached)."""
+    """Deterministic attractors and basins of the paper's gear (cached).
+
+    Parameters
+    ----------
+    level : Level
+        The numerical level.
+    cache : ResultCache
+        The result cache of the set.
+
+    Returns
+    -------
+    result : gearpi.deterministic.BasinResult
+        The attractors and basins on ``level.basins`` initial conditions.
+    reused : bool
+        Whether it came from the cache.
+    """
     from ..deterministic import compute_basins
 
     cfg = config_from_dict(base_data("A", "F2", level, [10]))
@@ -189,7 +269,23 @@ def basins_for(level: Level, cache: ResultCache):
 
 
 def select(only: Sequence[int] | None) -> list[Figure]:
-    """The catalogue entries numbered in ``only`` (all when None); ValueError if unknown."""
+    """The catalogue entries numbered in ``only`` (all when None); ValueError if unknown.
+
+    Parameters
+    ----------
+    only : sequence of int or None
+        Figure numbers.
+
+    Returns
+    -------
+    list of Figure
+        The entries, in catalogue order.
+
+    Raises
+    ------
+    ValueError
+        A number not in the catalogue.
+    """
     if not only:
         return list(CATALOGUE)
     wanted = {figure(n).number for n in only}
@@ -210,7 +306,33 @@ def run_paper(out: str | Path, level: Level, *, only: Sequence[int] | None = Non
     results in ``out/results``, and ``out/report.html``. ``solver(cfg, method, progress=)``
     defaults to :func:`gearpi.api.solve`, under its guards: a run they refuse, or one they warn
     on, is reported with its message (``level.allow_loss``: a loss above the limit is then a
-    warning). Progress goes to ``log``."""
+    warning). Progress goes to ``log``.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The output folder (created).
+    level : Level
+        The numerical level.
+    only : sequence of int, optional
+        Figure numbers to produce (default all).
+    solver : callable, optional
+        ``solver(cfg, method, progress=)``; default :func:`gearpi.api.solve`.
+    log : callable
+        Receives the progress lines.
+    report : bool
+        Whether to write ``report.html`` and ``distances.md``.
+
+    Returns
+    -------
+    Summary
+        The figures' outcomes, the estimate, the measured times and the load.
+
+    Raises
+    ------
+    ValueError
+        A number of ``only`` not in the catalogue.
+    """
     from .figures import draw_figure
 
     solver = functools.partial(solver or solve, allow_loss=level.allow_loss)
