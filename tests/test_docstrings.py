@@ -10,8 +10,7 @@ import importlib
 import inspect
 
 import pytest
-
-validate = pytest.importorskip("numpydoc.validate").validate
+from numpydoc.validate import validate  # the dev extra: a missing numpydoc must not pass
 
 #: modules whose public functions (and the public methods of their public classes) are
 #: checked. The rest of the package (gearpi.pi, gearpi.mcs, api, problem, options, guards,
@@ -42,9 +41,12 @@ MODULES = (
     "gearpi.paper.report",
     "gearpi.paper.runner",
 )
-#: GL08 no docstring, PR01 a parameter not documented, PR02 a documented parameter that does
-#: not exist, RT01 no Returns section for a function that returns something
-CODES = {"GL08", "PR01", "PR02", "RT01"}
+#: GL08 no docstring; PR01 a parameter not documented, PR02 a documented parameter that does
+#: not exist, PR03 parameters out of order, PR07 a parameter without description, PR10 no
+#: space around the colon of ``name : type``; RT01 no Returns section for a function that
+#: returns something, RT02 several names on one Returns line, RT03 a return value without
+#: description; YD01 no Yields section for a generator
+CODES = {"GL08", "PR01", "PR02", "PR03", "PR07", "PR10", "RT01", "RT02", "RT03", "YD01"}
 
 
 def _defined_here(obj, module) -> bool:

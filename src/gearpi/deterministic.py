@@ -706,8 +706,10 @@ def default_ic_axes(mean, std, n1: int, n2: int, span: float) -> tuple[np.ndarra
 
     Returns
     -------
-    x1, x2 : numpy.ndarray
-        The nodes, shapes ``(n1,)`` and ``(n2,)``.
+    x1 : numpy.ndarray
+        The x1 nodes, shape ``(n1,)``.
+    x2 : numpy.ndarray
+        The x2 nodes, shape ``(n2,)``.
 
     Raises
     ------

@@ -81,7 +81,7 @@ class NoiseFilter:
         Parameters
         ----------
         alpha, beta : float
-            The filter's coefficients, eq. (10) (the PSD peaks near ``sqrt(alpha)``, in units
+            The filter's coefficients, eq. (10) (the PSD peaks at ``sqrt(alpha)``, in units
             of ``omega_n``; ``beta`` sets its width).
         variance : float
             The stationary variance of F_s (dimensionless).
@@ -199,9 +199,10 @@ class NoiseFilter:
 
         Returns
         -------
-        Phi, Q : numpy.ndarray
-            The transition matrix and the covariance of the increment, each of shape
-            ``(nf, nf)`` (``(0, 0)`` for white noise).
+        Phi : numpy.ndarray
+            The transition matrix, shape ``(nf, nf)`` (``(0, 0)`` for white noise).
+        Q : numpy.ndarray
+            The covariance of the increment, shape ``(nf, nf)``.
         """
         if self.n_states == 0:
             return np.zeros((0, 0)), np.zeros((0, 0))
@@ -224,9 +225,10 @@ def van_loan(A: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.nda
 
     Returns
     -------
-    Phi, Q : numpy.ndarray
-        The transition matrix and the (symmetrised) covariance of the increment, shape
-        ``(n, n)`` each.
+    Phi : numpy.ndarray
+        The transition matrix, shape ``(n, n)``.
+    Q : numpy.ndarray
+        The covariance of the increment (symmetrised), shape ``(n, n)``.
     """
     n = A.shape[0]
     M = np.zeros((2 * n, 2 * n))
