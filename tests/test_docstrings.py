@@ -12,9 +12,10 @@ import inspect
 import pytest
 from numpydoc.validate import validate  # the dev extra: a missing numpydoc must not pass
 
-#: modules whose public functions (and the public methods of their public classes) are
-#: checked. The rest of the package (gearpi.pi, gearpi.mcs, api, problem, options, guards,
-#: first_passage, reliability, exact, defaults, model.sde, ...) is to be added next.
+#: modules whose public functions (and the public methods and properties of their public
+#: classes) are checked. The rest of the package (gearpi.pi, gearpi.mcs, api, problem,
+#: options, guards, first_passage, reliability, exact, defaults, model.sde, ...) is to be
+#: added next.
 MODULES = (
     "gearpi.analysis",
     "gearpi.checkpoint",
@@ -56,7 +57,7 @@ def _defined_here(obj, module) -> bool:
 
 
 def public_names(module_name: str) -> list[str]:
-    """The dotted names of the public functions and methods of ``module_name``."""
+    """The dotted names of the public functions, methods and properties of ``module_name``."""
     module = importlib.import_module(module_name)
     names = []
     for name, obj in vars(module).items():
@@ -68,7 +69,8 @@ def public_names(module_name: str) -> list[str]:
                     continue
                 func = member.__func__ if isinstance(member, (classmethod, staticmethod)) \
                     else member
-                if inspect.isfunction(func):
+                # numpydoc checks a property's docstring only (GL08), not Returns
+                if inspect.isfunction(func) or isinstance(func, property):
                     names.append(f"{module_name}.{name}.{meth}")
         elif callable(obj):
             names.append(f"{module_name}.{name}")

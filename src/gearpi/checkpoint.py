@@ -280,6 +280,7 @@ class Checkpointer:
 
     @property
     def path(self) -> Path | None:
+        """The checkpoint file ``folder / METHOD.ckpt.npz`` (None without a folder)."""
         return None if self.folder is None else self.folder / f"{self.method}.ckpt.npz"
 
     def exists(self) -> bool:

@@ -230,6 +230,7 @@ class TimeConfig(_Section):
 
     @property
     def stationary(self) -> bool:
+        """Whether ``end = "stationary"`` (run until the periodic response is reached)."""
         return self.end == STATIONARY
 
     @model_validator(mode="after")

@@ -579,6 +579,7 @@ class BasinResult:
 
     @property
     def unassigned_fraction(self) -> float:
+        """Initial mass of the cells assigned to no attractor (label -1)."""
         return float(self.weights[self.labels < 0].sum())
 
     @property

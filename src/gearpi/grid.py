@@ -61,6 +61,7 @@ class Axis:
 
     @property
     def nodes(self) -> np.ndarray:
+        """The ``n`` nodes from ``min`` to ``max``, shape ``(n,)``."""
         return np.linspace(self.min, self.max, self.n)
 
     @property
@@ -87,6 +88,7 @@ class Grid:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The axis names, ``("x1", "x2", ...)``."""
         return tuple(a.name for a in self.axes)
 
     def __getitem__(self, name: str) -> Axis:
@@ -94,6 +96,7 @@ class Grid:
 
     @property
     def shape(self) -> tuple[int, ...]:
+        """Node counts per axis (the shape of a density on the grid)."""
         return tuple(a.n for a in self.axes)
 
 

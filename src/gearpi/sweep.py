@@ -72,6 +72,7 @@ class Param:
 
     @property
     def path(self) -> list[str]:
+        """The dotted key split: ``["model", "Omega_h"]``."""
         return self.key.split(".")
 
 

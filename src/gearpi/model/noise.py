@@ -96,6 +96,7 @@ class NoiseFilter:
     # -- linear-system form ---------------------------------------------------------------
     @property
     def n_states(self) -> int:
+        """Number of filter states ``nf``: 0 (white), 1 (first order) or 2 (second order)."""
         return {"white": 0, "first_order": 1, "second_order": 2}[self.kind]
 
     @property

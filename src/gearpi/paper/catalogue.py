@@ -87,6 +87,7 @@ class Figure:
 
     @property
     def stem(self) -> str:
+        """The file name without suffix, ``figNN_<slug>``."""
         return f"fig{self.number:02d}_{self.slug}"
 
 
@@ -163,6 +164,7 @@ class Run:
 
     @property
     def dim(self) -> int:
+        """The state dimension: 2 plus the filter's states."""
         return 2 + self.cfg.noise_filter().n_states
 
 
