@@ -13,9 +13,8 @@ import pytest
 from numpydoc.validate import validate  # the dev extra: a missing numpydoc must not pass
 
 #: modules whose public functions (and the public methods and properties of their public
-#: classes) are checked. The rest of the package (gearpi.pi, gearpi.mcs, api, problem,
-#: options, guards, first_passage, reliability, exact, defaults, model.sde, ...) is to be
-#: added next.
+#: classes) are checked. The rest of the package (gearpi.pi, gearpi.mcs, first_passage,
+#: reliability, ...) is to be added next.
 MODULES = (
     "gearpi.analysis",
     "gearpi.checkpoint",
@@ -41,6 +40,13 @@ MODULES = (
     "gearpi.paper.figures",
     "gearpi.paper.report",
     "gearpi.paper.runner",
+    "gearpi.api",
+    "gearpi.problem",
+    "gearpi.options",
+    "gearpi.defaults",
+    "gearpi.guards",
+    "gearpi.exact",
+    "gearpi.model.sde",
 )
 #: GL08 no docstring; PR01 a parameter not documented, PR02 a documented parameter that does
 #: not exist, PR03 parameters out of order, PR07 a parameter without description, PR10 no

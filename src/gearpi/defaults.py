@@ -129,14 +129,43 @@ CASE_C_PHASE_MAX_MATCHED = 3.2
 
 def case_c_phase_max(chain: str) -> float:
     """The phase error per step allowed with ``[pi] chain = chain``: the measured bound of the
-    matched chain, the frozen one's (:data:`CASE_C_PHASE_MAX`) for the others."""
+    matched chain, the frozen one's (:data:`CASE_C_PHASE_MAX`) for the others.
+
+    Parameters
+    ----------
+    chain : str
+        ``[pi] chain`` (``"matched"``, or another chain of
+        :func:`gearpi.model.sde.chain_factors`).
+
+    Returns
+    -------
+    float
+        The largest phase error per step (rad).
+    """
     return CASE_C_PHASE_MAX_MATCHED if chain == "matched" else CASE_C_PHASE_MAX
 
 
 def case_c_phase_per_step(flt, lam: float, t: float, dt: float) -> float:
     """``lambda t sqrt(2 Q_dt)`` (rad): the case C chain's phase error in one step of ``dt``
     (model time) at time ``t``; ``Q_dt`` is the filter output's transition variance
-    (:meth:`~gearpi.model.noise.NoiseFilter.transition`), 0 without a filter state."""
+    (:meth:`~gearpi.model.noise.NoiseFilter.transition`), 0 without a filter state.
+
+    Parameters
+    ----------
+    flt : NoiseFilter
+        The noise filter (:class:`gearpi.model.noise.NoiseFilter`).
+    lam : float
+        The noise intensity ``lambda`` of the phase, eq. (5).
+    t : float
+        The time (model time).
+    dt : float
+        The step (model time).
+
+    Returns
+    -------
+    float
+        The phase error per step (rad); 0 without a filter state.
+    """
     if flt.n_states == 0:
         return 0.0
     _, Q = flt.transition(dt)
@@ -154,7 +183,27 @@ def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float,
     :func:`case_c_phase_per_step` at ``t_end`` within ``phase_max`` (default: the frozen
     chain's :data:`CASE_C_PHASE_MAX`; :func:`case_c_phase_max` gives a chain's) by bisection:
     the phase grows with the step. ``Q_dt <= g^2 dt`` (``g`` the noise's gain on F_s) gives an
-    upper bound to start from."""
+    upper bound to start from.
+
+    Parameters
+    ----------
+    flt : NoiseFilter
+        The noise filter (:class:`gearpi.model.noise.NoiseFilter`), with at least one state
+        (the bound divides by its gain on F_s).
+    lam : float
+        The noise intensity ``lambda`` of the phase, eq. (5).
+    t_p : float
+        The mesh period (model time).
+    t_end : float
+        The end time (model time) at which the phase error is bounded.
+    phase_max : float, optional
+        The largest phase error per step (rad).
+
+    Returns
+    -------
+    int
+        Steps per mesh period ``n``, a multiple of :data:`CASE_C_STEP_DIVISOR`.
+    """
     def ok(n):
         return case_c_phase_per_step(flt, lam, t_end, t_p / n) <= phase_max
 

@@ -37,7 +37,21 @@ def _require_linear(problem: Problem) -> None:
 
 
 def initial_moments(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """Mean (d,) and covariance (d, d) at t = 0: eq. (20) for (x1, x2), filter stationary."""
+    """Mean (d,) and covariance (d, d) at t = 0: eq. (20) for (x1, x2), filter stationary.
+
+    Parameters
+    ----------
+    problem : Problem
+        The run (a Config is turned into one).
+
+    Returns
+    -------
+    mean : numpy.ndarray
+        Shape (d,), ``d = 2 + `` the filter's states: ``(x1, x2, z...)``, model units.
+    cov : numpy.ndarray
+        Shape (d, d): ``[initial] std`` squared on (x1, x2), the filter's stationary
+        covariance on z, independent.
+    """
     problem = as_problem(problem)
     flt = problem.noise
     d = 2 + flt.n_states
@@ -53,7 +67,28 @@ def linear_system(
     problem: Problem, t: float, tref: float | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``M(t)`` (d, d), ``a(t)`` (d,), ``B(t)`` (d,) of the linear SDE at time ``t`` (stiffness
-    on the piece containing ``tref``, default ``t``)."""
+    on the piece containing ``tref``, default ``t``).
+
+    Parameters
+    ----------
+    problem : Problem
+        The run (linear model).
+    t : float
+        The time (model time).
+    tref : float, optional
+        A time on the stiffness piece to use (the square wave jumps at the piece ends);
+        default ``t``.
+
+    Returns
+    -------
+    M : numpy.ndarray
+        Shape (d, d), the drift matrix, ``d = 2 + `` the filter's states.
+    a : numpy.ndarray
+        Shape (d,), the drift's constant part (the mean and harmonic loads on x2).
+    B : numpy.ndarray
+        Shape (d,), the diffusion vector: on x2 for white noise, on the filter states
+        otherwise.
+    """
     gp = problem.gear.params()
     flt = problem.noise
     nf = flt.n_states
@@ -77,7 +112,27 @@ def linear_system(
 
 
 def gaussian_moments(problem: Problem, times) -> tuple[np.ndarray, np.ndarray]:
-    """Exact mean (n_t, d) and covariance (n_t, d, d) at model ``times`` (sorted, >= 0)."""
+    """Exact mean (n_t, d) and covariance (n_t, d, d) at model ``times`` (sorted, >= 0).
+
+    Parameters
+    ----------
+    problem : Problem
+        The run (a Config is turned into one): linear, case A or B.
+    times : array_like
+        Shape (n_t,), sorted, >= 0 (model time).
+
+    Returns
+    -------
+    mean : numpy.ndarray
+        Shape (n_t, d), ``d = 2 + `` the filter's states, model units.
+    cov : numpy.ndarray
+        Shape (n_t, d, d), symmetrised.
+
+    Raises
+    ------
+    ValueError
+        Backlash enabled, or case C or D.
+    """
     problem = as_problem(problem)
     _require_linear(problem)
     times = np.asarray(times, dtype=float)
@@ -111,7 +166,27 @@ def _store(times, t, y, d, out_m, out_P):
 def chain_moments(problem: Problem, step_times) -> tuple[np.ndarray, np.ndarray]:
     """Exact mean (n, d) and covariance (n, d, d) of THE discrete chain of
     :mod:`gearpi.model.sde` (Strang: ``Z(dt/2) X(dt) Z(dt/2)``) at ``step_times``, with
-    ``X(dt)`` as ``[pi] substeps`` RK4 steps of ``dt / substeps`` (issue 17)."""
+    ``X(dt)`` as ``[pi] substeps`` RK4 steps of ``dt / substeps`` (issue 17).
+
+    Parameters
+    ----------
+    problem : Problem
+        The run (a Config is turned into one): linear, case A or B.
+    step_times : array_like
+        Shape (n,), the chain's step times from the first (model time), increasing.
+
+    Returns
+    -------
+    mean : numpy.ndarray
+        Shape (n, d), ``d = 2 + `` the filter's states; row 0 the initial mean.
+    cov : numpy.ndarray
+        Shape (n, d, d), symmetrised.
+
+    Raises
+    ------
+    ValueError
+        Backlash enabled, or case C or D.
+    """
     problem = as_problem(problem)
     _require_linear(problem)
     step_times = np.asarray(step_times, dtype=float)
@@ -198,6 +273,21 @@ def solve_exact(problem: Problem):
 
 
 def gaussian_marginal_pdf(mean: float, var: float, x) -> np.ndarray:
-    """Normal density N(mean, var) at ``x``."""
+    """Normal density N(mean, var) at ``x``.
+
+    Parameters
+    ----------
+    mean : float
+        The mean.
+    var : float
+        The variance, > 0.
+    x : array_like
+        The points, in the units of ``mean``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The density at ``x``, its shape, per unit of ``x``.
+    """
     x = np.asarray(x, dtype=float)
     return np.exp(-0.5 * (x - mean) ** 2 / var) / math.sqrt(2.0 * math.pi * var)

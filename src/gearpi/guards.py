@@ -61,7 +61,19 @@ def _face_key(face: str, grid: Grid) -> str:
 
 def face_losses(ds) -> dict[str, float]:
     """Probability lost per face of a result: PI ``loss_<face>`` attributes (cumulative);
-    MCS the largest fraction outside each face at any save time (``outside_below/above``)."""
+    MCS the largest fraction outside each face at any save time (``outside_below/above``).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A PI or MCS result.
+
+    Returns
+    -------
+    dict of str to float
+        Probability lost per face (``"x1_lo"``, ``"x2_hi"``, ...; PI also ``"x3x4"`` and
+        ``"dropped"``), a fraction of the total mass.
+    """
     if ds.attrs.get("method") == "mcs" and "outside_below" in ds:
         out = {}
         for side, var in (("lo", "outside_below"), ("hi", "outside_above")):
@@ -74,7 +86,31 @@ def face_losses(ds) -> dict[str, float]:
 def loss_messages(losses: dict[str, float], grid: Grid, *, allow: bool = False,
                   warn: float = LOSS_WARN, hard: float = LOSS_HARD) -> list[str]:
     """Warnings (one line each) for faces that lost more than ``warn``; :class:`GuardError`
-    for the worst face above ``hard`` unless ``allow``."""
+    for the worst face above ``hard`` unless ``allow``.
+
+    Parameters
+    ----------
+    losses : dict of str to float
+        Probability lost per face (:func:`face_losses`).
+    grid : Grid
+        The run's grid (the messages name its bounds).
+    allow : bool, optional
+        Accept a loss above ``hard`` (``--allow-loss``): a warning, not an error.
+    warn : float, optional
+        The loss above which a face is warned about.
+    hard : float, optional
+        The loss above which the run stops.
+
+    Returns
+    -------
+    list of str
+        One warning per face above ``warn``, the worst first.
+
+    Raises
+    ------
+    GuardError
+        The worst face lost more than ``hard`` and ``allow`` is false.
+    """
     bad = sorted(((v, f) for f, v in losses.items() if v > warn), reverse=True)
     if bad and bad[0][0] > hard and not allow:
         v, f = bad[0]
@@ -97,7 +133,26 @@ def _fix(face: str) -> str:
 
 def check_finite_step(mass: float, defect: float, step: int, t: float, t_p: float) -> None:
     """Stop when a step's mass or mass defect is NaN/Inf: any NaN/Inf node of the PDF
-    propagates into the trapezoid sum that gives them, so this costs nothing per step."""
+    propagates into the trapezoid sum that gives them, so this costs nothing per step.
+
+    Parameters
+    ----------
+    mass : float
+        The PDF's total probability after the step.
+    defect : float
+        The step's mass defect.
+    step : int
+        The step's number.
+    t : float
+        The time after the step (model time).
+    t_p : float
+        The mesh period (model time), for the message.
+
+    Raises
+    ------
+    GuardError
+        ``mass`` or ``defect`` is NaN or Inf.
+    """
     if not (math.isfinite(mass) and math.isfinite(defect)):
         raise GuardError(f"PDF error: NaN/Inf in the PDF at step {step}, t = {t:.6g} "
                          f"({t / t_p:.4g} t_p); reduce pi.dt or check the model parameters",
@@ -132,7 +187,18 @@ class StepGuard:
 
 
 def check_finite_result(ds) -> None:
-    """MCS: samples that became NaN/Inf (diverged) stop the run with the first save time."""
+    """MCS: samples that became NaN/Inf (diverged) stop the run with the first save time.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        An MCS result (a result without ``nonfinite_fraction`` passes).
+
+    Raises
+    ------
+    GuardError
+        Some samples are NaN/Inf at a save time.
+    """
     if "nonfinite_fraction" in ds and float(ds["nonfinite_fraction"].max()) > 0:
         k = int(np.argmax(ds["nonfinite_fraction"].values > 0))
         t = float(ds.time[k])
@@ -145,7 +211,23 @@ def check_finite_result(ds) -> None:
 
 # -- resolution of the kernel and the flow (PI) -----------------------------------------------
 def noise_spread(problem: Problem, dt: float) -> tuple[str, float]:
-    """(axis the noise enters, std of one step's noise increment along it)."""
+    """(axis the noise enters, std of one step's noise increment along it).
+
+    Parameters
+    ----------
+    problem : Problem
+        The run.
+    dt : float
+        The step (model time).
+
+    Returns
+    -------
+    axis : str
+        ``"x2"`` for white noise, else the filter output's axis (``"x3"`` or ``"x4"``).
+    std : float
+        The std of one step's noise increment along ``axis`` (its units: x2 for white
+        noise, the filter state's otherwise); white noise: the largest over a mesh period.
+    """
     flt = problem.noise
     if flt.n_states == 0:
         gp = problem.gear.params()

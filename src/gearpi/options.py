@@ -55,10 +55,13 @@ def pi_options(cfg: Config) -> PIOptions:
     Parameters
     ----------
     cfg : Config
+        A validated config.
 
     Returns
     -------
     PIOptions
+        ``[pi]``'s options, ``dt``, ``dt_min`` and ``dt_max`` converted to model time
+        (``cfg.time_scale``).
     """
     p, scale = cfg.pi, cfg.time_scale
     return PIOptions(p.stepping, p.pullback, p.spline_order, p.adapt_box, p.box_tail,

@@ -135,10 +135,13 @@ class Problem:
         Parameters
         ----------
         cfg : Config
+            A validated config (:func:`gearpi.config.load_config`).
 
         Returns
         -------
         Problem
+            Its problem: the gear, noise filter, initial state, save times (model time) and
+            each method's options.
 
         Raises
         ------
@@ -183,5 +186,16 @@ def _mcs_options(cfg: Config, scale: float, t_p: float) -> MCSOptions:
 
 def as_problem(run: Problem | Config) -> Problem:
     """``run`` itself, or the :class:`Problem` of a config (for callers that hold one:
-    tests, benchmarks, the gallery; :func:`gearpi.api.solve` builds it once)."""
+    tests, benchmarks, the gallery; :func:`gearpi.api.solve` builds it once).
+
+    Parameters
+    ----------
+    run : Problem or Config
+        A problem, returned as is, or a validated config.
+
+    Returns
+    -------
+    Problem
+        The problem of ``run``.
+    """
     return Problem.from_config(run) if isinstance(run, Config) else run

@@ -36,7 +36,29 @@ def rk4_gear_stages(dt, x1, x2, la, lm, ld, ka, km, kd, zeta, backlash_on):
     loading ``L`` and stiffness ``k`` at the stage times: ``la, ka`` at ``t``, ``lm, km`` at
     ``t + dt/2`` (both middle stages), ``ld, kd`` at ``t + dt``. Engines that precompute the
     stage values (per step, per filter node) call this; :func:`gear_rk4_step` computes them.
-    Returns the new ``(x1, x2)``."""
+
+    Parameters
+    ----------
+    dt : float
+        The step (model time; ``dt < 0`` integrates backward).
+    x1, x2 : float
+        The state: displacement over half the backlash and its velocity.
+    la, lm, ld : float
+        The loading ``L`` at ``t``, ``t + dt/2`` and ``t + dt``.
+    ka, km, kd : float
+        The mesh stiffness ``k`` at ``t``, ``t + dt/2`` and ``t + dt``.
+    zeta : float
+        The damping ratio.
+    backlash_on : bool
+        Whether the backlash is modelled (else ``f(x1) = x1``).
+
+    Returns
+    -------
+    x1 : float
+        The displacement after the step.
+    x2 : float
+        The velocity after the step.
+    """
     h2 = 0.5 * dt
     z2 = 2.0 * zeta
     a2 = la - z2 * x2 - ka * backlash(x1, backlash_on)
@@ -54,10 +76,29 @@ def rk4_gear_stages(dt, x1, x2, la, lm, ld, ka, km, kd, zeta, backlash_on):
 def gear_rk4_step(t, dt, x1, x2, fs, gp):
     """One classic RK4 step of ``x1' = x2, x2' = gear_accel(t, x1, x2, F_s)`` from ``t`` over
     ``dt`` with ``F_s = fs`` frozen (``dt < 0`` integrates backward, as PI's pullback needs).
-    Returns the new ``(x1, x2)``.
 
     The step must not straddle a stiffness switch (:mod:`gearpi.schedule`): every stage uses
     the stiffness piece of the step's midpoint, so a stage on a switch sees the step's side.
+
+    Parameters
+    ----------
+    t : float
+        The start of the step (model time).
+    dt : float
+        The step (model time; ``dt < 0`` integrates backward).
+    x1, x2 : float
+        The state: displacement over half the backlash and its velocity.
+    fs : float
+        The noise ``F_s`` entering the loading, held over the step (0 for white noise).
+    gp : GearParams
+        The model's numbers (:meth:`gearpi.model.gear.GearModel.params`).
+
+    Returns
+    -------
+    x1 : float
+        The displacement after the step.
+    x2 : float
+        The velocity after the step.
     """
     tm = t + 0.5 * dt
     t1 = t + dt
@@ -75,7 +116,22 @@ CHAINS = ("frozen", "bridge", "matched")
 
 def substep_stage_times(t: float, dt: float, m: int):
     """Stage times of ``X(dt)`` as ``m`` RK4 steps of ``h = dt / m`` from ``t`` (``dt < 0``:
-    backward): (m, 4) array, row ``j`` = ``t + j h + (0, h/2, h/2, h)``."""
+    backward): (m, 4) array, row ``j`` = ``t + j h + (0, h/2, h/2, h)``.
+
+    Parameters
+    ----------
+    t : float
+        The start of the step (model time).
+    dt : float
+        The step (model time; negative: backward).
+    m : int
+        Sub-steps (``[pi] substeps``), >= 1.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (m, 4), the stage times (model time).
+    """
     import numpy as np
 
     h = dt / m
@@ -112,6 +168,28 @@ def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times):
     is small).
 
     ``lambda = 0`` or a frozen filter (``gamma = 0``) gives ``c = a = 1`` in both.
+
+    Parameters
+    ----------
+    kind : str
+        The chain, one of :data:`CHAINS`.
+    flt : NoiseFilter
+        The noise filter (:class:`gearpi.model.noise.NoiseFilter`).
+    lam : float
+        The noise intensity ``lambda`` of the phase, eq. (5).
+    t_mid : float
+        The step's midpoint (model time).
+    dt : float
+        The step (model time).
+    times : array_like
+        The stage times ``s`` (model time), any shape.
+
+    Returns
+    -------
+    c : numpy.ndarray
+        The factor on the slice value ``z`` in the phase, shaped like ``times``.
+    a : numpy.ndarray
+        The factor on the harmonic load, shaped like ``times``.
 
     Raises
     ------
