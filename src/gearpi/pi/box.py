@@ -55,7 +55,24 @@ LADDER = 8
 def support(x: np.ndarray, pdf: np.ndarray, tail: float) -> tuple[float, float]:
     """``(a, b)``: at most ``tail`` of the mass of ``pdf`` (node values on the uniform nodes
     ``x``, trapezoid rule) lies below ``a`` and at most ``tail`` above ``b`` (node positions,
-    conservative: the node where the cumulative mass first exceeds ``tail``)."""
+    conservative: the node where the cumulative mass first exceeds ``tail``).
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Shape (n,), uniform nodes (x1 or x2, model units).
+    pdf : numpy.ndarray
+        Shape (n,), the marginal's node values (negative values count as 0).
+    tail : float
+        The largest mass left out on each side (``[pi] box_tail``).
+
+    Returns
+    -------
+    a : float
+        The lower end, a node of ``x`` (``x[0]`` where the PDF has no mass).
+    b : float
+        The upper end, a node of ``x`` (``x[-1]`` where the PDF has no mass).
+    """
     w = trapezoid_weights(x) * np.maximum(pdf, 0.0)
     total = w.sum()
     if total <= 0.0:
@@ -92,7 +109,34 @@ def next_box(box: tuple[Axis, Axis], domain: tuple[Axis, Axis], pdf_x1, pdf_x2, 
 
     ``pdf_x1``, ``pdf_x2``: marginals on the current box's nodes; ``accel_bound(lo1, hi1,
     lo2, hi2)`` -> a bound of ``|dx2/dt|`` over that rectangle (model units); ``noise_std``:
-    std of one step's noise increment along x2 (white noise only; 0 otherwise)."""
+    std of one step's noise increment along x2 (white noise only; 0 otherwise).
+
+    Parameters
+    ----------
+    box : tuple of Axis
+        The current box, ``(x1 axis, x2 axis)``.
+    domain : tuple of Axis
+        The configured grid's ``(x1 axis, x2 axis)``: the box stays inside it and its
+        spacing bounds the box's width from below (:data:`MIN_CELLS`).
+    pdf_x1 : numpy.ndarray
+        Shape (box[0].n,), the x1 marginal on the current box's nodes.
+    pdf_x2 : numpy.ndarray
+        Shape (box[1].n,), the x2 marginal on the current box's nodes.
+    tail : float
+        Mass allowed outside the support on each side (:func:`support`).
+    dt : float
+        The gear step (model time).
+    accel_bound : callable
+        ``accel_bound(lo1, hi1, lo2, hi2)`` -> a bound of ``|dx2/dt|`` over that rectangle.
+    noise_std : float, optional
+        The std of one step's noise increment along x2 (white noise; 0 otherwise).
+
+    Returns
+    -------
+    tuple of Axis
+        The next box ``(x1 axis, x2 axis)``, with the current node counts; ``box`` itself on
+        an axis that is kept.
+    """
     a1, a2 = box
     lo1, hi1 = support(a1.nodes, pdf_x1, tail)
     lo2, hi2 = support(a2.nodes, pdf_x2, tail)
@@ -103,7 +147,26 @@ def next_box(box: tuple[Axis, Axis], domain: tuple[Axis, Axis], pdf_x1, pdf_x2, 
 
 
 def outside_mass(x: np.ndarray, pdf: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
-    """Mass of ``pdf`` (node values on ``x``, piecewise linear) below ``lo`` and above ``hi``."""
+    """Mass of ``pdf`` (node values on ``x``, piecewise linear) below ``lo`` and above ``hi``.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Shape (n,), increasing nodes.
+    pdf : numpy.ndarray
+        Shape (n,), node values (density per unit of ``x``).
+    lo : float
+        The lower bound, in the units of ``x``.
+    hi : float
+        The upper bound, in the units of ``x``.
+
+    Returns
+    -------
+    below : float
+        The mass below ``lo`` (0 if ``lo <= x[0]``).
+    above : float
+        The mass above ``hi`` (0 if ``hi >= x[-1]``).
+    """
     cdf = _linear_cdf(x, pdf)
     c_lo = float(np.interp(lo, x, cdf)) if lo > x[0] else 0.0
     c_hi = float(np.interp(hi, x, cdf)) if hi < x[-1] else cdf[-1]
@@ -121,7 +184,20 @@ def bin_average_matrix(src: Axis, dst: Axis) -> np.ndarray:
     piecewise linear interpolant of node values ``f`` on ``src`` (zero outside ``src``).
 
     Exact integrals of hat functions: the row sums times ``H`` are the bin's share of each
-    hat, so ``H sum_j (A f)_j`` = the trapezoid mass of ``f`` inside the bins' union."""
+    hat, so ``H sum_j (A f)_j`` = the trapezoid mass of ``f`` inside the bins' union.
+
+    Parameters
+    ----------
+    src : Axis
+        The axis the node values live on (the box's).
+    dst : Axis
+        The axis whose nodes centre the bins (the configured grid's).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (dst.n, src.n), the bin-average operator.
+    """
     x = src.nodes
     edges = dst.edges
     # integral of hat k from -inf to e, for every edge e and hat k: (len(edges), src.n)

@@ -64,13 +64,45 @@ def checkpoint_state(eng, t, t1, mass, losses, n_steps, saved_t, saved, wall0):
 def kernel_cache(z) -> dict:
     """The Z operator's kernel cache (key -> Kernel1D or 2D array), part of the state: a
     kernel is built from the first step length rounding to its key, so a rebuilt one
-    can differ in the last bits (measured: a resumed run differed without this)."""
+    can differ in the last bits (measured: a resumed run differed without this).
+
+    Parameters
+    ----------
+    z : object
+        The engine's Z operator (``eng.zop``): one with a ``kernels`` cache, or one with its
+        own ``_cache``.
+
+    Returns
+    -------
+    dict
+        The cache itself (not a copy): key -> Kernel1D or 2D array.
+    """
     return z.kernels._cache if hasattr(z, "kernels") else z._cache
 
 
 def restore(eng, state, saved_t, saved):
     """Put a checkpoint's state back into the engine ``eng`` and the lists of saves; returns
-    the loop variables."""
+    the loop variables.
+
+    Parameters
+    ----------
+    eng : PIEngine
+        The engine, built for the same problem; its density, box, step history, active set
+        and Z kernels are overwritten.
+    state : tuple of (dict, dict)
+        ``(arrays, meta)`` of :func:`checkpoint_state`.
+    saved_t : list of float
+        The save times; replaced in place.
+    saved : list of tuple
+        The saves; replaced in place.
+
+    Returns
+    -------
+    tuple
+        ``(t, t1, mass, losses, n_steps, wall0)``: the time reached and the end of the next
+        step (model time), the mass, the face losses of the pending half Z step, the steps
+        run, and a ``time.perf_counter()`` origin that counts the wall time already spent.
+    """
     arrays, meta = state
     eng.p[...] = arrays["p"]
     saved_t[:] = arrays["saved_t"].tolist()

@@ -70,7 +70,24 @@ def _quadrature(z0: float, h: float, n: int, pieces: int) -> tuple[np.ndarray, n
 
 
 def gaussian_kernel(nodes: np.ndarray, phi: float, var: float) -> Kernel1D:
-    """The kernel of ``z' ~ N(phi z, var)`` on the uniform ``nodes`` (see module docstring)."""
+    """The kernel of ``z' ~ N(phi z, var)`` on the uniform ``nodes`` (see module docstring).
+
+    Parameters
+    ----------
+    nodes : numpy.ndarray
+        Shape (n,), the uniform nodes of the axis (a filter state, or x2 for white noise).
+    phi : float
+        The transition's factor on ``z`` (1 for white noise).
+    var : float
+        The transition's variance, in the axis' units squared; below
+        ``(DELTA_FRACTION h)^2`` the kernel is the deterministic map ``z' = phi z``.
+
+    Returns
+    -------
+    Kernel1D
+        ``K`` (n, n) acting on node values, ``lo`` and ``hi`` (n,) the fractions leaving below
+        ``nodes[0]`` and above ``nodes[-1]`` per unit node value.
+    """
     nodes = np.asarray(nodes, dtype=float)
     n = nodes.size
     z0, h = nodes[0], nodes[1] - nodes[0]
@@ -100,5 +117,17 @@ def _delta_kernel(nodes, phi, Minv) -> Kernel1D:
 
 
 def identity_kernel(n: int) -> Kernel1D:
+    """The kernel of ``z' = z`` (nothing moves, nothing leaves).
+
+    Parameters
+    ----------
+    n : int
+        Nodes on the axis.
+
+    Returns
+    -------
+    Kernel1D
+        ``K`` the (n, n) identity, ``lo`` and ``hi`` zero (n,).
+    """
     zero = np.zeros(n)
     return Kernel1D(np.eye(n), zero, zero)

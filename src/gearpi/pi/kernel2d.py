@@ -80,7 +80,24 @@ def basis_integrals_2d(z3: np.ndarray, z4: np.ndarray, Phi: np.ndarray,
                        Q: np.ndarray) -> np.ndarray:
     """``G`` of eq. (1), ((n3 n4), (n3 n4)), acting on tensor cubic B-spline coefficients,
     rows = target nodes, columns = basis functions, both flattened with ``z4`` fastest (like
-    the engine's slices). Exactly zero outside the band the quadrature reaches."""
+    the engine's slices). Exactly zero outside the band the quadrature reaches.
+
+    Parameters
+    ----------
+    z3 : numpy.ndarray
+        Shape (n3,), the uniform x3 (``G``) nodes.
+    z4 : numpy.ndarray
+        Shape (n4,), the uniform x4 (``F_s``) nodes.
+    Phi : numpy.ndarray
+        Shape (2, 2), the transition matrix ``expm(A h)``.
+    Q : numpy.ndarray
+        Shape (2, 2), the transition covariance.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n3 n4, n3 n4), ``G``.
+    """
     n3, n4 = z3.size, z4.size
     h3, h4 = z3[1] - z3[0], z4[1] - z4[0]
     evals, V = np.linalg.eigh(0.5 * (Q + Q.T))
@@ -112,7 +129,24 @@ def basis_integrals_2d(z3: np.ndarray, z4: np.ndarray, Phi: np.ndarray,
 
 def gaussian_kernel_2d(z3: np.ndarray, z4: np.ndarray, Phi: np.ndarray, Q: np.ndarray):
     """The dense ``K = G (M3^-1 (x) M4^-1)`` ((n3 n4), (n3 n4)) of ``z' ~ N(Phi z, Q)``,
-    acting on node values (the reference form of :class:`BandedKernel2D`)."""
+    acting on node values (the reference form of :class:`BandedKernel2D`).
+
+    Parameters
+    ----------
+    z3 : numpy.ndarray
+        Shape (n3,), the uniform x3 (``G``) nodes.
+    z4 : numpy.ndarray
+        Shape (n4,), the uniform x4 (``F_s``) nodes.
+    Phi : numpy.ndarray
+        Shape (2, 2), the transition matrix ``expm(A h)``.
+    Q : numpy.ndarray
+        Shape (2, 2), the transition covariance.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n3 n4, n3 n4), ``K``, ``z4`` fastest.
+    """
     G = basis_integrals_2d(z3, z4, Phi, Q)
     n3, n4 = z3.size, z4.size
     Minv = np.kron(np.linalg.inv(collocation_matrix(n3)), np.linalg.inv(collocation_matrix(n4)))
@@ -140,17 +174,55 @@ class BandedKernel2D:
 
     @classmethod
     def build(cls, z3, z4, Phi, Q) -> BandedKernel2D:
+        """The banded kernel of ``z' ~ N(Phi z, Q)``: ``Gb = G (I (x) M4^-1)``.
+
+        Parameters
+        ----------
+        z3 : numpy.ndarray
+            Shape (n3,), the uniform x3 (``G``) nodes.
+        z4 : numpy.ndarray
+            Shape (n4,), the uniform x4 (``F_s``) nodes.
+        Phi : numpy.ndarray
+            Shape (2, 2), the transition matrix ``expm(A h)``.
+        Q : numpy.ndarray
+            Shape (2, 2), the transition covariance.
+
+        Returns
+        -------
+        BandedKernel2D
+            The kernel, ``Gb`` of shape (n3, n4, n3 n4).
+        """
         n3, n4 = z3.size, z4.size
         G = basis_integrals_2d(z3, z4, Phi, Q).reshape(n3 * n4, n3, n4)
         Gb = G @ np.linalg.inv(collocation_matrix(n4)).T  # (I (x) M4^-1) along x4
         return cls(np.ascontiguousarray(Gb.reshape(n3, n4, n3 * n4)))
 
     def apply(self, src2: np.ndarray, dst2: np.ndarray) -> None:
-        """``dst2 = K src2`` for node values ``src2`` ((n3 n4), m) (eq. 2)."""
+        """``dst2 = K src2`` for node values ``src2`` ((n3 n4), m) (eq. 2).
+
+        Parameters
+        ----------
+        src2 : numpy.ndarray
+            Shape (n3 n4, m), node values on the filter plane (``z4`` fastest), one column
+            per (x1, x2) node.
+        dst2 : numpy.ndarray
+            Shape (n3 n4, m), overwritten with the result.
+        """
         band_product(self.f3, self.A, self.lo, src2, dst2, self.n3, self.n4)
 
     def matvec(self, v: np.ndarray) -> np.ndarray:
-        """``K v`` for one vector ``v`` (n3 n4,) (dense, for the mass bookkeeping)."""
+        """``K v`` for one vector ``v`` (n3 n4,) (dense, for the mass bookkeeping).
+
+        Parameters
+        ----------
+        v : numpy.ndarray
+            Shape (n3 n4,), node values on the filter plane.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n3 n4,), ``K v``.
+        """
         N = self.n3 * self.n4
         return self.Gb.reshape(N, N) @ (self.m3inv @ v.reshape(self.n3, self.n4)).ravel()
 
@@ -189,7 +261,24 @@ def _solve_strided(f, c, first, stride, n, w):
 def band_product(f3, A, lo, src, dst, n3, n4):
     """Eq. (2) on ``src`` -> ``dst`` ((n3 n4), m): per tile of :data:`COLUMN_TILE` columns
     (a thread each) copy the tile, solve the x3 collocation system in place, then one small
-    product ``A[i3] @ tile[lo[i3] n4 : (lo[i3] + W) n4]`` per target row ``i3``."""
+    product ``A[i3] @ tile[lo[i3] n4 : (lo[i3] + W) n4]`` per target row ``i3``.
+
+    Parameters
+    ----------
+    f3 : numpy.ndarray
+        Shape (5, n3), the LU factors of the x3 collocation matrix
+        (:func:`gearpi.pi.spline.band_factors`).
+    A : numpy.ndarray
+        Shape (n3, n4, W n4), the band blocks (:class:`BandedKernel2D`).
+    lo : numpy.ndarray
+        Shape (n3,), int64, the first source x3 row of each target row.
+    src : numpy.ndarray
+        Shape (n3 n4, m), node values, ``z4`` fastest.
+    dst : numpy.ndarray
+        Shape (n3 n4, m), overwritten with the result.
+    n3, n4 : int
+        Nodes along x3 and x4.
+    """
     S, m = src.shape
     Wn = A.shape[2]
     n_tiles = (m + COLUMN_TILE - 1) // COLUMN_TILE
@@ -219,6 +308,19 @@ class SecondOrderZ:
         self._kernels: dict = {}  # key -> BandedKernel2D of the cached Gb (derived)
 
     def kernel(self, h: float) -> BandedKernel2D:
+        """The banded kernel of ``Z(h)``, cached by ``h`` rounded to 12 decimals (at most 16
+        kept; a ``Gb`` restored from a checkpoint is reused).
+
+        Parameters
+        ----------
+        h : float
+            The half step (model time).
+
+        Returns
+        -------
+        BandedKernel2D
+            The kernel of the filter's transition over ``h``.
+        """
         key = round(h, 12)
         Gb = self._cache.get(key)
         if Gb is not None and Gb.ndim != 3:  # a dense K of an older checkpoint: rebuild
@@ -238,6 +340,26 @@ class SecondOrderZ:
         return k
 
     def apply(self, t, h, src, dst, slice_mass):
+        """``dst = Z(h) src`` on the slices (eq. 2).
+
+        Parameters
+        ----------
+        t : float
+            The time (model time; the transition does not depend on it).
+        h : float
+            The half step (model time).
+        src : numpy.ndarray
+            Shape (S, n1, n2), ``S = n3 n4``, the density's slices.
+        dst : numpy.ndarray
+            Shape (S, n1, n2), overwritten with the result.
+        slice_mass : numpy.ndarray
+            Shape (S,), the (x1, x2) mass of each slice of ``src``.
+
+        Returns
+        -------
+        dict
+            ``{"x3x4": mass lost}``: the step's mass change through the (x3, x4) boundary.
+        """
         k = self.kernel(h)
         S = src.shape[0]
         k.apply(src.reshape(S, -1), dst.reshape(S, -1))

@@ -14,7 +14,24 @@ from .box import outside_mass
 
 def face_density(p: np.ndarray, axis: int, a, pos: float):
     """``p`` (S, n1, n2) interpolated linearly along ``axis`` (1: x1, 2: x2) at ``pos`` on the
-    axis ``a``; None outside ``[a.min, a.max]`` (the density is zero there)."""
+    axis ``a``; None outside ``[a.min, a.max]`` (the density is zero there).
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Shape (S, n1, n2), the density on the box (S filter slices).
+    axis : int
+        The axis of ``p`` to interpolate along: 1 (x1) or 2 (x2).
+    a : Axis
+        The box's axis along ``axis``.
+    pos : float
+        The face's position on that axis (model units).
+
+    Returns
+    -------
+    numpy.ndarray or None
+        ``p`` at ``pos``: shape (S, n2) along x1, (S, n1) along x2; None outside the axis.
+    """
     u = (pos - a.min) / a.h
     if u < -1e-9 or u > a.n - 1 + 1e-9:
         return None
@@ -26,7 +43,20 @@ def face_density(p: np.ndarray, axis: int, a, pos: float):
 
 def trim_losses(eng, new) -> dict:
     """Mass of the engine ``eng``'s density outside the ``new`` box, per face (module
-    :mod:`gearpi.pi.box`: at most ``box_tail`` per side and axis)."""
+    :mod:`gearpi.pi.box`: at most ``box_tail`` per side and axis).
+
+    Parameters
+    ----------
+    eng : PIEngine
+        The engine, its density on its current ``box``.
+    new : tuple of Axis
+        The new (x1, x2) box.
+
+    Returns
+    -------
+    dict
+        Face (``"x1_lo"``, ``"x1_hi"``, ``"x2_lo"``, ``"x2_hi"``) -> probability trimmed.
+    """
     m1, m2 = eng.native_marginals()
     out = {}
     for (face_lo, face_hi), a, m, b in ((("x1_lo", "x1_hi"), eng.box[0], m1, new[0]),
@@ -78,6 +108,14 @@ def advective_losses(eng, dt: float, Lf: np.ndarray, k: np.ndarray, new=None) ->
 
 
 def merge_losses(losses: dict, more: dict) -> None:
-    """Add the per-face losses ``more`` into ``losses`` (in place)."""
+    """Add the per-face losses ``more`` into ``losses`` (in place).
+
+    Parameters
+    ----------
+    losses : dict
+        Face -> probability lost so far; updated.
+    more : dict
+        Face -> probability lost to add.
+    """
     for k, v in more.items():
         losses[k] = losses.get(k, 0.0) + v

@@ -13,7 +13,27 @@ def snapshot(eng, mass: float | None = None) -> tuple:
     """A save of the engine ``eng``: ``(marginals, joint (x1, x2), mass, native)`` on the
     configured grid; with the adaptive box the PDFs are bin averages over its bins
     (:func:`~gearpi.pi.box.bin_average_matrix`) and ``native`` keeps the box and the
-    marginals on its nodes."""
+    marginals on its nodes.
+
+    Parameters
+    ----------
+    eng : PIEngine
+        The engine, its density ``p`` (S, n1, n2) on its box.
+    mass : float, optional
+        The mass on the grid, if known; else the quadrature's.
+
+    Returns
+    -------
+    marginals : dict
+        Axis name -> marginal PDF on the configured grid's nodes, shape (n,) per axis.
+    joint : numpy.ndarray
+        Shape (n1, n2), the joint (x1, x2) PDF on the configured grid.
+    mass : float
+        The mass on the grid.
+    native : dict
+        ``"box"`` (4,) ``(x1 min, x1 max, x2 min, x2 max)``, and ``"x1"``, ``"x2"``: the
+        marginals at the box's nodes (point values).
+    """
     marg, joint = eng.red.all(eng.p)
     mass = eng.red.mass(eng.p) if mass is None else mass
     native = {"box": np.array([eng.box[0].min, eng.box[0].max, eng.box[1].min,

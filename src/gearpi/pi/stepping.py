@@ -28,7 +28,24 @@ END_RTOL = 1e-9
 
 def eq21_dt(x1_nodes: np.ndarray, pdf_x1: np.ndarray, dt_min: float, dt_max: float) -> float:
     """Step length of eq. (21) from the x1 marginal ``pdf_x1`` on ``x1_nodes`` (linear
-    interpolation at the backlash boundaries ``x1 = +-1``)."""
+    interpolation at the backlash boundaries ``x1 = +-1``).
+
+    Parameters
+    ----------
+    x1_nodes : numpy.ndarray
+        Shape (n1,), increasing x1 nodes (units of half the backlash).
+    pdf_x1 : numpy.ndarray
+        Shape (n1,), the x1 marginal on them.
+    dt_min : float
+        The shortest step (model time).
+    dt_max : float
+        The longest step (model time), taken where the marginal has no mass.
+
+    Returns
+    -------
+    float
+        The step (model time), in ``[dt_min, dt_max]`` (``dt_max`` for a PDF without mass).
+    """
     peak = float(pdf_x1.max())
     if peak <= 0.0:
         return dt_max
@@ -52,8 +69,24 @@ class Schedule:
 
     def next_time(self, t: float, pdf_x1: np.ndarray, x1_nodes: np.ndarray | None = None
                   ) -> float:
-        """``pdf_x1`` on ``x1_nodes`` (default: the nodes given at construction; the PI
-        engine's adaptive box passes its current ones)."""
+        """The end of the step from ``t``: ``pdf_x1`` on ``x1_nodes`` (default: the nodes
+        given at construction; the PI engine's adaptive box passes its current ones).
+
+        Parameters
+        ----------
+        t : float
+            The time reached (model time).
+        pdf_x1 : numpy.ndarray
+            Shape (n1,), the current x1 marginal (read by ``"adaptive"`` stepping only).
+        x1_nodes : numpy.ndarray, optional
+            Shape (n1,), the nodes of ``pdf_x1``.
+
+        Returns
+        -------
+        float
+            The end of the step (model time): the next breakpoint itself when the step
+            ends on one.
+        """
         tol = END_RTOL * max(1.0, abs(t))
         if self._fixed is not None:
             return float(self._fixed[np.searchsorted(self._fixed, t + tol, side="left")])
