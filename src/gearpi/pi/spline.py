@@ -46,7 +46,20 @@ NODE_VALUES = {3: (4.0 / 6.0, 1.0 / 6.0, 0.0), 5: (66.0 / 120.0, 26.0 / 120.0, 1
 
 
 def collocation_matrix(n: int, order: int = 3) -> np.ndarray:
-    """``M[i, k] = B(i - k)``: node values of the basis (n, n), banded Toeplitz."""
+    """``M[i, k] = B(i - k)``: node values of the basis (n, n), banded Toeplitz.
+
+    Parameters
+    ----------
+    n : int
+        Nodes on the axis.
+    order : int, optional
+        The spline's degree, 3 (cubic) or 5 (quintic).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n, n), ``M``.
+    """
     b0, b1, b2 = NODE_VALUES[order]
     return (b0 * np.eye(n) + b1 * (np.eye(n, k=1) + np.eye(n, k=-1))
             + b2 * (np.eye(n, k=2) + np.eye(n, k=-2)))
@@ -54,7 +67,20 @@ def collocation_matrix(n: int, order: int = 3) -> np.ndarray:
 
 def band_factors(n: int, order: int = 3) -> np.ndarray:
     """LU factors (no pivoting; the matrix is diagonally dominant) of :func:`collocation_matrix`
-    as a (5, n) array: rows ``l1, l2`` (sub-diagonals of L, unit diagonal), ``u0, u1, u2``."""
+    as a (5, n) array: rows ``l1, l2`` (sub-diagonals of L, unit diagonal), ``u0, u1, u2``.
+
+    Parameters
+    ----------
+    n : int
+        Nodes on the axis.
+    order : int, optional
+        The spline's degree, 3 (cubic) or 5 (quintic).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (5, n), the factors' rows ``l1, l2, u0, u1, u2``.
+    """
     b0, b1, b2 = NODE_VALUES[order]
     f = np.zeros((5, n))
     l1, l2, u0, u1, u2 = f
@@ -118,7 +144,19 @@ def _prefilter_one(p, c, f1, f2, r1, r2):
 @nb.njit(cache=True, parallel=True)
 def prefilter_slices(p, coef, f1, f2):
     """Spline coefficients of every slice: ``p`` (S, n1, n2) -> padded ``coef``
-    (S, n1 + PAD, n2 + PAD); ``f1``, ``f2`` from :func:`band_factors`. Parallel over slices."""
+    (S, n1 + PAD, n2 + PAD); ``f1``, ``f2`` from :func:`band_factors`. Parallel over slices.
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Shape (S, n1, n2), node values of the slices.
+    coef : numpy.ndarray
+        Shape (S, n1 + PAD, n2 + PAD), overwritten with the padded coefficients.
+    f1 : numpy.ndarray
+        Shape (5, n1), the x1 factors (:func:`band_factors`).
+    f2 : numpy.ndarray
+        Shape (5, n2), the x2 factors.
+    """
     r1, r2 = 1.0 / f1[2], 1.0 / f2[2]
     for s in nb.prange(p.shape[0]):
         _prefilter_one(p[s], coef[s], f1, f2, r1, r2)
@@ -126,7 +164,18 @@ def prefilter_slices(p, coef, f1, f2):
 
 @nb.njit(cache=True, inline="always")
 def bspline_weights(tau):
-    """Cubic B-spline weights of the coefficients ``i-1 .. i+2`` at ``x = x_i + tau h``."""
+    """Cubic B-spline weights of the coefficients ``i-1 .. i+2`` at ``x = x_i + tau h``.
+
+    Parameters
+    ----------
+    tau : float
+        The position in the cell, in ``[0, 1]`` (units of the spacing ``h``).
+
+    Returns
+    -------
+    tuple of float
+        The 4 weights, adding up to 1.
+    """
     t2 = tau * tau
     t3 = t2 * tau
     u = 1.0 - tau
@@ -149,7 +198,18 @@ def _b5_middle(x):
 
 @nb.njit(cache=True, inline="always")
 def bspline5_weights(tau):
-    """Quintic B-spline weights of the coefficients ``i-2 .. i+3`` at ``x = x_i + tau h``."""
+    """Quintic B-spline weights of the coefficients ``i-2 .. i+3`` at ``x = x_i + tau h``.
+
+    Parameters
+    ----------
+    tau : float
+        The position in the cell, in ``[0, 1]`` (units of the spacing ``h``).
+
+    Returns
+    -------
+    tuple of float
+        The 6 weights, adding up to 1.
+    """
     u = 1.0 - tau
     u2, t2 = u * u, tau * tau
     c = 1.0 / 120.0
@@ -191,7 +251,24 @@ def _eval5(c, u1, u2, n1, n2):
 def spline_at(c, u1, u2, n1, n2, order):
     """Spline value at fractional node indices ``(u1, u2)`` (``u = (x - min) / h``) from the
     padded coefficients ``c`` of one slice; 0 outside ``[0, n - 1]`` on either axis.
-    Branch-free in the position (clamped indices, masked result), so node loops vectorise."""
+    Branch-free in the position (clamped indices, masked result), so node loops vectorise.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Shape (n1 + PAD, n2 + PAD), the slice's padded coefficients.
+    u1, u2 : float
+        The point as fractional node indices ``(x - min) / h`` along x1 and x2.
+    n1, n2 : int
+        Nodes along x1 and x2.
+    order : int
+        The spline's degree, 3 or 5.
+
+    Returns
+    -------
+    float
+        The spline's value (0 outside the grid).
+    """
     top1, top2 = n1 - 1.0, n2 - 1.0
     inside = (u1 >= 0.0) & (u1 <= top1) & (u2 >= 0.0) & (u2 <= top2)
     u1 = min(max(u1, 0.0), top1)
@@ -206,7 +283,27 @@ def spline_cells(u1, u2, n1, n2, w, order, scale, off, wa, wb):
     (fractional node indices, as :func:`spline_at`): ``off[k]`` (uint64) the flat offset, in
     the slice's padded coefficients (row length ``w``), of the point's 6 x 6 (quintic) or
     4 x 4 (cubic) block, ``wa[:, k]`` its x1 weights times ``scale`` (times 0 outside the
-    grid), ``wb[:, k]`` its x2 weights. Same clamping and cells as :func:`spline_at`."""
+    grid), ``wb[:, k]`` its x2 weights. Same clamping and cells as :func:`spline_at`.
+
+    Parameters
+    ----------
+    u1, u2 : numpy.ndarray
+        Shape (m,), the points as fractional node indices along x1 and x2.
+    n1, n2 : int
+        Nodes along x1 and x2.
+    w : int
+        The row length of the padded coefficients, ``n2 + PAD``.
+    order : int
+        The spline's degree, 3 or 5.
+    scale : float
+        The factor folded into the x1 weights.
+    off : numpy.ndarray
+        Shape (m,), uint64, receives the blocks' flat offsets.
+    wa : numpy.ndarray
+        Shape (>= order + 1, m), receives the x1 weights times ``scale``.
+    wb : numpy.ndarray
+        Shape (>= order + 1, m), receives the x2 weights.
+    """
     top1, top2 = n1 - 1.0, n2 - 1.0
     last1, last2 = n1 - 2.0, n2 - 2.0
     if order == 5:
@@ -305,7 +402,25 @@ _block_sum4 = _block_sum(4, (4,))
 @nb.njit(cache=True, inline="always")
 def spline_gather(cf, w, order, off, wa, wb, out):
     """Second phase: ``out[k] = sum_n wb[n, k] sum_m wa[m, k] cf[off[k] + m w + n]`` over
-    the block (``cf``: the slice's padded coefficients, flat; ``w``: their row length)."""
+    the block (``cf``: the slice's padded coefficients, flat; ``w``: their row length).
+
+    Parameters
+    ----------
+    cf : numpy.ndarray
+        Shape ((n1 + PAD) (n2 + PAD),), the slice's padded coefficients, flat.
+    w : int
+        Their row length, ``n2 + PAD``.
+    order : int
+        The spline's degree, 3 or 5.
+    off : numpy.ndarray
+        Shape (m,), uint64, the blocks' flat offsets (:func:`spline_cells`).
+    wa : numpy.ndarray
+        Shape (>= order + 1, m), the x1 weights.
+    wb : numpy.ndarray
+        Shape (>= order + 1, m), the x2 weights.
+    out : numpy.ndarray
+        Shape (m,), receives the values.
+    """
     uw = np.uint64(w)
     if order == 5:
         for k in range(out.shape[0]):
@@ -332,7 +447,21 @@ _CHUNK = 256
 def eval_points_fast(c, u1, u2, n1, n2, order, out):
     """:func:`spline_at` at many points through :func:`spline_cells` and
     :func:`spline_gather` (the pullback's evaluation path), for tests and diagnostics; strict
-    IEEE like :func:`~gearpi.pi.pullback.pullback`."""
+    IEEE like :func:`~gearpi.pi.pullback.pullback`.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Shape (n1 + PAD, n2 + PAD), the slice's padded coefficients (C-contiguous).
+    u1, u2 : numpy.ndarray
+        Shape (m,), the points as fractional node indices along x1 and x2.
+    n1, n2 : int
+        Nodes along x1 and x2.
+    order : int
+        The spline's degree, 3 or 5.
+    out : numpy.ndarray
+        Shape (m,), receives the values (0 outside the grid).
+    """
     cf = c.reshape(-1)
     w = c.shape[1]
     npts = u1.shape[0]
@@ -346,13 +475,42 @@ def eval_points_fast(c, u1, u2, n1, n2, order, out):
 
 
 def new_coefficients(S: int, n1: int, n2: int) -> np.ndarray:
-    """A zeroed padded coefficient array for ``S`` slices of (n1, n2) nodes."""
+    """A zeroed padded coefficient array for ``S`` slices of (n1, n2) nodes.
+
+    Parameters
+    ----------
+    S : int
+        Slices (filter nodes; 1 for white noise).
+    n1, n2 : int
+        Nodes along x1 and x2.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (S, n1 + PAD, n2 + PAD), zeros.
+    """
     return np.zeros((S, n1 + PAD, n2 + PAD))
 
 
 def interpolate2d(p: np.ndarray, u1, u2, order: int = 3) -> np.ndarray:
     """Interpolate one slice ``p`` (n1, n2) at fractional node indices (Python helper for tests
-    and diagnostics; the engine calls the kernels directly)."""
+    and diagnostics; the engine calls the kernels directly).
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Shape (n1, n2), node values of the slice.
+    u1, u2 : array_like
+        The points as fractional node indices ``(x - min) / h`` along x1 and x2; broadcast
+        together.
+    order : int, optional
+        The spline's degree, 3 (cubic) or 5 (quintic).
+
+    Returns
+    -------
+    numpy.ndarray
+        The spline's values, the broadcast shape of ``u1`` and ``u2`` (0 outside the grid).
+    """
     p = np.ascontiguousarray(p, dtype=float)
     n1, n2 = p.shape
     coef = new_coefficients(1, n1, n2)
@@ -364,7 +522,20 @@ def interpolate2d(p: np.ndarray, u1, u2, order: int = 3) -> np.ndarray:
 
 
 def coefficients2d(p: np.ndarray, order: int = 3) -> np.ndarray:
-    """Padded coefficients of one slice (for tests)."""
+    """Padded coefficients of one slice (for tests).
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Shape (n1, n2), node values of the slice.
+    order : int, optional
+        The spline's degree, 3 (cubic) or 5 (quintic).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n1 + PAD, n2 + PAD), the padded coefficients.
+    """
     p = np.ascontiguousarray(p, dtype=float)
     coef = new_coefficients(1, *p.shape)
     prefilter_slices(p[None], coef, band_factors(p.shape[0], order),
@@ -413,7 +584,30 @@ def clip_and_mass(p, w1, w2, wz, marginal_x1=None):
     clipped mass, number of clipped nodes). ``wz`` (S,) are the filter-axis weights.
     ``marginal_x1`` (n1,), if given, receives the x1 marginal after clipping
     (``sum_s wz[s] sum_j w2[j] p[s, :, j]``) from the same pass over ``p``, in a fixed
-    order (the same for any thread count)."""
+    order (the same for any thread count).
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Shape (S, n1, n2), the density's slices; clipped in place.
+    w1 : numpy.ndarray
+        Shape (n1,), the x1 trapezoid weights.
+    w2 : numpy.ndarray
+        Shape (n2,), the x2 trapezoid weights.
+    wz : numpy.ndarray
+        Shape (S,), the filter-axis weights of the slices (1 for white noise).
+    marginal_x1 : numpy.ndarray, optional
+        Shape (n1,), receives the x1 marginal after clipping.
+
+    Returns
+    -------
+    mass : float
+        The trapezoid mass after clipping.
+    clipped : float
+        The mass removed (the negative part's integral, >= 0).
+    count : float
+        The number of clipped nodes.
+    """
     rows, out = np.empty(p.shape[:2]), np.empty((p.shape[0], 3))
     _clip_all(p, w1, w2, wz, rows, out)
     if marginal_x1 is not None:
