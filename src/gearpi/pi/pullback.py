@@ -69,7 +69,26 @@ EVENT_ITERS = 8
 def stage_constants(t, dt, fs, gp):
     """Loading at the RK4 stage times ``t, t + dt/2, t + dt/2, t + dt`` for each frozen
     ``fs[s]`` -> (S, 4), and the stiffness at those times on the piece of the step's midpoint
-    -> (4,), exactly as :func:`gear_rk4_step` evaluates them."""
+    -> (4,), exactly as :func:`gear_rk4_step` evaluates them.
+
+    Parameters
+    ----------
+    t : float
+        The start of the step (model time).
+    dt : float
+        The step (model time; negative: backward).
+    fs : numpy.ndarray
+        Shape (S,), the frozen ``F_s`` of each slice.
+    gp : GearParams
+        The model's numbers (:meth:`gearpi.model.gear.GearModel.params`).
+
+    Returns
+    -------
+    L : numpy.ndarray
+        Shape (S, 4), the loading at the stage times, per slice.
+    k : numpy.ndarray
+        Shape (4,), the stiffness at the stage times.
+    """
     t = float(t)
     tm = t + 0.5 * dt
     times = (t, tm, tm, t + dt)
@@ -89,7 +108,32 @@ def stage_constants_chain(t, dt, fs, gp, m, cf, af, ch):
     columns ``4 j .. 4 j + 3``, the stiffness on the piece of the whole step's midpoint (the
     step never straddles a switch, nor do its sub-steps). ``ch``: apply a case C chain's stage
     factors ``cf``, ``af`` (4 m,) of :func:`gearpi.model.sde.chain_factors`,
-    ``L = F_m + af (L(s, cf F_s) - F_m)``."""
+    ``L = F_m + af (L(s, cf F_s) - F_m)``.
+
+    Parameters
+    ----------
+    t : float
+        The start of the step (model time).
+    dt : float
+        The step (model time; negative: backward).
+    fs : numpy.ndarray
+        Shape (S,), the frozen ``F_s`` of each slice.
+    gp : GearParams
+        The model's numbers (:meth:`gearpi.model.gear.GearModel.params`).
+    m : int
+        Sub-steps, >= 1.
+    cf, af : numpy.ndarray
+        Shape (4 m,), the chain's stage factors (read when ``ch``).
+    ch : bool
+        Whether to apply them.
+
+    Returns
+    -------
+    L : numpy.ndarray
+        Shape (S, 4 m), the loading at the sub-steps' stage times, per slice.
+    k : numpy.ndarray
+        Shape (4 m,), the stiffness at those times.
+    """
     t = float(t)
     tm = t + 0.5 * dt
     h = dt / m
@@ -115,7 +159,30 @@ def rk4_frozen(x1, x2, dt, L, k, zeta2, bl):
     """:func:`gear_rk4_step` with precomputed stage loadings ``L`` (4,) and stiffness ``k``
     (4,) (the two middle stages share their values); ``zeta2 = 2 zeta``, ``bl`` = backlash
     enabled. The step is the model's :func:`~gearpi.model.sde.rk4_gear_stages`: same
-    operations, same result."""
+    operations, same result.
+
+    Parameters
+    ----------
+    x1, x2 : float
+        The state: displacement over half the backlash and its velocity.
+    dt : float
+        The step (model time; negative: backward).
+    L : numpy.ndarray
+        Shape (4,), the stage loadings of the slice.
+    k : numpy.ndarray
+        Shape (4,), the stage stiffness.
+    zeta2 : float
+        ``2 zeta``.
+    bl : bool
+        Whether the backlash is modelled.
+
+    Returns
+    -------
+    x1 : float
+        The displacement after the step.
+    x2 : float
+        The velocity after the step.
+    """
     return rk4_gear_stages(dt, x1, x2, L[0], L[1], L[3], k[0], k[1], k[3], 0.5 * zeta2, bl)
 
 
@@ -129,7 +196,30 @@ def _slope(x1, bl):
 
 @nb.njit(cache=True, inline="always")
 def rk4_frozen_tangent(x1, x2, dt, L, k, zeta2, bl):
-    """:func:`rk4_frozen` and its Jacobian ``d(x1', x2')/d(x1, x2)`` (returned as 6 scalars)."""
+    """:func:`rk4_frozen` and its Jacobian ``d(x1', x2')/d(x1, x2)`` (returned as 6 scalars).
+
+    Parameters
+    ----------
+    x1, x2 : float
+        The state: displacement over half the backlash and its velocity.
+    dt : float
+        The step (model time; negative: backward).
+    L : numpy.ndarray
+        Shape (4,), the stage loadings of the slice.
+    k : numpy.ndarray
+        Shape (4,), the stage stiffness.
+    zeta2 : float
+        ``2 zeta``.
+    bl : bool
+        Whether the backlash is modelled.
+
+    Returns
+    -------
+    x1, x2 : float
+        The state after the step.
+    j11, j12, j21, j22 : float
+        The Jacobian ``d(x1', x2') / d(x1, x2)``, row by row.
+    """
     h2 = 0.5 * dt
     # stage 1: y = x; tangent of (y1, y2) is the identity (columns e1, e2)
     a1, a2 = x2, L[0] - zeta2 * x2 - k[0] * backlash(x1, bl)
@@ -164,7 +254,30 @@ def rk4_frozen_tangent(x1, x2, dt, L, k, zeta2, bl):
 @nb.njit(cache=True, inline="always")
 def rk4_sub(x1, x2, dt, L, k, zeta2, bl):
     """``X(dt)`` as ``m = L.size // 4`` RK4 steps of ``dt / m`` (constants of
-    :func:`stage_constants_chain`)."""
+    :func:`stage_constants_chain`).
+
+    Parameters
+    ----------
+    x1, x2 : float
+        The state: displacement over half the backlash and its velocity.
+    dt : float
+        The step (model time; negative: backward).
+    L : numpy.ndarray
+        Shape (4 m,), the stage loadings of the slice.
+    k : numpy.ndarray
+        Shape (4 m,), the stage stiffness.
+    zeta2 : float
+        ``2 zeta``.
+    bl : bool
+        Whether the backlash is modelled.
+
+    Returns
+    -------
+    x1 : float
+        The displacement after the step.
+    x2 : float
+        The velocity after the step.
+    """
     m = L.shape[0] // 4
     h = dt / m
     for j in range(m):
@@ -175,7 +288,30 @@ def rk4_sub(x1, x2, dt, L, k, zeta2, bl):
 @nb.njit(cache=True, inline="always")
 def rk4_sub_tangent(x1, x2, dt, L, k, zeta2, bl):
     """:func:`rk4_sub` and its Jacobian (the product of the sub-steps' Jacobians), as
-    :func:`rk4_frozen_tangent` returns them."""
+    :func:`rk4_frozen_tangent` returns them.
+
+    Parameters
+    ----------
+    x1, x2 : float
+        The state: displacement over half the backlash and its velocity.
+    dt : float
+        The step (model time; negative: backward).
+    L : numpy.ndarray
+        Shape (4 m,), the stage loadings of the slice.
+    k : numpy.ndarray
+        Shape (4 m,), the stage stiffness.
+    zeta2 : float
+        ``2 zeta``.
+    bl : bool
+        Whether the backlash is modelled.
+
+    Returns
+    -------
+    x1, x2 : float
+        The state after the step.
+    j11, j12, j21, j22 : float
+        The Jacobian ``d(x1', x2') / d(x1, x2)``, row by row.
+    """
     m = L.shape[0] // 4
     h = dt / m
     j11, j12, j21, j22 = 1.0, 0.0, 0.0, 1.0
@@ -223,7 +359,28 @@ def _newton_inverse(y1, y2, x1, x2, dt, L, k, zeta2, bl):
 def event_inverse(t1, dt, y1, y2, fs, gp):
     """Backward integration over ``dt`` from ``(y1, y2)`` at ``t1``, split at the first crossing
     of ``x1 = +-1`` (one crossing per step is resolved; the step never straddles a stiffness
-    switch, so every sub-step sees the same stiffness piece)."""
+    switch, so every sub-step sees the same stiffness piece).
+
+    Parameters
+    ----------
+    t1 : float
+        The end of the step (model time), where the backward integration starts.
+    dt : float
+        The step (model time), > 0.
+    y1, y2 : float
+        The state at ``t1``.
+    fs : float
+        The slice's frozen ``F_s``.
+    gp : GearParams
+        The model's numbers (:meth:`gearpi.model.gear.GearModel.params`).
+
+    Returns
+    -------
+    x1 : float
+        The displacement at ``t1 - dt``.
+    x2 : float
+        The velocity at ``t1 - dt``.
+    """
     x1, x2 = gear_rk4_step(t1, -dt, y1, y2, fs, gp)
     r0, r1 = backlash_region(y1), backlash_region(x1)
     if r0 == r1 or not gp.backlash:
@@ -271,6 +428,35 @@ def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order)
     :func:`~gearpi.pi.spline.spline_gather`. Strict IEEE (no ``fastmath``: the module
     docstring says why); results differ from the one-point
     :func:`~gearpi.pi.spline.spline_at` by rounding only (tested).
+
+    Parameters
+    ----------
+    coef : numpy.ndarray
+        Shape (S, n1 + PAD, n2 + PAD), the padded spline coefficients of ``p``.
+    q : numpy.ndarray
+        Shape (S, m1, m2), receives the pulled-back density.
+    src : numpy.ndarray
+        Shape (4,), ``(x1min, h1, x2min, h2)`` of ``p``'s nodes.
+    dst : numpy.ndarray
+        Shape (4,), ``(y1min, k1, y2min, k2)`` of ``q``'s nodes.
+    t : float
+        The start of the step (model time).
+    dt : float
+        The step (model time), > 0.
+    fs : numpy.ndarray
+        Shape (S,), the frozen ``F_s`` of each slice.
+    Lb, kb : numpy.ndarray
+        The backward step's stage loadings (S, 4) or (S, 4 m) and stiffness (4,) or (4 m,).
+    Lf, kf : numpy.ndarray
+        The forward step's, likewise (read by ``"newton"`` only).
+    gp : GearParams
+        The model's numbers (:meth:`gearpi.model.gear.GearModel.params`).
+    jac : float
+        The Jacobian factor on every value, ``exp(2 zeta dt)``.
+    mode : int
+        :data:`MODE_BACKWARD`, :data:`MODE_NEWTON` or :data:`MODE_EVENT`.
+    order : int
+        The spline's degree, 3 or 5.
     """
     S, m1, m2 = q.shape
     n1, n2 = coef.shape[1] - PAD, coef.shape[2] - PAD  # the source grid's node counts
@@ -332,7 +518,31 @@ def step_constants(t: float, dt: float, fs: np.ndarray, gp, substeps: int = 1,
     """Stage constants of the backward step (from ``t + dt`` over ``-dt``) and of the forward
     step (from ``t``): ``(Lb, kb, Lf, kf)`` for :func:`pullback`, shapes (S, 4) and (4,) or,
     with ``substeps = m > 1`` or a case C ``chain`` other than ``"frozen"`` (issue 17; ``flt``
-    the noise filter then), (S, 4 m) and (4 m,) of :func:`stage_constants_chain`."""
+    the noise filter then), (S, 4 m) and (4 m,) of :func:`stage_constants_chain`.
+
+    Parameters
+    ----------
+    t : float
+        The start of the step (model time).
+    dt : float
+        The step (model time), > 0.
+    fs : numpy.ndarray
+        Shape (S,), the frozen ``F_s`` of each slice.
+    gp : GearParams
+        The model's numbers (:meth:`gearpi.model.gear.GearModel.params`).
+    substeps : int, optional
+        Sub-steps ``m`` of ``X(dt)`` (``[pi] substeps``).
+    chain : str, optional
+        ``[pi] chain`` (:data:`gearpi.model.sde.CHAINS`).
+    flt : NoiseFilter, optional
+        The noise filter, needed by a chain other than ``"frozen"``.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(Lb, kb, Lf, kf)``: the backward step's stage loadings (S, 4) or (S, 4 m) and
+        stiffness (4,) or (4 m,), then the forward step's.
+    """
     fs = np.ascontiguousarray(fs, dtype=float)
     if substeps == 1 and chain == "frozen":
         Lb, kb = stage_constants(t + dt, -dt, fs, gp)
