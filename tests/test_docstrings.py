@@ -47,6 +47,16 @@ MODULES = (
     "gearpi.guards",
     "gearpi.exact",
     "gearpi.model.sde",
+    "gearpi.pi.active",
+    "gearpi.pi.box",
+    "gearpi.pi.checkpointing",
+    "gearpi.pi.kernel",
+    "gearpi.pi.kernel2d",
+    "gearpi.pi.losses",
+    "gearpi.pi.pullback",
+    "gearpi.pi.result",
+    "gearpi.pi.spline",
+    "gearpi.pi.stepping",
 )
 #: GL08 no docstring; PR01 a parameter not documented, PR02 a documented parameter that does
 #: not exist, PR03 parameters out of order, PR07 a parameter without description, PR10 no

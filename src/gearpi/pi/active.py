@@ -75,11 +75,36 @@ PREFILTER_HALO = {3: 24, 5: 40}
 
 # -- masks ------------------------------------------------------------------------------------
 def n_tiles(n: int) -> int:
+    """Tiles of :data:`TILE` nodes covering an axis of ``n`` nodes (the last one partial).
+
+    Parameters
+    ----------
+    n : int
+        Nodes on the axis.
+
+    Returns
+    -------
+    int
+        ``ceil(n / TILE)``.
+    """
     return (n + TILE - 1) // TILE
 
 
 def geometry(a1, a2) -> np.ndarray:
-    """``(x1min, h1, n1, x2min, h2, n2)`` of a box ``(x1 axis, x2 axis)`` for :func:`dilate`."""
+    """``(x1min, h1, n1, x2min, h2, n2)`` of a box ``(x1 axis, x2 axis)`` for :func:`dilate`.
+
+    Parameters
+    ----------
+    a1 : Axis
+        The box's x1 axis.
+    a2 : Axis
+        The box's x2 axis.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (6,), float: the minimum, spacing and node count of each axis (model units).
+    """
     return np.array([a1.min, a1.h, a1.n, a2.min, a2.h, a2.n], dtype=float)
 
 
@@ -100,7 +125,27 @@ def dilate(src, gs, gd, T, r1, r2, halo, out):
     ``src`` (S, B1s, B2s) bool, ``out`` (S, B1d, B2d) bool; ``gs``, ``gd`` from
     :func:`geometry`; ``T`` the tile edge in nodes; ``r1``, ``r2`` in model units. Exact for
     any two boxes (the adaptive box moves between steps) through per-slice 2D prefix counts
-    of ``src``: O(tiles) per slice."""
+    of ``src``: O(tiles) per slice.
+
+    Parameters
+    ----------
+    src : numpy.ndarray
+        Shape (S, B1s, B2s), bool, the source tiles.
+    gs : numpy.ndarray
+        Shape (6,), the source box (:func:`geometry`).
+    gd : numpy.ndarray
+        Shape (6,), the destination box.
+    T : int
+        The tile edge in nodes.
+    r1 : float
+        The reach along x1 (units of half the backlash).
+    r2 : float
+        The reach along x2 (model units of x2).
+    halo : int
+        Nodes of ``gs`` added around the reach.
+    out : numpy.ndarray
+        Shape (S, B1d, B2d), bool, receives the destination tiles.
+    """
     S, B1s, B2s = src.shape
     B1d, B2d = out.shape[1], out.shape[2]
     x1min, h1, n1, x2min, h2, n2 = gs[0], gs[1], gs[2], gs[3], gs[4], gs[5]
@@ -145,7 +190,35 @@ def forward_tiles(src, gs, gd, T, dt, Lmin, Lmax, kmin, kmax, zeta2, bl, noise, 
     stiffness; f monotone), plus what the path's own motion during the step adds (x2 moves
     by <= dt A, x1 by <= dt V, f has slope <= 1), the displacement interval widened by
     :data:`REACH_SAFETY`. A per-tile image: the uniform bound of :mod:`gearpi.pi.box` (the
-    drift at the box's corners) reached 2-4 tiles around every tile in case D."""
+    drift at the box's corners) reached 2-4 tiles around every tile in case D.
+
+    Parameters
+    ----------
+    src : numpy.ndarray
+        Shape (S, B1s, B2s), bool, the source tiles.
+    gs : numpy.ndarray
+        Shape (6,), the source box (:func:`geometry`).
+    gd : numpy.ndarray
+        Shape (6,), the destination box.
+    T : int
+        The tile edge in nodes.
+    dt : float
+        The gear step (model time).
+    Lmin, Lmax : numpy.ndarray
+        Shape (S,), the smallest and largest stage loading of each slice.
+    kmin, kmax : float
+        The smallest and largest stage stiffness of the step.
+    zeta2 : float
+        ``2 zeta``.
+    bl : bool
+        Whether the backlash is modelled.
+    noise : float
+        The white noise's spread along x2 over the step (0 with a filter).
+    halo : int
+        Nodes of ``gs`` added around the reach (the spline's support).
+    out : numpy.ndarray
+        Shape (S, B1d, B2d), bool, receives the destination tiles.
+    """
     S, B1s, B2s = src.shape
     x1min, h1, n1, x2min, h2, n2 = gs[0], gs[1], int(gs[2]), gs[3], gs[4], int(gs[5])
     y1min, k1, m1, y2min, k2, m2 = gd[0], gd[1], gd[2], gd[3], gd[4], gd[5]
@@ -182,7 +255,20 @@ def forward_tiles(src, gs, gd, T, dt, Lmin, Lmax, kmin, kmax, zeta2, bl, noise, 
 def drop_cutoff(masses: np.ndarray, budget: float) -> float:
     """The largest tile mass ``c`` such that the tiles of mass <= ``c`` hold at most
     ``budget`` together (the smallest tiles first; -1 when even the smallest holds more):
-    tiles above ``c`` are the holding ones. Sorting makes it independent of the order."""
+    tiles above ``c`` are the holding ones. Sorting makes it independent of the order.
+
+    Parameters
+    ----------
+    masses : numpy.ndarray
+        Shape (k,), the tile masses.
+    budget : float
+        The most mass the dropped tiles may hold together (``threshold`` times the total).
+
+    Returns
+    -------
+    float
+        The cutoff ``c``; -1 when no tile may go.
+    """
     m = np.sort(masses, kind="stable")
     k = int(np.searchsorted(np.cumsum(m), budget, side="right"))
     return float(m[k - 1]) if k > 0 else -1.0
@@ -191,7 +277,22 @@ def drop_cutoff(masses: np.ndarray, budget: float) -> float:
 def rectangles(mask: np.ndarray, n1: int, n2: int, halo: int) -> np.ndarray:
     """Node rectangles ``[r0, r1) x [c0, c1)`` (S, 4) int64 of each slice's tiles in ``mask``
     (S, B1, B2), widened by ``halo`` nodes and clamped to the slice; ``r1 = r0`` for a slice
-    without tiles."""
+    without tiles.
+
+    Parameters
+    ----------
+    mask : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles.
+    n1, n2 : int
+        Nodes along x1 and x2.
+    halo : int
+        Nodes added on each side.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (S, 4), int64, ``(r0, r1, c0, c1)`` per slice (node indices, ends excluded).
+    """
     rows, cols = mask.any(axis=2), mask.any(axis=1)
     has = rows.any(axis=1)
     B1, B2 = mask.shape[1:]
@@ -206,7 +307,20 @@ def rectangles(mask: np.ndarray, n1: int, n2: int, halo: int) -> np.ndarray:
 
 
 def tile_nodes(mask: np.ndarray, n1: int, n2: int) -> int:
-    """Nodes in the tiles of ``mask`` (S, B1, B2) (edge tiles are partial)."""
+    """Nodes in the tiles of ``mask`` (S, B1, B2) (edge tiles are partial).
+
+    Parameters
+    ----------
+    mask : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles.
+    n1, n2 : int
+        Nodes along x1 and x2.
+
+    Returns
+    -------
+    int
+        The number of nodes in the masked tiles, over all slices.
+    """
     t1 = np.minimum(TILE, n1 - TILE * np.arange(mask.shape[1]))
     t2 = np.minimum(TILE, n2 - TILE * np.arange(mask.shape[2]))
     return int(np.einsum("sab,a,b->", mask.astype(np.int64), t1, t2))
@@ -258,7 +372,23 @@ def _prefilter_rect(p, c, f1, f2, r1, r2, a0, a1, b0, b1):
 def prefilter_rects(p, coef, f1, f2, rects, old):
     """Spline coefficients of every slice on its rectangle ``rects[s] = (r0, r1, c0, c1)``
     (:func:`rectangles`); the coefficients of the previous rectangles ``old`` (S, 4) are
-    zeroed first, so ``coef`` is zero outside the new ones. Parallel over slices."""
+    zeroed first, so ``coef`` is zero outside the new ones. Parallel over slices.
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Shape (S, n1, n2), the density's slices.
+    coef : numpy.ndarray
+        Shape (S, n1 + PAD, n2 + PAD), the padded coefficients; updated.
+    f1 : numpy.ndarray
+        Shape (5, n1), the x1 LU factors (:func:`gearpi.pi.spline.band_factors`).
+    f2 : numpy.ndarray
+        Shape (5, n2), the x2 LU factors.
+    rects : numpy.ndarray
+        Shape (S, 4), int64, the new rectangles (:func:`rectangles`).
+    old : numpy.ndarray
+        Shape (S, 4), int64, the previous rectangles.
+    """
     r1, r2 = 1.0 / f1[2], 1.0 / f2[2]
     for s in nb.prange(p.shape[0]):
         a0, a1, b0, b1 = old[s, 0], old[s, 1], old[s, 2], old[s, 3]
@@ -276,7 +406,42 @@ def pullback_active(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode,
     """:func:`gearpi.pi.pullback.pullback` on the destination tiles ``cmask`` (S, B1, B2)
     only (runs of adjacent tiles of a row as one segment, the same per-node arithmetic);
     tiles in ``zmask`` and not in ``cmask`` are set to 0, the rest of ``q`` is left as it is
-    (the caller's mask says it is 0). Parallel over (slice, tile row)."""
+    (the caller's mask says it is 0). Parallel over (slice, tile row).
+
+    Parameters
+    ----------
+    coef : numpy.ndarray
+        Shape (S, n1 + PAD, n2 + PAD), the padded spline coefficients of ``p``.
+    q : numpy.ndarray
+        Shape (S, m1, m2), receives the pulled-back density on ``cmask``.
+    src : numpy.ndarray
+        Shape (4,), ``(x1min, h1, x2min, h2)`` of ``p``'s nodes.
+    dst : numpy.ndarray
+        Shape (4,), ``(y1min, k1, y2min, k2)`` of ``q``'s nodes.
+    t : float
+        The start of the step (model time).
+    dt : float
+        The step (model time), > 0.
+    fs : numpy.ndarray
+        Shape (S,), the frozen ``F_s`` of each slice.
+    Lb, kb : numpy.ndarray
+        The backward step's stage loadings (S, 4) and stiffness (4,).
+    Lf, kf : numpy.ndarray
+        The forward step's (read by ``"newton"`` only).
+    gp : GearParams
+        The model's numbers (:meth:`gearpi.model.gear.GearModel.params`).
+    jac : float
+        The Jacobian factor on every value, ``exp(2 zeta dt)``.
+    mode : int
+        The pullback mode, an index into :data:`gearpi.pi.pullback.MODES`.
+    order : int
+        The spline's degree, 3 or 5.
+    cmask : numpy.ndarray
+        Shape (S, B1, B2), bool, the destination tiles to compute.
+    zmask : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles of ``q`` that may be nonzero (zeroed if not
+        computed).
+    """
     S, m1, m2 = q.shape
     n1, n2 = coef.shape[1] - PAD, coef.shape[2] - PAD
     w = coef.shape[2]
@@ -342,7 +507,20 @@ KERNEL_CUT = 1e-18
 
 def kernel_band(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per source slice j, the first and last target slice ``(lo[j], hi[j])`` where
-    ``|K[:, j]| > KERNEL_CUT max|K|`` (int64 (S,) each)."""
+    ``|K[:, j]| > KERNEL_CUT max|K|`` (int64 (S,) each).
+
+    Parameters
+    ----------
+    K : numpy.ndarray
+        Shape (S, S), the first-order filter's kernel on node values.
+
+    Returns
+    -------
+    lo : numpy.ndarray
+        Shape (S,), int64, the first target slice of each column (0 for an empty column).
+    hi : numpy.ndarray
+        Shape (S,), int64, the last (-1 for an empty column).
+    """
     big = np.abs(K) > KERNEL_CUT * np.abs(K).max()
     S = K.shape[0]
     lo = np.where(big.any(axis=0), big.argmax(axis=0), 0)
@@ -358,7 +536,31 @@ def z_tiles(K, olo, ohi, p, q, pm, qm, newm, w1, w2, tsm):
     targets; tiles of ``q`` in ``qm`` and not targets are zeroed; ``tsm[s, a, b]`` the
     tile's trapezoid mass in slice s before (for the face bookkeeping). One small BLAS
     product per tile (single-threaded BLAS inside the engine: the same bits for any thread
-    count)."""
+    count).
+
+    Parameters
+    ----------
+    K : numpy.ndarray
+        Shape (S, S), the kernel on node values.
+    olo, ohi : numpy.ndarray
+        Shape (S,), int64, each column's target range (:func:`kernel_band`).
+    p : numpy.ndarray
+        Shape (S, n1, n2), the source density.
+    q : numpy.ndarray
+        Shape (S, n1, n2), receives the result on the target tiles.
+    pm : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles where ``p`` may be nonzero.
+    qm : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles where ``q`` may be nonzero before.
+    newm : numpy.ndarray
+        Shape (S, B1, B2), bool, receives the target tiles.
+    w1 : numpy.ndarray
+        Shape (n1,), the x1 trapezoid weights.
+    w2 : numpy.ndarray
+        Shape (n2,), the x2 trapezoid weights.
+    tsm : numpy.ndarray
+        Shape (S, B1, B2), receives the (x1, x2) mass of each tile of ``p`` per slice.
+    """
     S, n1, n2 = p.shape
     B1, B2 = pm.shape[1], pm.shape[2]
     T = TILE
@@ -420,7 +622,27 @@ def z_tiles(K, olo, ohi, p, q, pm, qm, newm, w1, w2, tsm):
 def clip_tiles(p, mask, w1, w2, wz, tm, tneg, tcnt):
     """Clip the negatives of ``p`` on the tiles of ``mask`` (S, B1, B2); per tile its mass
     after clipping ``tm``, the clipped mass ``tneg`` (>= 0) and count ``tcnt`` (0 off the
-    mask). Strict IEEE, per tile: the same for any thread count."""
+    mask). Strict IEEE, per tile: the same for any thread count.
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Shape (S, n1, n2), the density; clipped in place on ``mask``.
+    mask : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles.
+    w1 : numpy.ndarray
+        Shape (n1,), the x1 trapezoid weights.
+    w2 : numpy.ndarray
+        Shape (n2,), the x2 trapezoid weights.
+    wz : numpy.ndarray
+        Shape (S,), the slices' filter-axis weights.
+    tm : numpy.ndarray
+        Shape (S, B1, B2), receives the tile masses after clipping.
+    tneg : numpy.ndarray
+        Shape (S, B1, B2), receives the clipped masses (>= 0).
+    tcnt : numpy.ndarray
+        Shape (S, B1, B2), int64, receives the clipped node counts.
+    """
     S, n1, n2 = p.shape
     B1, B2 = mask.shape[1], mask.shape[2]
     T = TILE
@@ -450,7 +672,19 @@ def clip_tiles(p, mask, w1, w2, wz, tm, tneg, tcnt):
 
 @nb.njit(cache=True, parallel=True)
 def scale_tiles(p, keep, drop, factor):
-    """``p *= factor`` on the tiles of ``keep``; 0 on those of ``drop`` (S, B1, B2)."""
+    """``p *= factor`` on the tiles of ``keep``; 0 on those of ``drop`` (S, B1, B2).
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Shape (S, n1, n2), the density; scaled in place.
+    keep : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles scaled.
+    drop : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles zeroed (where not in ``keep``).
+    factor : float
+        The factor.
+    """
     S, n1, n2 = p.shape
     B1, B2 = keep.shape[1], keep.shape[2]
     T = TILE
@@ -468,7 +702,25 @@ def scale_tiles(p, keep, drop, factor):
 @nb.njit(cache=True, parallel=True)
 def marginals_tiles(p, mask, wz, w1, w2, m1, part2):
     """x1 marginal ``m1`` (n1,) and per tile row partial x2 marginals ``part2`` (B1, n2) of
-    ``p`` over the tiles of ``mask`` (``m2 = part2.sum(0)``, in a fixed order)."""
+    ``p`` over the tiles of ``mask`` (``m2 = part2.sum(0)``, in a fixed order).
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Shape (S, n1, n2), the density.
+    mask : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles.
+    wz : numpy.ndarray
+        Shape (S,), the slices' filter-axis weights.
+    w1 : numpy.ndarray
+        Shape (n1,), the x1 trapezoid weights.
+    w2 : numpy.ndarray
+        Shape (n2,), the x2 trapezoid weights.
+    m1 : numpy.ndarray
+        Shape (n1,), receives the x1 marginal.
+    part2 : numpy.ndarray
+        Shape (B1, n2), receives the partial x2 marginals.
+    """
     S, n1, n2 = p.shape
     B1, B2 = mask.shape[1], mask.shape[2]
     T = TILE
@@ -522,14 +774,39 @@ class ActiveSet:
 
     def restored(self, mask: np.ndarray) -> None:
         """Back to a checkpoint's mask ``pm``: the other buffer and the coefficients are
-        treated as dirty everywhere (zeroed where not computed: no value changes)."""
+        treated as dirty everywhere (zeroed where not computed: no value changes).
+
+        Parameters
+        ----------
+        mask : numpy.ndarray
+            Shape (S, B1, B2), bool, the checkpoint's ``pm``.
+        """
         self.pm = np.ascontiguousarray(mask, dtype=bool)
         self.qm = np.ones_like(self.pm)
         self.rect[:] = (0, self.n1, 0, self.n2)
 
     def x_step(self, eng, t, dt, Lb, kb, Lf, kf, old, new) -> None:
         """Prefilter on the rectangles and pull back the destination tiles within one step's
-        reach of ``pm``, from ``eng.p`` into ``eng.q`` (the caller swaps them)."""
+        reach of ``pm``, from ``eng.p`` into ``eng.q`` (the caller swaps them).
+
+        Parameters
+        ----------
+        eng : PIEngine
+            The engine (:class:`gearpi.pi.solver.PIEngine`).
+        t : float
+            The start of the step (model time).
+        dt : float
+            The gear step (model time).
+        Lb, kb : numpy.ndarray
+            The backward step's stage loadings (S, 4) and stiffness (4,)
+            (:func:`gearpi.pi.pullback.step_constants`).
+        Lf, kf : numpy.ndarray
+            The forward step's.
+        old : tuple of Axis
+            The (x1, x2) box of ``eng.p``.
+        new : tuple of Axis
+            The (x1, x2) box of ``eng.q``.
+        """
         noise = 0.0
         if self.white:
             from ..model.gear import white_noise_variance
@@ -558,7 +835,23 @@ class ActiveSet:
     def z_step(self, eng, t, h) -> dict:
         """``Z(h)`` from ``eng.p`` into ``eng.q`` on the (i1, i2) columns of the tiles active
         in any slice (white noise: on the x1 rows of the active tiles, the kernel spreading
-        along x2); returns the losses."""
+        along x2); returns the losses.
+
+        Parameters
+        ----------
+        eng : PIEngine
+            The engine (:class:`gearpi.pi.solver.PIEngine`).
+        t : float
+            The time (model time).
+        h : float
+            The half step (model time).
+
+        Returns
+        -------
+        dict
+            Face -> probability lost in the step: ``"x3_lo"``, ``"x3_hi"`` (first-order
+            filter), ``"x3x4"`` (second order), ``"x2_lo"``, ``"x2_hi"`` (white noise).
+        """
         S = eng.p.shape[0]
         if self.white:
             rows = self.pm.any(axis=2)  # (1, B1)
@@ -592,7 +885,20 @@ class ActiveSet:
         """Clip the negatives on ``pm``, find the holding tiles (:func:`drop_cutoff`) and the
         kept ones (holding, and their ring of adjacent tiles); returns ``(mass after
         clipping, clipped mass, clipped nodes, dropped mass, tile masses)``. The caller
-        then calls :meth:`scale`."""
+        then calls :meth:`scale`.
+
+        Parameters
+        ----------
+        eng : PIEngine
+            The engine (:class:`gearpi.pi.solver.PIEngine`).
+
+        Returns
+        -------
+        tuple
+            ``(mass, clipped, count, dropped, tile_masses)``: the mass after clipping, the
+            clipped mass, the clipped nodes, the mass of the dropped tiles, and the tile
+            masses (S, B1, B2).
+        """
         p = eng.p
         tm, tneg = np.empty(self.pm.shape), np.empty(self.pm.shape)
         tcnt = np.empty(self.pm.shape, np.int64)
@@ -609,11 +915,32 @@ class ActiveSet:
         return m_raw, float(tneg.sum()), int(tcnt.sum()), float(tm[self.drop].sum()), tm
 
     def scale(self, eng, factor: float) -> None:
-        """``p *= factor`` on the kept tiles, 0 on the dropped ones (:meth:`finish`)."""
+        """``p *= factor`` on the kept tiles, 0 on the dropped ones (:meth:`finish`).
+
+        Parameters
+        ----------
+        eng : PIEngine
+            The engine (:class:`gearpi.pi.solver.PIEngine`).
+        factor : float
+            The factor (the engine's renormalisation).
+        """
         scale_tiles(eng.p, self.pm, self.drop, factor)
 
     def marginals(self, eng) -> tuple[np.ndarray, np.ndarray]:
-        """The (x1, x2) marginals of ``eng.p`` on its box's nodes, from the active tiles."""
+        """The (x1, x2) marginals of ``eng.p`` on its box's nodes, from the active tiles.
+
+        Parameters
+        ----------
+        eng : PIEngine
+            The engine (:class:`gearpi.pi.solver.PIEngine`).
+
+        Returns
+        -------
+        m1 : numpy.ndarray
+            Shape (n1,), the x1 marginal.
+        m2 : numpy.ndarray
+            Shape (n2,), the x2 marginal.
+        """
         m1 = np.empty(self.n1)
         part = np.empty((self.pm.shape[1], self.n2))
         marginals_tiles(eng.p, self.pm, eng.red.wz, eng.red.w["x1"], eng.red.w["x2"], m1,
