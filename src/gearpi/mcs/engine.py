@@ -73,13 +73,27 @@ class Plan(NamedTuple):
 
     @property
     def d(self) -> int:
+        """The state dimension, ``2 + nf`` (x1, x2 and the filter states)."""
         return 2 + self.nf
 
     @property
     def n_chunks(self) -> int:
+        """Chunks of the run, ``ceil(n_samples / chunk_size)``."""
         return math.ceil(self.n_samples / self.chunk_size)
 
     def chunk_len(self, k: int) -> int:
+        """Samples in chunk ``k`` (the last one may be short).
+
+        Parameters
+        ----------
+        k : int
+            The chunk's index, ``0 <= k < n_chunks``.
+
+        Returns
+        -------
+        int
+            Its number of samples.
+        """
         return min(self.chunk_size, self.n_samples - k * self.chunk_size)
 
 
@@ -109,6 +123,20 @@ class Tally:
 
     @classmethod
     def zeros(cls, plan: Plan, n_chunks: int | None = None) -> Tally:
+        """An empty tally for ``plan``: a merged one, or ``n_chunks`` chunks' results.
+
+        Parameters
+        ----------
+        plan : Plan
+            The run's plan (save times, bins, levels, first passage).
+        n_chunks : int, optional
+            Chunks of a part: the count arrays get a leading chunk axis of this length.
+
+        Returns
+        -------
+        Tally
+            Zero counts and sums (``cross_sq``, ``cross_x_sq`` have no chunk axis).
+        """
         lead = () if n_chunks is None else (n_chunks,)
         s, d, nmax = plan.n_save, plan.d, int(plan.nbin.max())
         nl, ne = plan.n_lev + 1, plan.extra.size
@@ -136,7 +164,20 @@ class Tally:
 
     def merge(self, first_chunk: int, part: Tally) -> None:
         """Add ``part`` (chunk-leading arrays of chunks ``first_chunk, ...``); must be the next
-        chunks in order, so the float sums are always added in chunk order."""
+        chunks in order, so the float sums are always added in chunk order.
+
+        Parameters
+        ----------
+        first_chunk : int
+            The index of ``part``'s first chunk.
+        part : Tally
+            The chunks' results (:func:`run_chunks`).
+
+        Raises
+        ------
+        RuntimeError
+            ``first_chunk`` is not the next chunk to merge.
+        """
         if first_chunk != self.next_chunk:
             raise RuntimeError(f"chunk {first_chunk} merged out of order "
                                f"(expected {self.next_chunk})")
@@ -157,7 +198,20 @@ class Tally:
 
 def chunk_generator(seed: int, k: int) -> np.random.Generator:
     """Generator of chunk ``k``: the ``k``-th child of ``SeedSequence(seed).spawn(...)``
-    (``spawn`` gives child ``k`` the spawn key ``(k,)``; built directly, O(1))."""
+    (``spawn`` gives child ``k`` the spawn key ``(k,)``; built directly, O(1)).
+
+    Parameters
+    ----------
+    seed : int
+        The run's seed (``[mcs] seed``).
+    k : int
+        The chunk's index.
+
+    Returns
+    -------
+    numpy.random.Generator
+        A PCG64 generator.
+    """
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(k,))))
 
 
@@ -168,7 +222,34 @@ def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
 
     ``gens``: the chunks' generators (default: fresh ones, :func:`chunk_generator`; given
     ones advance in place); ``states``: (sum of the chunk lengths, 4) sample states the
-    chunks start from (unless ``fresh``) and end in, chunk after chunk (default: none kept)."""
+    chunks start from (unless ``fresh``) and end in, chunk after chunk (default: none kept).
+
+    Parameters
+    ----------
+    plan : Plan
+        The run's plan (:func:`make_plan`).
+    first : int
+        The first chunk's index.
+    count : int
+        Chunks to simulate.
+    gens : list of numpy.random.Generator, optional
+        The chunks' generators, ``count`` of them.
+    states : numpy.ndarray, optional
+        Shape (sum of the chunk lengths, 4), the samples' ``(x1, x2, z...)`` states
+        (model units); read unless ``fresh`` and overwritten with the end states.
+    fresh : bool, optional
+        Draw the samples from the initial law instead of reading ``states``.
+
+    Returns
+    -------
+    Tally
+        The chunks' results, each array with a leading chunk axis of ``count``.
+
+    Raises
+    ------
+    ValueError
+        ``states`` of the wrong shape.
+    """
     part = Tally.zeros(plan, count)
     if gens is None:
         gens = [chunk_generator(plan.seed, k) for k in range(first, first + count)]
@@ -247,7 +328,28 @@ def crossing_marks(times: np.ndarray, save_at: np.ndarray, t_w: float
 
     Returns the kernel's marks ``(mark_ptr (n_steps + 2,), mark_save, mark_sign)`` (``(k0,
     -1)`` and ``(k1, +1)`` per save, see :func:`kernels._apply_marks`) and the windows
-    ``(n_save, 2)`` in model time."""
+    ``(n_save, 2)`` in model time.
+
+    Parameters
+    ----------
+    times : numpy.ndarray
+        Shape (n_steps + 1,), the step times (model time).
+    save_at : numpy.ndarray
+        Shape (n_steps + 1,), int64, the save index at each step time, -1 elsewhere.
+    t_w : float
+        The window's length (model time).
+
+    Returns
+    -------
+    mark_ptr : numpy.ndarray
+        Shape (n_steps + 2,), int64, the first mark of each time index.
+    mark_save : numpy.ndarray
+        Shape (n_marks,), int64, the save index of each mark.
+    mark_sign : numpy.ndarray
+        Shape (n_marks,), int64, -1 at a window's start, +1 at its end.
+    window : numpy.ndarray
+        Shape (n_save, 2), each save's window ``(start, end)`` (model time).
+    """
     n_save = int(save_at.max()) + 1
     window = np.zeros((n_save, 2))
     marks = []
@@ -273,7 +375,37 @@ def make_plan(problem: Problem, step_times=None, *, times=None, save=None,
 
     ``times``/``save``/``dt`` (model time): a piece of a longer run instead of ``problem``'s
     schedule and save times (:mod:`gearpi.mcs.stationary`: one mesh period), with ``cache``
-    the filter transitions kept from piece to piece (:func:`kernels.step_constants`)."""
+    the filter transitions kept from piece to piece (:func:`kernels.step_constants`).
+
+    Parameters
+    ----------
+    problem : Problem
+        The run (a Config is turned into one).
+    step_times : array_like, optional
+        rkm only: the step times (:func:`step_times_for`).
+    times : numpy.ndarray, optional
+        Shape (n_steps + 1,), the step times of a piece (model time).
+    save : list of float, optional
+        The piece's save times (model time), each a step time.
+    dt : float, optional
+        The piece's nominal step (model time).
+    cache : dict, optional
+        Filter transitions by step length, kept between pieces.
+
+    Returns
+    -------
+    plan : Plan
+        The worker plan.
+    times : numpy.ndarray
+        The step times used, up to the last save time (model time).
+    dt : float
+        The nominal step (model time).
+
+    Raises
+    ------
+    ValueError
+        The steps end before the last save time, or a save time is not a step time.
+    """
     problem = as_problem(problem)
     grid, opt = problem.grid, problem.mcs
     if times is None:
@@ -315,7 +447,20 @@ def make_plan(problem: Problem, step_times=None, *, times=None, save=None,
 def memory_estimate(plan: Plan, threads: int) -> int:
     """Bytes held by a local run at any time (independent of ``n_samples``): a batch of
     ``BATCH_PER_THREAD * threads`` chunk results plus the merged tally, the step constants
-    and each thread's block of sample states."""
+    and each thread's block of sample states.
+
+    Parameters
+    ----------
+    plan : Plan
+        The run's plan.
+    threads : int
+        numba threads of the run.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
     one = Tally.zeros(plan)
     per_tally = sum(getattr(one, f.name).nbytes for f in fields(one)
                     if isinstance(getattr(one, f.name), np.ndarray))

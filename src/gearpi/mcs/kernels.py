@@ -81,7 +81,22 @@ def _sqrt_psd(Q: np.ndarray) -> np.ndarray:
 def augmented_transition(flt, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact transition over ``h`` of ``y = (z, I)``, ``I' = F_s = z[out]``, ``dz = A z dt + b
     dW``: ``y(t+h) | y(t) ~ N(Phi y, Q)`` with shapes (nf+1, nf+1), by Van Loan's block
-    exponential (same construction as :meth:`NoiseFilter.transition`)."""
+    exponential (same construction as :meth:`NoiseFilter.transition`).
+
+    Parameters
+    ----------
+    flt : NoiseFilter
+        The noise filter, with ``nf >= 1`` states.
+    h : float
+        The step (model time).
+
+    Returns
+    -------
+    Phi : numpy.ndarray
+        Shape (nf + 1, nf + 1), the transition matrix of ``(z, I)``.
+    Q : numpy.ndarray
+        Shape (nf + 1, nf + 1), its covariance.
+    """
     nf = flt.n_states
     n = nf + 1
     A = np.zeros((n, n))
@@ -166,6 +181,36 @@ def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
     chain's ``X(dt)`` as m RK4 steps of ``dt / m`` (the table then has ``N_CONST + SUB_BLOCK
     m`` columns) and a case C chain's stage factors. ``m = 1``, ``"frozen"``: the chain of
     :mod:`gearpi.model.sde`, the same table and kernels as before these options.
+
+    Parameters
+    ----------
+    times : array_like
+        Shape (n_steps + 1,), the step times (model time).
+    gp : GearParams
+        The model's numbers (:meth:`gearpi.model.gear.GearModel.params`).
+    flt : NoiseFilter
+        The noise filter.
+    scheme : int
+        :data:`SCHEME_RKM` or :data:`SCHEME_REFERENCE`.
+    post : numpy.ndarray
+        Shape (n_steps,), bool, the steps that end at a save time.
+    cache : dict, optional
+        Step length -> (transition, its covariance's factor); filled.
+    substeps : int, optional
+        RK4 sub-steps ``m`` of ``X(dt)`` (rkm only).
+    chain : str, optional
+        The chain (:data:`gearpi.model.sde.CHAINS`; rkm and case C only).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n_steps, N_CONST), or (n_steps, N_CONST + SUB_BLOCK m) with ``m > 1``.
+
+    Raises
+    ------
+    ValueError
+        ``substeps`` or ``chain`` with the reference scheme, or a chain other than
+        ``"frozen"`` outside case C.
     """
     times = np.asarray(times, dtype=float)
     n = times.size - 1
@@ -228,7 +273,18 @@ def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
 def kernel_params(gp):
     """``gp`` without its stiffness table: the kernels take ``k_h`` from the step constants,
     and a params tuple without array members is passed around the inner loop for free
-    (measured: case C's gear step 124 -> 74 ns)."""
+    (measured: case C's gear step 124 -> 74 ns).
+
+    Parameters
+    ----------
+    gp : GearParams
+        The model's numbers (:meth:`gearpi.model.gear.GearModel.params`).
+
+    Returns
+    -------
+    GearParams
+        ``gp`` with ``knots`` and ``values`` set to 0.0.
+    """
     return gp._replace(knots=0.0, values=0.0)
 
 
@@ -239,7 +295,30 @@ def gear_step(c, x1, x2, fa, fm, fd, wm, gp, lin):
     at the stage times ``t, t + dt/2, t + dt`` and an extra acceleration ``wm`` at the midpoint
     stages (white-noise reference). ``lin``: cases A/B, loadings from the row's L0, L1;
     otherwise :func:`~gearpi.model.gear.loading` per stage. The step itself is the model's
-    :func:`~gearpi.model.sde.rk4_gear_stages`. Returns ``(x1, x2)``."""
+    :func:`~gearpi.model.sde.rk4_gear_stages`. Returns ``(x1, x2)``.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Shape (>= N_CONST,), the step's row of :func:`step_constants`.
+    x1, x2 : float
+        The sample's displacement (over half the backlash) and velocity.
+    fa, fm, fd : float
+        ``F_s`` at ``t``, ``t + dt/2`` and ``t + dt``.
+    wm : float
+        The extra acceleration at the midpoint stages.
+    gp : GearParams
+        The model's numbers without the stiffness table (:func:`kernel_params`).
+    lin : bool
+        Cases A/B: the loadings from the row's L0, L1 columns.
+
+    Returns
+    -------
+    x1 : float
+        The displacement after the step.
+    x2 : float
+        The velocity after the step.
+    """
     dt = c[C_DT]
     if lin:
         la = c[C_L0] + c[C_L1] * fa
@@ -259,7 +338,34 @@ def advance_rkm(c, x1, x2, z0, z1, w0, w1, gp, lin):
     """One rkm step (the chain of :mod:`gearpi.model.sde`) of one sample: the (merged) half
     step ``Z`` with standard normals ``w0, w1``, then the RK4 gear step with ``F_s`` frozen.
     The trailing half step before a save time is :func:`trailing_rkm`. Branch-free in the
-    noise kind: unused filter entries of ``c`` are zero. Returns ``(x1, x2, z0, z1)``."""
+    noise kind: unused filter entries of ``c`` are zero. Returns ``(x1, x2, z0, z1)``.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Shape (>= N_CONST,), the step's row of :func:`step_constants`.
+    x1, x2 : float
+        The sample's displacement (over half the backlash) and velocity.
+    z0, z1 : float
+        Its filter states (0 where unused).
+    w0, w1 : float
+        Standard normals.
+    gp : GearParams
+        The model's numbers without the stiffness table (:func:`kernel_params`).
+    lin : bool
+        Cases A/B: the loadings from the row's L0, L1 columns.
+
+    Returns
+    -------
+    x1 : float
+        The displacement after the step.
+    x2 : float
+        The velocity after the step.
+    z0 : float
+        The first filter state after the step.
+    z1 : float
+        The second filter state after the step.
+    """
     p, s = C_PRE_PHI, C_PRE_S
     y0 = c[p] * z0 + c[p + 1] * z1 + c[s] * w0 + c[s + 1] * w1
     y1 = c[p + 3] * z0 + c[p + 4] * z1 + c[s + 3] * w0 + c[s + 4] * w1
@@ -283,7 +389,28 @@ def gear_step_chain(c, x1, x2, fs, gp, lin):
     """The chain's gear step ``X(dt)`` with the options of issue 17: ``m = c[C_SUB]`` RK4
     steps of ``dt / m`` with ``F_s = fs`` (and, where ``c[C_CHAIN]``, the case C stage factors
     of :func:`gearpi.model.sde.chain_factors`). With ``m = 1`` and no factors it is
-    :func:`gear_step` with ``F_s`` frozen, operation for operation."""
+    :func:`gear_step` with ``F_s`` frozen, operation for operation.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Shape (>= N_CONST,), the step's row of :func:`step_constants`.
+    x1, x2 : float
+        The sample's displacement (over half the backlash) and velocity.
+    fs : float
+        The sample's ``F_s``, frozen over the step.
+    gp : GearParams
+        The model's numbers without the stiffness table (:func:`kernel_params`).
+    lin : bool
+        Cases A/B: the loadings from the row's L0, L1 columns.
+
+    Returns
+    -------
+    x1 : float
+        The displacement after the step.
+    x2 : float
+        The velocity after the step.
+    """
     m = np.int64(c[C_SUB])
     dt = c[C_DT]
     h = dt / m
@@ -309,7 +436,34 @@ def gear_step_chain(c, x1, x2, fs, gp, lin):
 
 @nb.njit(cache=True, inline="always")
 def advance_rkm_chain(c, x1, x2, z0, z1, w0, w1, gp, lin):
-    """:func:`advance_rkm` with the gear step :func:`gear_step_chain`."""
+    """:func:`advance_rkm` with the gear step :func:`gear_step_chain`.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Shape (>= N_CONST,), the step's row of :func:`step_constants`.
+    x1, x2 : float
+        The sample's displacement (over half the backlash) and velocity.
+    z0, z1 : float
+        Its filter states (0 where unused).
+    w0, w1 : float
+        Standard normals.
+    gp : GearParams
+        The model's numbers without the stiffness table (:func:`kernel_params`).
+    lin : bool
+        Cases A/B: the loadings from the row's L0, L1 columns.
+
+    Returns
+    -------
+    x1 : float
+        The displacement after the step.
+    x2 : float
+        The velocity after the step.
+    z0 : float
+        The first filter state after the step.
+    z1 : float
+        The second filter state after the step.
+    """
     p, s = C_PRE_PHI, C_PRE_S
     y0 = c[p] * z0 + c[p + 1] * z1 + c[s] * w0 + c[s + 1] * w1
     y1 = c[p + 3] * z0 + c[p + 4] * z1 + c[s + 3] * w0 + c[s + 4] * w1
@@ -321,7 +475,28 @@ def advance_rkm_chain(c, x1, x2, z0, z1, w0, w1, gp, lin):
 
 @nb.njit(cache=True, inline="always")
 def trailing_rkm(c, x2, z0, z1, w0, w1):
-    """The trailing half step ``Z(dt/2)`` of an rkm step that ends at a save time."""
+    """The trailing half step ``Z(dt/2)`` of an rkm step that ends at a save time.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Shape (>= N_CONST,), the step's row of :func:`step_constants`.
+    x2 : float
+        The sample's velocity (white noise enters it).
+    z0, z1 : float
+        Its filter states.
+    w0, w1 : float
+        Standard normals.
+
+    Returns
+    -------
+    x2 : float
+        The velocity after the half step.
+    z0 : float
+        The first filter state after it.
+    z1 : float
+        The second filter state after it.
+    """
     p, s = C_POST_PHI, C_POST_S
     y0 = c[p] * z0 + c[p + 1] * z1 + c[s] * w0 + c[s + 1] * w1
     y1 = c[p + 3] * z0 + c[p + 4] * z1 + c[s + 3] * w0 + c[s + 4] * w1
@@ -333,7 +508,34 @@ def advance_reference(c, x1, x2, z0, z1, w0, w1, w2, gp, lin):
     """One reference sub-step of one sample: ``(z, I)`` from their exact joint law (normals
     ``w0..w2``), then RK4 with ``F_s`` = ``F(z_n)``, ``F_m``, ``F(z_{n+1})`` at the stages,
     ``F_m`` such that Simpson's rule gives ``I``; white noise: ``3 dW / (2 h)`` at the
-    midpoint stages. Returns ``(x1, x2, z0, z1)``."""
+    midpoint stages. Returns ``(x1, x2, z0, z1)``.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Shape (>= N_CONST,), the step's row of :func:`step_constants`.
+    x1, x2 : float
+        The sample's displacement (over half the backlash) and velocity.
+    z0, z1 : float
+        Its filter states (0 where unused).
+    w0, w1, w2 : float
+        Standard normals.
+    gp : GearParams
+        The model's numbers without the stiffness table (:func:`kernel_params`).
+    lin : bool
+        Cases A/B: the loadings from the row's L0, L1 columns.
+
+    Returns
+    -------
+    x1 : float
+        The displacement after the step.
+    x2 : float
+        The velocity after the step.
+    z0 : float
+        The first filter state after the step.
+    z1 : float
+        The second filter state after the step.
+    """
     p, s = C_PRE_PHI, C_PRE_S
     dt = c[C_DT]
     fa = c[C_OUT] * z0 + c[C_OUT + 1] * z1
@@ -349,7 +551,22 @@ def advance_reference(c, x1, x2, z0, z1, w0, w1, w2, gp, lin):
 
 @nb.njit(cache=True)
 def normals_per_step(scheme, nf):
-    """Standard normals a sample draws per step: (before the gear step, at a trailing step)."""
+    """Standard normals a sample draws per step: (before the gear step, at a trailing step).
+
+    Parameters
+    ----------
+    scheme : int
+        :data:`SCHEME_RKM` or :data:`SCHEME_REFERENCE`.
+    nf : int
+        Filter states, 0-2.
+
+    Returns
+    -------
+    n_pre : int
+        Normals before the gear step.
+    n_post : int
+        Normals of a trailing half step (0 for the reference scheme).
+    """
     if scheme == SCHEME_REFERENCE:
         return (1 if nf == 0 else nf + 1), 0
     return max(nf, 1), max(nf, 1)
@@ -380,7 +597,27 @@ def _reference_loop(c, m, X1, X2, Z0, Z1, W, gp, lin):
 def advance_block(c, m, X1, X2, Z0, Z1, W, gp, scheme, lin):
     """Advance samples ``0 .. m-1`` by the step of row ``c`` (normals ``W``: (6, BLOCK)).
     ``lin`` is passed as a literal to each loop copy: without the ``cos`` call of cases C/D
-    in its body, the loop of cases A/B vectorises (measured 3x faster)."""
+    in its body, the loop of cases A/B vectorises (measured 3x faster).
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Shape (>= N_CONST,), the step's row of :func:`step_constants`.
+    m : int
+        Samples to advance, <= BLOCK.
+    X1, X2 : numpy.ndarray
+        Shape (BLOCK,), the samples' displacement and velocity; updated.
+    Z0, Z1 : numpy.ndarray
+        Shape (BLOCK,), their filter states; updated.
+    W : numpy.ndarray
+        Shape (6, BLOCK), the step's standard normals (:func:`_draw_normals`).
+    gp : GearParams
+        The model's numbers without the stiffness table (:func:`kernel_params`).
+    scheme : int
+        :data:`SCHEME_RKM` or :data:`SCHEME_REFERENCE`.
+    lin : bool
+        Cases A/B: the loadings from the row's L0, L1 columns.
+    """
     if scheme == SCHEME_RKM:
         if c[C_SUB] != 1.0 or c[C_CHAIN] != 0.0:  # the chain's options (issue 17)
             if lin:
@@ -433,7 +670,24 @@ def _record(s, x, d, lo, inv_h, nbin, idx, marg, joint, outside, sums, sums2):
 def level_index(x, a0, inv_h, n_lev):
     """Number of the uniform levels ``a_j = a0 + j / inv_h`` (``j < n_lev``) strictly below
     ``x``: ``x > a_j`` iff ``j < level_index(x)``; -1 for NaN. (Rounding of ``(x - a0) inv_h``
-    moves a level by an ulp at most, the same for every use, so counts stay consistent.)"""
+    moves a level by an ulp at most, the same for every use, so counts stay consistent.)
+
+    Parameters
+    ----------
+    x : float
+        The displacement x1 (units of half the backlash).
+    a0 : float
+        The first level.
+    inv_h : float
+        The inverse of the levels' spacing.
+    n_lev : int
+        Number of levels.
+
+    Returns
+    -------
+    numpy.int64
+        Levels below ``x``, in ``[0, n_lev]``; -1 for NaN.
+    """
     if not x == x:
         return np.int64(-1)
     u = (x - a0) * inv_h
@@ -571,6 +825,76 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
     is consumed in a fixed order, so the result depends only on ``rng``'s state and ``n``.
     First passage (issue 18, :mod:`.fp_kernels`): ``fp`` (2,) event code and level,
     ``fp_count`` (n_steps + 1,) int64 paths per first-passage step index (added to).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The chunk's generator; advanced.
+    n : int
+        Samples.
+    consts : numpy.ndarray
+        Shape (n_steps, N_CONST) or wider, from :func:`step_constants`.
+    save_at : numpy.ndarray
+        Shape (n_steps + 1,), int64, the save index after step ``i - 1`` (``save_at[0]``: the
+        initial state), -1 where none.
+    init : numpy.ndarray
+        Shape (8,), ``(m1, m2, s1, s2)`` of the initial (x1, x2), then the 2 x 2 factor of
+        the filter's stationary covariance, row-major.
+    gp : GearParams
+        The model's numbers without the stiffness table (:func:`kernel_params`).
+    nf : int
+        Filter states, 0-2.
+    out : int
+        The filter state that is ``F_s``.
+    scheme : int
+        :data:`SCHEME_RKM` or :data:`SCHEME_REFERENCE`.
+    lin : bool
+        Cases A/B: the loadings from the row's L0, L1 columns.
+    lo : numpy.ndarray
+        Shape (4,), the grid's lower bin edges per axis.
+    inv_h : numpy.ndarray
+        Shape (4,), ``1 / h`` per axis.
+    nbin : numpy.ndarray
+        Shape (4,), int64, bins per axis.
+    lev : numpy.ndarray
+        Shape (2,), the uniform levels ``a_j = lev[0] + j / lev[1]`` (the x1 nodes).
+    n_lev : int
+        Number of uniform levels.
+    extra : numpy.ndarray
+        Shape (n_extra,), the extra levels (the backlash boundaries).
+    mark_ptr : numpy.ndarray
+        Shape (n_steps + 2,), int64, the first crossing-window mark of each time index.
+    mark_save : numpy.ndarray
+        Shape (n_marks,), int64, each mark's save index.
+    mark_sign : numpy.ndarray
+        Shape (n_marks,), int64, each mark's sign (:func:`gearpi.mcs.engine.crossing_marks`).
+    state : numpy.ndarray
+        Shape (n, 4) or (0, 4), the samples' ``(x1, x2, z0, z1)``.
+    fresh : bool
+        Draw the samples from the initial law even when ``state`` has ``n`` rows.
+    marg : numpy.ndarray
+        Shape (n_save, 4, n_max), int64, the marginal histograms (added to).
+    joint : numpy.ndarray
+        Shape (n_save, n1, n2), int64, the (x1, x2) histogram (added to).
+    outside : numpy.ndarray
+        Shape (n_save, 4, 3), int64, samples below, above the grid and NaN per axis.
+    sums : numpy.ndarray
+        Shape (n_save, d), the moment sums.
+    sums2 : numpy.ndarray
+        Shape (n_save, d, d), the second-moment sums.
+    above : numpy.ndarray
+        Shape (n_save, n_lev + 1), int64, samples by the number of levels below x1.
+    above_x : numpy.ndarray
+        Shape (n_save, n_extra), int64, samples with x1 above each extra level.
+    cross : numpy.ndarray
+        Shape (n_save, 2, n_lev + 1), int64, up/down crossings (difference arrays over the
+        levels).
+    cross_x : numpy.ndarray
+        Shape (n_save, 2, n_extra), int64, up/down crossings of the extra levels.
+    fp : numpy.ndarray
+        Shape (2,), the first-passage event code and level (code 0: none; issue 18).
+    fp_count : numpy.ndarray
+        Shape (n_steps + 1,), int64, paths per first-passage step index (added to).
     """
     d = 2 + nf
     n_steps = consts.shape[0]
@@ -633,7 +957,80 @@ def simulate_batch(gens, sizes, consts, save_at, init, gp, nf, out, scheme, lin,
     """:func:`simulate_chunk` for chunk ``j`` of the batch with ``gens[j]`` (a typed list of
     ``numpy.random.Generator``) into slot ``j`` of every output (leading axis: chunk).
     ``states`` (sum of sizes, 4) with chunk ``j`` in rows ``offsets[j]:offsets[j + 1]``, or
-    (0, 4) with ``offsets`` all 0 for a run in one piece."""
+    (0, 4) with ``offsets`` all 0 for a run in one piece.
+
+    Parameters
+    ----------
+    gens : numba.typed.List
+        The chunks' ``numpy.random.Generator``, one per chunk; advanced.
+    sizes : numpy.ndarray
+        Shape (n_chunks,), int64, samples per chunk.
+    consts : numpy.ndarray
+        Shape (n_steps, N_CONST) or wider, from :func:`step_constants`.
+    save_at : numpy.ndarray
+        Shape (n_steps + 1,), int64, the save index after step ``i - 1`` (``save_at[0]``: the
+        initial state), -1 where none.
+    init : numpy.ndarray
+        Shape (8,), ``(m1, m2, s1, s2)`` of the initial (x1, x2), then the 2 x 2 factor of
+        the filter's stationary covariance, row-major.
+    gp : GearParams
+        The model's numbers without the stiffness table (:func:`kernel_params`).
+    nf : int
+        Filter states, 0-2.
+    out : int
+        The filter state that is ``F_s``.
+    scheme : int
+        :data:`SCHEME_RKM` or :data:`SCHEME_REFERENCE`.
+    lin : bool
+        Cases A/B: the loadings from the row's L0, L1 columns.
+    lo : numpy.ndarray
+        Shape (4,), the grid's lower bin edges per axis.
+    inv_h : numpy.ndarray
+        Shape (4,), ``1 / h`` per axis.
+    nbin : numpy.ndarray
+        Shape (4,), int64, bins per axis.
+    lev : numpy.ndarray
+        Shape (2,), the uniform levels ``a_j = lev[0] + j / lev[1]`` (the x1 nodes).
+    n_lev : int
+        Number of uniform levels.
+    extra : numpy.ndarray
+        Shape (n_extra,), the extra levels (the backlash boundaries).
+    mark_ptr : numpy.ndarray
+        Shape (n_steps + 2,), int64, the first crossing-window mark of each time index.
+    mark_save : numpy.ndarray
+        Shape (n_marks,), int64, each mark's save index.
+    mark_sign : numpy.ndarray
+        Shape (n_marks,), int64, each mark's sign (:func:`gearpi.mcs.engine.crossing_marks`).
+    states : numpy.ndarray
+        Shape (sum of sizes, 4) or (0, 4), the samples' ``(x1, x2, z0, z1)``.
+    offsets : numpy.ndarray
+        Shape (n_chunks + 1,), int64, chunk ``j``'s rows of ``states``.
+    fresh : bool
+        Draw the samples from the initial law instead of reading ``states``.
+    marg : numpy.ndarray
+        Shape (n_chunks, n_save, 4, n_max), int64, the marginal histograms (added to).
+    joint : numpy.ndarray
+        Shape (n_chunks, n_save, n1, n2), int64, the (x1, x2) histogram (added to).
+    outside : numpy.ndarray
+        Shape (n_chunks, n_save, 4, 3), int64, samples below, above the grid and NaN per axis.
+    sums : numpy.ndarray
+        Shape (n_chunks, n_save, d), the moment sums.
+    sums2 : numpy.ndarray
+        Shape (n_chunks, n_save, d, d), the second-moment sums.
+    above : numpy.ndarray
+        Shape (n_chunks, n_save, n_lev + 1), int64, samples by the number of levels below x1.
+    above_x : numpy.ndarray
+        Shape (n_chunks, n_save, n_extra), int64, samples with x1 above each extra level.
+    cross : numpy.ndarray
+        Shape (n_chunks, n_save, 2, n_lev + 1), int64, up/down crossings (difference arrays over the
+        levels).
+    cross_x : numpy.ndarray
+        Shape (n_chunks, n_save, 2, n_extra), int64, up/down crossings of the extra levels.
+    fp : numpy.ndarray
+        Shape (2,), the first-passage event code and level (code 0: none; issue 18).
+    fp_count : numpy.ndarray
+        Shape (n_chunks, n_steps + 1), int64, paths per first-passage step index.
+    """
     for jj in nb.prange(sizes.shape[0]):
         j = np.int64(jj)
         st = states[offsets[j] : offsets[j + 1]]
