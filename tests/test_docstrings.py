@@ -13,8 +13,8 @@ import pytest
 from numpydoc.validate import validate  # the dev extra: a missing numpydoc must not pass
 
 #: modules whose public functions (and the public methods and properties of their public
-#: classes) are checked. The rest of the package (gearpi.pi, gearpi.mcs, first_passage,
-#: reliability, ...) is to be added next.
+#: classes) are checked. Still to be added: first_passage, reliability, pi.solver,
+#: pi.stationary, pi.absorb, mcs.stationary, mcs.fp_kernels.
 MODULES = (
     "gearpi.analysis",
     "gearpi.checkpoint",
@@ -57,6 +57,9 @@ MODULES = (
     "gearpi.pi.result",
     "gearpi.pi.spline",
     "gearpi.pi.stepping",
+    "gearpi.mcs.engine",
+    "gearpi.mcs.kernels",
+    "gearpi.mcs.solve",
 )
 #: GL08 no docstring; PR01 a parameter not documented, PR02 a documented parameter that does
 #: not exist, PR03 parameters out of order, PR07 a parameter without description, PR10 no

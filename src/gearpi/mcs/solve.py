@@ -49,6 +49,35 @@ def solve_mcs(problem: Problem, *, progress: bool = True, workers: int | None = 
 
     ``[time] end = "stationary"`` is the steady-state driver's,
     :func:`gearpi.mcs.stationary.solve_mcs_stationary` (:func:`gearpi.api.solve` picks it).
+
+    Parameters
+    ----------
+    problem : Problem
+        The run (a Config is turned into one); not a steady-state run.
+    progress : bool, optional
+        Show a progress bar over the chunks.
+    workers : int, optional
+        Run on a loopback dask LocalCluster of this many single-threaded processes.
+    scheduler : str, optional
+        Run on the dask cluster at this address.
+    step_times : array_like, optional
+        rkm only: the step times (model time, from 0, increasing).
+    checkpoint : Checkpointer, optional
+        Save the merged tally through it, and resume from it.
+
+    Returns
+    -------
+    xarray.Dataset
+        The result (method ``"mcs"``): PDFs on the grid at the save times (model units),
+        mass, outside fractions, moments and the counted reliability measures.
+
+    Raises
+    ------
+    ValueError
+        A steady-state run (``[time] end = "stationary"``), or ``step_times`` that do not
+        fit (:func:`gearpi.mcs.engine.make_plan`).
+    CheckpointRefused
+        The checkpoint holds no counts of the reliability measures (an older one).
     """
     problem = as_problem(problem)
     if problem.stationary:
@@ -151,7 +180,30 @@ def assemble(problem: Problem, plan: Plan, tally: Tally, times, dt,
              save_times=None) -> xr.Dataset:
     """Densities, mass, outside fractions, moments and the counted reliability measures
     (:func:`counted_measures`) on ``problem``'s grid from the merged counts and sums;
-    ``save_times`` (model time) default ``problem.save_times``."""
+    ``save_times`` (model time) default ``problem.save_times``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The run.
+    plan : Plan
+        Its worker plan (:func:`gearpi.mcs.engine.make_plan`).
+    tally : Tally
+        The merged counts and sums of all chunks.
+    times : numpy.ndarray
+        Shape (n_steps + 1,), the step times used (model time).
+    dt : float
+        The nominal step (model time).
+    save_times : list of float, optional
+        The save times (model time), one per save index of ``plan``.
+
+    Returns
+    -------
+    xarray.Dataset
+        The MCS result (:func:`gearpi.io.make_result`, method ``"mcs"``): histograms as
+        densities on the grid's nodes, ``outside_*``, ``state_mean``, ``state_cov``, the
+        ``*_counted`` measures and, with ``[first_passage]``, the survival.
+    """
     grid = problem.grid
     n = plan.n_samples
     names = grid.names
@@ -257,7 +309,24 @@ def counted_measures(plan: Plan, tally: Tally, t_p: float) -> dict:
     ``s^2 = (sum_k c_k^2 / n_k - C^2 / n) / (K - 1)`` and the rate's ``se = s / (sqrt(n) (t_s -
     t_0))``; NaN with one chunk, and rough with few (its relative error is about
     ``1 / sqrt(2 (K - 1))``: choose ``[mcs] chunk_size`` for ``K >= 10`` when they matter).
-    The probabilities are binomial: ``se = sqrt(p (1 - p) / n)``."""
+    The probabilities are binomial: ``se = sqrt(p (1 - p) / n)``.
+
+    Parameters
+    ----------
+    plan : Plan
+        The run's plan (levels, crossing windows, chunks).
+    tally : Tally
+        The merged counts.
+    t_p : float
+        The mesh period (model time), for the events per period.
+
+    Returns
+    -------
+    dict
+        Variable name -> ``(dims, values)`` over ``time`` (and ``level_counted`` or
+        ``regime``): probabilities (fractions of the paths), rates per path per unit model
+        time and their standard errors, ``crossing_window_start`` (model time).
+    """
     n = plan.n_samples
     finite = n - tally.outside[:, 0, 2]  # NaN in x1 counts nowhere
     suffix = np.cumsum(tally.above[:, ::-1], axis=1)[:, ::-1]
