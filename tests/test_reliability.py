@@ -275,3 +275,41 @@ def test_pi_regimes_match_mcs_within_sampling_error():
         for p in (mc[name].values, counted[name]):
             se = np.sqrt(p * (1 - p) / cfg.mcs.n_samples)
             np.testing.assert_array_less(np.abs(pi[name].values - p), 5 * se + 0.005)
+
+
+# -- tails (issue 18) -------------------------------------------------------------------------
+TAIL_P = np.array([1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10, 1e-12])
+
+
+def test_spline_tail_keeps_relative_accuracy_to_1e_12():
+    """The exceedance and CDF of the node values' quintic spline against the normal tails at
+    1e-3..1e-12, on the spacing of the linear model's default grid at 10 t_p (h / sigma =
+    0.196), levels on and between nodes. Measured max relative error 4.4e-5 (at 1e-10);
+    bound 2e-4. The piecewise-linear rule misses the same tails by +3.5 % .. +18 %
+    (h^2 z^2 / (12 sigma^2)): asserted above 3 %, so this test tells the rules apart."""
+    mu, sd = 0.3015, 0.1145
+    x = np.linspace(-2.57, 2.84, 241)
+    p = norm.pdf(x, mu, sd)
+    up = mu + sd * norm.isf(TAIL_P)
+    lo = mu - sd * norm.isf(TAIL_P)
+    ex = R.exceedance(p[None], x, up, R.TAIL_RULE)[0]
+    np.testing.assert_allclose(ex, TAIL_P, rtol=2e-4)
+    np.testing.assert_allclose(R.cdf(p[None], x, lo, R.TAIL_RULE)[0], TAIL_P, rtol=2e-4)
+    lin = R.exceedance(p[None], x, up, "trapezoid")[0]
+    assert np.all(lin / TAIL_P - 1.0 > 0.03)
+    # whole grid: the spline's total is the trapezoid mass (the ends' values are ~1e-120)
+    assert abs(R.total_mass(p, x) - R.exceedance(p, x, [x[0] - 1.0], R.TAIL_RULE)[0]) < 1e-14
+    assert R.exceedance(p, x, [x[-1] + 1.0], R.TAIL_RULE)[0] == 0.0  # past the grid
+    with pytest.raises(ValueError, match="at least 6 nodes"):
+        R.exceedance(p[:5], x[:5], [0.0], R.TAIL_RULE)
+
+
+def test_pi_result_exceedance_uses_the_tail_rule():
+    """add_reliability integrates a PI result's exceedance with the spline, an MCS result's
+    with its histogram; the regimes keep the piecewise-linear rule."""
+    assert R.tail_rule("trapezoid") == R.TAIL_RULE and R.tail_rule("histogram") == "histogram"
+    cfg = linear_cfg("time.end=0.2", "grid.x1.n=41", "grid.x2.n=31", "grid.x3.n=9")
+    ds = R.add_reliability(solve_exact(cfg), rule="trapezoid")
+    p, x = ds.pdf_x1.values, ds.x1.values
+    np.testing.assert_array_equal(ds.exceedance.values, R.exceedance(p, x, x, R.TAIL_RULE))
+    np.testing.assert_array_equal(ds.p_contact_loss.values, R.cdf(p, x, [1.0])[:, 0])

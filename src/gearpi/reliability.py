@@ -21,7 +21,14 @@ polynomial density that matches the method's own normalisation:
 * ``rule = "histogram"`` (MCS: densities of bins centred on the nodes, edges half a spacing
   outside the outer nodes): the density is constant on each bin, its total the rectangle rule.
 
-The default rule follows ``ds.attrs["method"]`` (``"mcs"`` -> histogram). Probabilities are
+The default rule follows ``ds.attrs["method"]`` (``"mcs"`` -> histogram). **PI's exceedance**
+(the ``exceedance`` variable of a PI result) is integrated with ``rule = "spline"`` instead
+(:data:`TAIL_RULE`): the density between nodes is the quintic interpolating spline of the
+node values, integrated exactly from the grid's upper end down to the level, so a tail of
+1e-8 keeps its relative accuracy. The piecewise-linear interpolant overestimates a tail
+``P(X > a)`` of a Gaussian by ``h^2 z^2 / (12 sigma^2)`` relative (``z = (a - mu) /
+sigma``; the default grid of the linear model at 10 t_p, ``h / sigma = 0.2``: +3 % at 1e-3,
++10 % at 1e-8), the quintic spline by 2e-5 at 1e-8 (docs/first-passage.md, tails). Probabilities are
 absolute (mass that left the grid is in none of them, so the regimes sum to the mass);
 quantiles and moments are conditional on the grid (normalised by the mass).
 
@@ -63,6 +70,10 @@ REGIMES = ("back_side", "no_contact", "contact")
 #: backlash boundaries in x1 (half-backlash units)
 CONTACT_LEVEL, BACKSIDE_LEVEL = 1.0, -1.0
 RULES = ("trapezoid", "histogram")
+#: PI's rule for tail probabilities: the node values' quintic interpolating spline
+TAIL_RULE = "spline"
+#: degree of that spline (quintic: PI's own default interpolant, ``[pi] spline_order``)
+TAIL_SPLINE_DEGREE = 5
 
 
 # -- piecewise-linear densities on a uniform axis -------------------------------------------
@@ -103,11 +114,49 @@ def piece_moment(a, b, pl, pr, lo, hi, power: int) -> np.ndarray:
     return prim.sum(axis=-1)
 
 
+def spline_tail(pdf, nodes, levels, upper: bool) -> np.ndarray:
+    """Tail integrals of the quintic interpolating spline ``s`` of the node values
+    (:data:`TAIL_RULE`): ``int_level^{x_max} s(x) dx`` (``upper``) or ``int_{x_min}^level
+    s(x) dx``, levels clipped to the grid.
+
+    ``s`` is ``scipy.interpolate.make_interp_spline`` of degree :data:`TAIL_SPLINE_DEGREE`
+    (not-a-knot ends) and each tail is accumulated from its own end of the grid, so a tail
+    of 1e-12 is not the difference of two numbers near the total mass. Over the whole grid
+    ``int s`` is the trapezoid mass up to the node values at the ends. Error for a smooth
+    density: ``O(h^6 p^(6))``; in a Gaussian tail, relative ``~ C (z h / sigma)^6``
+    (measured 2.1e-5 at ``P = 1e-8``, ``h / sigma = 0.196``). The spline of non-negative
+    node values can dip below zero between them, so the result is clipped at 0 (it is
+    otherwise not guaranteed non-increasing in the level).
+
+    ``pdf``: (..., n); ``nodes``: uniform (n,), n >= 6; ``levels``: (m,); returns
+    (..., m).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 6 nodes.
+    """
+    from scipy.interpolate import make_interp_spline
+
+    x = np.asarray(nodes, dtype=float)
+    if x.size <= TAIL_SPLINE_DEGREE:
+        raise ValueError(f"the spline tail rule needs at least {TAIL_SPLINE_DEGREE + 1} "
+                         f"nodes, not {x.size}")
+    p = np.asarray(pdf, dtype=float)
+    lv = np.clip(np.asarray(levels, dtype=float), x[0], x[-1])
+    if upper:  # u = -x runs from the upper end: the antiderivative starts there
+        x, p, lv = -x[::-1], p[..., ::-1], -lv
+    spl = make_interp_spline(x, p, k=TAIL_SPLINE_DEGREE, axis=-1).antiderivative()
+    return np.maximum(spl(lv) - spl(x[0])[..., None], 0.0)
+
+
 def cdf(pdf, nodes, levels, rule: str = "trapezoid") -> np.ndarray:
     """``P(X < level)`` = ``int_{grid start}^{level} p(x) dx`` of the density on ``nodes``.
 
     ``pdf``: (..., n); ``levels``: (m,); returns (..., m). At a level past the grid's end it
-    is the mass on the grid."""
+    is the mass on the grid. ``rule = "spline"``: :func:`spline_tail`."""
+    if rule == TAIL_RULE:
+        return spline_tail(pdf, nodes, levels, upper=False)
     a, b = segments(nodes, rule)
     pl, pr = _ends(pdf, rule)
     lv = np.asarray(levels, dtype=float)
@@ -160,7 +209,11 @@ def quantiles(pdf, nodes, probs, rule: str = "trapezoid") -> np.ndarray:
 
 def exceedance(pdf, nodes, levels, rule: str = "trapezoid") -> np.ndarray:
     """``P(X > level)`` = mass on the grid above ``level``, (..., m); non-increasing in the
-    level for a non-negative density."""
+    level for a non-negative density (``"trapezoid"``, ``"histogram"``). ``rule =
+    "spline"``: the tail of the node values' quintic spline, integrated from the grid's
+    upper end (:func:`spline_tail`; relative accuracy kept down to 1e-8 and below)."""
+    if rule == TAIL_RULE:
+        return spline_tail(pdf, nodes, levels, upper=True)
     return total_mass(pdf, nodes, rule)[..., None] - cdf(pdf, nodes, levels, rule)
 
 
@@ -243,6 +296,12 @@ def default_rule(ds: xr.Dataset) -> str:
     return "histogram" if ds.attrs.get("method") == "mcs" else "trapezoid"
 
 
+def tail_rule(rule: str) -> str:
+    """The rule of the exceedance for a result integrated with ``rule``: PI's node values
+    (``"trapezoid"``) -> :data:`TAIL_RULE`; a histogram stays a histogram."""
+    return TAIL_RULE if rule == "trapezoid" else rule
+
+
 def _x1(ds, rule):
     return ds["pdf_x1"].transpose("time", "x1").values, ds["x1"].values, rule or default_rule(ds)
 
@@ -272,7 +331,8 @@ def reliability_arrays(ds: xr.Dataset, levels=None, rule: str | None = None) -> 
         "p_contact_loss": (("time",), cdf(p, x, [CONTACT_LEVEL], r)[:, 0]),
         "p_backside_impact": (("time",), cdf(p, x, [BACKSIDE_LEVEL], r)[:, 0]),
         "p_regime": (("time", "regime"), regime_probabilities(p, x, r)),
-        "exceedance": (("time", "level"), exceedance(p, x, levels, r)),
+        # PI's node values: their spline keeps the tail's relative accuracy (module docstring)
+        "exceedance": (("time", "level"), exceedance(p, x, levels, tail_rule(r))),
         "upcrossing_rate": (("time", "level"), up),
         "downcrossing_rate": (("time", "level"), down),
         "contact_loss_rate": (("time",), loss[:, 0]),
