@@ -174,39 +174,15 @@ def event_inverse(t1, dt, y1, y2, fs, gp):
 
 #: bumped with every change to :func:`~gearpi.pi.spline.spline_cells` / ``spline_gather``: an
 #: edit of this file is what invalidates numba's cache of :func:`pullback` (module docstring)
-SPLINE_KERNELS_REVISION = 4
+SPLINE_KERNELS_REVISION = 3
 #: x1 rows of the destination grid per parallel task (each task allocates its row buffers
 #: once; rows are independent, so the result does not depend on the thread count)
 ROWS_PER_TASK = 16
 
 
-@nb.njit(cache=True)
-def _cut_row(row, u1, u_cut, code, k2):
-    """Zero ``row[i]`` where the pulled-back x1 (``u1``, in source index units) is in the event
-    region below (codes 1, 3: ``<``, ``<=``) or above (code 2) ``u_cut``; returns the zeroed
-    values' trapezoid sum along the row (spacing ``k2``)."""
-    removed = 0.0
-    last = row.size - 1
-    for i in range(row.size):
-        if (code == 2 and u1[i] > u_cut) or (code == 1 and u1[i] < u_cut) or (
-                code == 3 and u1[i] <= u_cut):
-            removed += row[i] * (0.5 * k2 if (i == 0 or i == last) else k2)
-            row[i] = 0.0
-    return removed
-
-
 @nb.njit(cache=True, parallel=True)
-def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order,
-             cut_code=0, cut_level=0.0, cut_mass=None):
+def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order):
     """``q[s] = p[s](R_s^{-1}(x')) * jac`` at every node ``x'`` of every slice.
-
-    With ``cut_code`` (:data:`gearpi.first_passage.FP_BELOW`, ``FP_ABOVE``, ``FP_CONTACT``;
-    0: none) a node whose pulled-back point lies in the event region of x1 (``x1 <
-    cut_level``, ``x1 > cut_level``, ``x1 <= cut_level``) gets 0: the pullback of the
-    surviving density ``p 1_{x1 not in E}`` at the step's start, exact at the point
-    (:mod:`gearpi.pi.absorb`). ``cut_mass`` (S, m1), if given, receives per row the zeroed
-    values' sum with the x2 trapezoid weights of ``dst`` (``k2``, halved at the ends): the
-    probability of the region the cut removed, row by row, before any x1 weight.
 
     ``coef`` (S, n1 + PAD, n2 + PAD): spline coefficients of ``p`` of degree ``order``
     (:mod:`gearpi.pi.spline`) on the nodes ``src = (x1min, h1, x2min, h2)``; the nodes ``x'``
@@ -265,10 +241,6 @@ def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order,
                     u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
             spline_cells(u1, u2, n1, n2, w, order, jac, off, wa, wb)
             spline_gather(coef[s].reshape(-1), w, order, off, wa, wb, q[s, i1])
-            if cut_code != 0:
-                removed = _cut_row(q[s, i1], u1, (cut_level - x1min) * ih1, cut_code, k2)
-                if cut_mass is not None:
-                    cut_mass[s, i1] = removed
 
 
 def step_constants(t: float, dt: float, fs: np.ndarray, gp):

@@ -14,9 +14,8 @@ def snapshot(eng, mass: float | None = None) -> tuple:
     configured grid; with the adaptive box the PDFs are bin averages over its bins
     (:func:`~gearpi.pi.box.bin_average_matrix`) and ``native`` keeps the box and the
     marginals on its nodes."""
-    p = eng.p if eng.fp is None else eng.fp.surviving(eng.p, eng.box[0])  # [first_passage]
-    marg, joint = eng.red.all(p)
-    mass = eng.red.mass(p) if mass is None else mass
+    marg, joint = eng.red.all(eng.p)
+    mass = eng.red.mass(eng.p) if mass is None else mass
     native = {"box": np.array([eng.box[0].min, eng.box[0].max, eng.box[1].min,
                                eng.box[1].max]),
               "x1": marg["x1"], "x2": marg["x2"]}

@@ -40,8 +40,7 @@ from ..grid import Grid, resolve_grid
 from ..model.gear import backlash_array, white_noise_variance
 from ..tolerances import SAME_INSTANT_RTOL
 from .absorb import add_to_result as fp_result
-from .absorb import final_cut, pi_setup
-from .absorb import finish_step as fp_finish
+from .absorb import pi_setup
 from .box import next_box
 from .checkpointing import checkpoint_state, restore
 from .kernel import gaussian_kernel
@@ -322,18 +321,10 @@ class PIEngine:
         if new != old:
             merge_losses(losses, trim_losses(self, new))
         prefilter_slices(self.p, self.coef, self.f1, self.f2)
-        if self.fp is None:
-            pullback(self.coef, self.q, box_spec(old), box_spec(new), t, dt, self.fs, Lb, kb,
-                     Lf, kf, self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order)
-        else:  # the previous step end's cut, at the pulled-back points (pi.absorb)
-            cm = np.zeros(self.q.shape[:2])
-            pullback(self.coef, self.q, box_spec(old), box_spec(new), t, dt, self.fs, Lb, kb,
-                     Lf, kf, self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order,
-                     self.fp.code, self.fp.level, cm)
+        pullback(self.coef, self.q, box_spec(old), box_spec(new), t, dt, self.fs, Lb, kb, Lf,
+                 kf, self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order)
         self.p, self.q = self.q, self.p
         self.set_box(new)
-        if self.fp is not None:
-            self.fp.removed = float(self.red.wz @ cm @ self.red.w["x1"])
         self.timing["x"] += time.perf_counter() - t0
         return losses
 
@@ -364,24 +355,27 @@ class PIEngine:
                         noise)
 
     def finish_step(self, t1: float, dt: float, m_before: float, losses: dict) -> None:
-        """Clip negatives, renormalise to ``m_before - losses``, record the step. With
-        ``[first_passage]`` the renormalisation and the books are those of
-        :func:`gearpi.pi.absorb.finish_step` (``m_before`` unused)."""
+        """Clip negatives, renormalise to ``m_before - losses``, record the step."""
         t0 = time.perf_counter()
+        # [first_passage]: the event region's probability, removed before the clipping so
+        # that its interpolation ripples count with their sign (pi.absorb)
+        absorbed = 0.0 if self.fp is None else self.fp(self.p, self.box[0], self.red.w["x1"],
+                                                       self.red.w["x2"], self.red.wz)
         m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"], self.red.w["x2"],
                                               self.red.wz)
+        m_raw += absorbed
         loss = sum(losses.values())
+        target = m_before - loss
+        self.p *= target / m_raw
+        absorbed *= target / m_raw
         h = self.history
-        if self.fp is None:
-            target = m_before - loss
-            self.p *= target / m_raw
-            h["mass"].append(target)
-            h["defect"].append(m_raw / target - 1.0)
-        else:
-            fp_finish(self, m_raw, loss)
         h["t"].append(t1)
         h["dt"].append(dt)
+        h["mass"].append(target - absorbed)
+        if self.fp is not None:
+            h["first_passage"].append(absorbed)
         h["loss"].append(loss)
+        h["defect"].append(m_raw / target - 1.0)
         h["clipped_mass"].append(clipped)
         h["clipped_nodes"].append(int(n_neg))
         for f in self.faces:
@@ -480,8 +474,6 @@ class PIEngine:
                                               n_steps, saved_t, saved, wall0), 1,
                                       {"history": self.history, "step": n_steps, "t": t})
         bar.close()
-        if self.fp is not None:  # the last step end's cut, and the survivors' saved masses
-            final_cut(self, t, self.history["dt"][-1], saved_t, saved)
         wall = time.perf_counter() - wall0
         ds = assemble(self, saved_t, saved, n_steps, wall)
         return ds if self.fp is None else fp_result(self.fp, ds, self.cfg, self.history)
