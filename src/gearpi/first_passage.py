@@ -146,7 +146,10 @@ def mcs_survival(times, counts, n: int, confidence: float = CONFIDENCE) -> tuple
 
 def add_to_result(ds, cfg, data_vars: dict, coords: dict, initial: float):
     """Put the first-passage variables into the result ``ds`` (in place, returned), with
-    their attributes and ``fp_event``, ``fp_rule``, ``fp_initial`` (= 1 - S(0))."""
+    their attributes and ``fp_event``, ``fp_rule``, ``fp_initial`` (= 1 - S(0)),
+    ``fp_mean_time``, ``fp_mean_time_stderr``, ``fp_tail_rate`` (:func:`mean_time_to_event`,
+    model time; nan when the run is shorter than :data:`RATE_PERIODS` periods or ``S`` does
+    not decay over them)."""
     ds = ds.assign_coords(coords)
     ds["fp_time"].attrs.update(long_name="step times of the first-passage variables (model "
                                          "time)", units="1")
@@ -160,4 +163,79 @@ def add_to_result(ds, cfg, data_vars: dict, coords: dict, initial: float):
                                             f"{name.split('_')[0]}")
     ds.attrs.update(fp_event=event_label(cfg), fp_initial=float(initial),
                     fp_rule="event at the first step end with x1 in the event region")
+    try:  # E[T] with the exponential tail of the last periods (nan if it cannot be formed)
+        m = mean_time_to_event(coords["fp_time"], data_vars["survival"][1], cfg.gear().t_p)
+    except ValueError:
+        m = {"mean": math.nan, "stderr": math.nan, "rate": math.nan}
+    ds.attrs.update(fp_mean_time=m["mean"], fp_mean_time_stderr=m["stderr"],
+                    fp_tail_rate=m["rate"])
     return ds
+
+
+#: mesh periods over which the tail's decay rate is averaged by :func:`mean_time_to_event`
+RATE_PERIODS = 3
+
+
+def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS) -> dict:
+    """Mean first-passage time ``E[T]`` with an exponential tail past the run's end.
+
+    With ``S`` known on ``times`` up to ``T`` and the last ``periods`` mesh periods decaying
+    by the per-period rates ``lambda_j = -ln(S(T - (j - 1) t_p) / S(T - j t_p)) / t_p``
+    (``j = 1 .. periods``), the tail is taken as ``S(t) = S(T) exp(-lambda (t - T))`` with
+    ``lambda`` their mean:
+
+    .. math:: E[T] = \\sum_{k=1}^{n} S_{k-1} (t_k - t_{k-1})
+              + \\frac{S_n\\, \\Delta t}{1 - e^{-\\lambda \\Delta t}} .
+
+    ``T`` lives on the chain's step times (:mod:`gearpi.first_passage`), so the sum is
+    ``E[min(T, t_n)]`` exactly (``P(T >= t_k) = S_{k-1}``; an atom at ``T = 0`` adds
+    nothing), and the tail is the geometric one of steps ``Delta t`` (the last step) at the
+    rate ``lambda`` (``S_n / lambda`` to ``O(lambda Delta t)``). Uncertainty of the tail term: the spread of the
+    ``lambda_j``, ``s_lambda = std(lambda_j) / sqrt(periods)`` (0 for one period), so
+    ``stderr = |d tail / d lambda| s_lambda`` (``~ S_n s_lambda / lambda^2``, delta method). It is the extrapolation's
+    uncertainty only: it says whether the decay has settled, not the sampling error of an
+    MCS survival.
+
+    Parameters
+    ----------
+    times : array (n,)
+        ``fp_time`` (model time, sorted, 0 first).
+    survival : array (n,)
+        ``S`` on ``times``.
+    t_p : float
+        The mesh period (model time).
+    periods : int
+        Periods over which the rate is taken (the run must cover ``periods`` of them).
+
+    Returns
+    -------
+    dict
+        ``mean`` (model time), ``stderr``, ``rate`` (``lambda``, per unit model time),
+        ``rate_spread`` (``s_lambda``), ``integral`` (``E[min(T, t_n)]``), ``tail``.
+
+    Raises
+    ------
+    ValueError
+        The run is shorter than ``periods`` periods, or ``S`` does not decay over them.
+    """
+    t = np.asarray(times, dtype=float)
+    s = np.asarray(survival, dtype=float)
+    end = t[-1]
+    if end < periods * t_p * (1.0 - 1e-9):
+        raise ValueError(f"mean_time_to_event: the run ({end / t_p:.3g} t_p) is shorter than "
+                         f"the {periods} periods of the rate")
+    marks = end - t_p * np.arange(periods + 1)
+    s_at = np.interp(marks, t, s)
+    if np.any(s_at <= 0.0) or np.any(s_at[:-1] >= s_at[1:]):
+        raise ValueError("mean_time_to_event: the survival does not decay over the last "
+                         f"{periods} periods")
+    rates = -np.log(s_at[:-1] / s_at[1:]) / t_p
+    lam = float(rates.mean())
+    spread = float(rates.std(ddof=1) / math.sqrt(periods)) if periods > 1 else 0.0
+    integral = float(np.sum(s[:-1] * np.diff(t)))
+    dt = float(t[-1] - t[-2])
+    tail = float(s[-1] * dt / -math.expm1(-lam * dt))
+    # d tail / d lambda = -tail^2 e^{-lam dt} / S_n, i.e. S_n / lambda^2 as dt -> 0
+    return {"mean": integral + tail, "stderr": float(tail**2 * math.exp(-lam * dt) / s[-1]
+                                                     * spread), "rate": lam,
+            "rate_spread": spread, "integral": integral, "tail": tail}
