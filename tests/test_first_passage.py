@@ -342,3 +342,75 @@ def test_checkpoint_resume_keeps_the_first_passages(tmp_path, method):
     assert first.exists()
     again = solve(cfg, method, progress=False, checkpoint=ck())
     np.testing.assert_array_equal(again.survival.values, ref.survival.values)
+
+
+# -- mean time to the event (exponential tail) ---------------------------------------------
+def test_mean_time_exponential_closed_form():
+    """A geometric first-passage time on the steps (S_k = S0 q^k, 50 steps per period, 5
+    periods): E[T] = S0 dt / (1 - q) to rounding (1e-12), the rate -ln(q) / dt, stderr 0;
+    a survival that does not decay, or a run shorter than the rate's periods, is refused."""
+    from gearpi.first_passage import mean_time_to_event
+
+    t_p, lam, s0 = 2.0, 0.3, 0.9
+    t = np.linspace(0.0, 5 * t_p, 251)
+    dt = t[1]
+    r = mean_time_to_event(t, s0 * np.exp(-lam * t), t_p)
+    assert abs(r["mean"] / (s0 * dt / -np.expm1(-lam * dt)) - 1.0) < 1e-12
+    assert abs(r["rate"] / lam - 1.0) < 1e-12 and r["stderr"] < 1e-15
+    with pytest.raises(ValueError, match="does not decay"):
+        mean_time_to_event(t, np.full(t.size, 0.5), t_p)
+    with pytest.raises(ValueError, match="shorter"):
+        mean_time_to_event(t[:100], s0 * np.exp(-lam * t[:100]), t_p)
+
+
+def test_mean_time_tail_fit_against_mcs_paths():
+    """The exponential tail fitted over 4-6 t_p of an MCS survival (linear model from near its
+    stationary law, x1 > 0.5, 1.75 std above the mean) against the same paths' mean of
+    min(T, 40 t_p) (18 of 1e5 paths left then: their residual E[T - 40 t_p]+ ~ 8e-4 t_p):
+    the difference is the tail model's error, within 3 standard errors of the paths'
+    (T - 6 t_p)+ and the fit's stderr.
+    Not PI: its survival is 0.003 low from the first tenth of a period on
+    (:func:`test_high_density_level_not_biased_by_clipping`), which the mean time carries."""
+    from gearpi.first_passage import mean_time_to_event
+
+    cfg = linear_cfg(*LINEAR, "initial.mean=[0.3,0.0]", "initial.std=[0.11,0.11]",
+                     "time.end=40", "grid.x1.n=41", "grid.x2.n=31", "grid.x3.n=11",
+                     'mcs.scheme="rkm"', "mcs.n_samples=100000",
+                     "first_passage.event='above'", "first_passage.level=0.5")
+    mc = solve(cfg, "mcs", progress=False)
+    t_p, n = cfg.gear().t_p, cfg.mcs.n_samples
+    t, c = mc.fp_time.values, mc.first_passage_count.values
+    assert n - c.sum() < 100  # nearly every path has had its event by 40 t_p
+    paths_mean = ((c * t).sum() + (n - c.sum()) * t[-1]) / n  # E[min(T, 40 t_p)]
+    k = int(np.argmin(np.abs(t - 6 * t_p))) + 1
+    fit = mean_time_to_event(t[:k], mc.survival.values[:k], t_p)
+    rest = np.clip(t - t[k - 1], 0.0, None)
+    alive = n - c.sum()
+    r1 = ((c * rest).sum() + alive * rest[-1]) / n
+    r2 = ((c * rest**2).sum() + alive * rest[-1] ** 2) / n
+    se = np.sqrt((r2 - r1**2) / n)
+    assert abs(fit["mean"] - paths_mean) < 3.0 * np.hypot(se, fit["stderr"]), (
+        fit["mean"] / t_p, paths_mean / t_p, se / t_p)
+    # the 40 t_p run's own attribute: E[min(T, 40 t_p)] plus its (tiny) tail
+    assert 0.0 < mc.attrs["fp_mean_time"] - paths_mean < 2e-3 * t_p
+
+
+def test_high_density_level_not_biased_by_clipping():
+    """Linear model from near its stationary law, x1 > 0.5 (1.75 std above the mean: the cut
+    falls where the density is high) over 6 t_p: PI inside the 99 % Wilson band of 2e5 MCS
+    paths at 3 and 6 t_p, and no clipping with [first_passage].
+
+    Measured (seed 9), PI / MCS (95 % band): 0.1 t_p 0.93443 / 0.93784 (0.93677-0.93889),
+    1 t_p 0.72119 / 0.72420 (0.72224-0.72615), 3 t_p 0.46727 / 0.46935 (0.46716-0.47154),
+    6 t_p 0.24592 / 0.24728 (0.24540-0.24918): PI absorbs 0.003 too much in the first tenth
+    of a period (the freshly cut initial density; S(0) is 0.96505 against the exact 0.96548)
+    and keeps that deficit, so it is outside the band before ~3 t_p (not asserted there;
+    docs/first-passage.md). When PI clipped the negatives of the cut density's ringing
+    (5.3e-2 of mass over the run) and renormalised, S(6 t_p) was 0.2311, far outside."""
+    from test_tails import STATIONARY_START, TAIL_GRID
+
+    cfg = linear_cfg(*LINEAR, *STATIONARY_START, *TAIL_GRID, "time.end=6", 'mcs.scheme="rkm"',
+                     "mcs.n_samples=200000", "mcs.seed=9", "first_passage.event='above'",
+                     "first_passage.level=0.5")
+    pi = _pi_in_mcs_band(cfg, (3.0, 6.0))
+    assert float(pi.step_clipped_mass.sum()) == 0.0 and pi.attrs["total_clipped_mass"] == 0.0

@@ -190,11 +190,11 @@ def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS)
     ``T`` lives on the chain's step times (:mod:`gearpi.first_passage`), so the sum is
     ``E[min(T, t_n)]`` exactly (``P(T >= t_k) = S_{k-1}``; an atom at ``T = 0`` adds
     nothing), and the tail is the geometric one of steps ``Delta t`` (the last step) at the
-    rate ``lambda`` (``S_n / lambda`` to ``O(lambda Delta t)``). Uncertainty of the tail term: the spread of the
-    ``lambda_j``, ``s_lambda = std(lambda_j) / sqrt(periods)`` (0 for one period), so
-    ``stderr = |d tail / d lambda| s_lambda`` (``~ S_n s_lambda / lambda^2``, delta method). It is the extrapolation's
-    uncertainty only: it says whether the decay has settled, not the sampling error of an
-    MCS survival.
+    rate ``lambda`` (``S_n / lambda`` to ``O(lambda Delta t)``). Uncertainty of the tail
+    term: the spread of the ``lambda_j``, ``s_lambda = std(lambda_j) / sqrt(periods)`` (0 for
+    one period), so ``stderr = |d tail / d lambda| s_lambda`` (``~ S_n s_lambda /
+    lambda^2``, delta method). It is the extrapolation's uncertainty only: it says whether
+    the decay has settled, not the sampling error of an MCS survival.
 
     Parameters
     ----------

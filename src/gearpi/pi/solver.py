@@ -355,15 +355,21 @@ class PIEngine:
                         noise)
 
     def finish_step(self, t1: float, dt: float, m_before: float, losses: dict) -> None:
-        """Clip negatives, renormalise to ``m_before - losses``, record the step."""
+        """Clip negatives (not with ``[first_passage]``: the signed ringing at the cut keeps its
+        mass), renormalise to ``m_before - losses``, record the step."""
         t0 = time.perf_counter()
-        # [first_passage]: the event region's probability, removed before the clipping so
-        # that its interpolation ripples count with their sign (pi.absorb)
-        absorbed = 0.0 if self.fp is None else self.fp(self.p, self.box[0], self.red.w["x1"],
-                                                       self.red.w["x2"], self.red.wz)
-        m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"], self.red.w["x2"],
-                                              self.red.wz)
-        m_raw += absorbed
+        # [first_passage]: the event region's probability removed (pi.absorb), and no clipping:
+        # the cut density's spline rings at the level, and clipping the negative lobes gained
+        # mass that the renormalisation then took from the survivors (measured: 5 % of the
+        # survival at 6 t_p, docs/first-passage.md)
+        if self.fp is None:
+            absorbed = 0.0
+            m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"], self.red.w["x2"],
+                                                  self.red.wz)
+        else:
+            absorbed = self.fp(self.p, self.box[0], self.red.w["x1"], self.red.w["x2"],
+                               self.red.wz)
+            m_raw, clipped, n_neg = self.red.mass(self.p) + absorbed, 0.0, 0
         loss = sum(losses.values())
         target = m_before - loss
         self.p *= target / m_raw
