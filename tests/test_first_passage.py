@@ -223,12 +223,13 @@ def test_case_a_back_impact_10tp_1e6_paths():
     """Case A, first back-side impact over 10 t_p: PI on its default grid (241 x 161 x 31)
     against MCS-rkm with 1e6 paths (95 % Wilson band, half width ~6e-4 at S ~ 0.5).
 
-    Measured (~67 s PI, ~23 s MCS on 2 cores): inside the band at 1 t_p (PI 0.94984, MCS
-    0.94961, band 0.94941-0.95027); from 2 t_p PI is below it, by 0.0005 at 2 t_p growing to
-    0.0042 at 10 t_p (PI 0.54132, MCS 0.54548, band 0.54450-0.54645; 0.8 % relative): PI
-    absorbs a little too much, its O(h) error of cutting the density at the level
-    (docs/first-passage.md). So this test holds PI to the band at 1 t_p and to 1 % of the
-    survival over 10 t_p; the issue's "within the band at 10 t_p" is NOT met yet."""
+    Measured (70 s PI, 33 s MCS on 2 cores; benchmarks/bench_first_passage.py survival
+    --case A): inside the band at 1 t_p (PI 0.94965, MCS 0.94984, band 0.94941-0.95027);
+    from 2 t_p PI is below it, by 0.0005 at 2 t_p growing to 0.0041 at 10 t_p (PI 0.54141,
+    MCS 0.54548, band 0.54450-0.54645; 0.75 % relative): PI absorbs a little too much, its
+    O(h) error of cutting the density at the level (docs/first-passage.md). So this test
+    holds PI to the band at 1 t_p and to 1 % of the survival over 10 t_p; the issue's
+    "within the band at 10 t_p" is NOT met yet."""
     cfg = load_config(PAPER_TOML, ["time.end=10", 'mcs.scheme="rkm"', "mcs.n_samples=1000000",
                                    "first_passage.event='back_impact'"])
     pi = solve(cfg, "pi", progress=False)
