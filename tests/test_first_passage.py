@@ -207,8 +207,8 @@ def test_linear_level_crossing_pi_vs_mcs():
 def test_case_a_back_impact_pi_vs_mcs():
     """The paper's case A (backlash, square stiffness, F2), first back-side impact (x1 < -1)
     over 3 t_p: PI on 241 x 181 x 15 against MCS-rkm with 20000 paths, survival inside the
-    99 % Wilson band at 1, 2, 3 t_p. Measured (n = 20000, seed 5): PI 0.9496 / 0.9224 /
-    0.8813, MCS 0.9496 / 0.9217 / 0.8841, 99 % bands 0.9454-0.9534 / 0.9166-0.9264 /
+    99 % Wilson band at 1, 2, 3 t_p. Measured (n = 20000, seed 5): PI 0.9496 / 0.9225 /
+    0.8814 (0.9496 / 0.9224 / 0.8813 when PI still clipped), MCS 0.9496 / 0.9217 / 0.8841, 99 % bands 0.9454-0.9534 / 0.9166-0.9264 /
     0.8781-0.8898; MCS with 1e5 paths 0.8834 at 3 t_p (95 % band 0.8814-0.8854): PI's grid
     error ~0.002 (see the linear test), hence the 99 % band of 20000 paths."""
     cfg = load_config(PAPER_TOML, ["time.end=3", "grid.x1.n=241", "grid.x2.n=181",
