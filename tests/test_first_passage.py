@@ -32,9 +32,7 @@ def test_config_events_and_one_line_errors():
                        "has its own level"),
                       (["first_passage.event='impact'"], "first_passage.event"),
                       (["first_passage.event='above'", "first_passage.level=1",
-                        "first_passage.lvl=2"], "unknown key"),
-                      (["first_passage.event='back_impact'", "time.end='stationary'"],
-                       "not supported yet")):
+                        "first_passage.lvl=2"], "unknown key")):
         with pytest.raises(ConfigError) as err:
             _fp(*ov)
         msg = str(err.value)
@@ -208,9 +206,10 @@ def test_case_a_back_impact_pi_vs_mcs():
     """The paper's case A (backlash, square stiffness, F2), first back-side impact (x1 < -1)
     over 3 t_p: PI on 241 x 181 x 15 against MCS-rkm with 20000 paths, survival inside the
     99 % Wilson band at 1, 2, 3 t_p. Measured (n = 20000, seed 5): PI 0.9496 / 0.9225 /
-    0.8814 (0.9496 / 0.9224 / 0.8813 when PI still clipped), MCS 0.9496 / 0.9217 / 0.8841, 99 % bands 0.9454-0.9534 / 0.9166-0.9264 /
-    0.8781-0.8898; MCS with 1e5 paths 0.8834 at 3 t_p (95 % band 0.8814-0.8854): PI's grid
-    error ~0.002 (see the linear test), hence the 99 % band of 20000 paths."""
+    0.8814 (0.9496 / 0.9224 / 0.8813 when PI still clipped), MCS 0.9496 / 0.9217 /
+    0.8841, 99 % bands 0.9454-0.9534 / 0.9166-0.9264 / 0.8781-0.8898; MCS with 1e5 paths
+    0.8834 at 3 t_p (95 % band 0.8814-0.8854): PI's grid error ~0.002 (see the linear
+    test), hence the 99 % band of 20000 paths."""
     cfg = load_config(PAPER_TOML, ["time.end=3", "grid.x1.n=241", "grid.x2.n=181",
                                    "grid.x3.n=15", 'mcs.scheme="rkm"', "mcs.n_samples=20000",
                                    "mcs.seed=5", "first_passage.event='back_impact'"])
@@ -415,3 +414,51 @@ def test_high_density_level_not_biased_by_clipping():
                      "first_passage.level=0.5")
     pi = _pi_in_mcs_band(cfg, (3.0, 6.0))
     assert float(pi.step_clipped_mass.sum()) == 0.0 and pi.attrs["total_clipped_mass"] == 0.0
+
+
+# -- [time] end = "stationary" with [first_passage] -----------------------------------------
+def _stationary_fp_cfg(*ov):
+    from test_tails import STATIONARY_START, TAIL_GRID
+
+    return linear_cfg(*LINEAR, *STATIONARY_START, *TAIL_GRID, "first_passage.event='above'",
+                      "first_passage.level=0.5", *ov)
+
+
+def test_stationary_first_passage_pi_stops_when_the_decay_settles():
+    """PI with time.end = "stationary": stops at the first period whose decay rate
+    -ln(S_n / S_{n-1}) / t_p changed by less than tol relative (here tol 1e-3: 5 periods,
+    measured changes inf, inf, 2.4e-2, 1.8e-3, 3.3e-5), its fp_mean_time is
+    mean_time_to_event of its own survival, and MCS refuses the combination in one line."""
+    from gearpi.first_passage import mean_time_to_event
+
+    cfg = _stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3", "time.max_periods=40")
+    ds = solve(cfg, "pi", progress=False)
+    assert ds.attrs["stationary_converged"] == 1, ds.attrs["stationary_message"]
+    ch = ds.stationary_change.values
+    assert ch[-1] < 1e-3 and np.all(ch[:-1] >= 1e-3)
+    assert "decay rate" in ds.attrs["stationary_message"]
+    t_p = cfg.gear().t_p
+    assert abs(ds.fp_time.values[-1] - ds.attrs["stationary_periods"] * t_p) < 1e-9 * t_p
+    m = mean_time_to_event(ds.fp_time.values, ds.survival.values, t_p)
+    assert m["mean"] == ds.attrs["fp_mean_time"] and m["stderr"] > 0.0
+    with pytest.raises(ConfigError, match="method pi only") as err:
+        solve(cfg, "mcs", progress=False)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.slow
+def test_stationary_first_passage_mean_time_against_a_long_run():
+    """The stationary PI run's extrapolated mean time (tail fitted over periods 2-5) against
+    the same PI followed to 30 t_p (S = 1.4e-3 left): within 3 of its stderr. Measured:
+    4.18156 t_p (stderr 8.5e-4) against 4.18264 (34 s at load 4.5). Against MCS (the same
+    chain, 1e5 paths followed to 40 t_p: 4.2330 t_p, standard error 0.0098) PI is 1.2 % short,
+    its survival's O(h) deficit (test_high_density_level_not_biased_by_clipping): not
+    asserted."""
+    t_p = _stationary_fp_cfg().gear().t_p
+    st = solve(_stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3",
+                                  "time.max_periods=40"), "pi", progress=False)
+    long = solve(_stationary_fp_cfg("time.end=30"), "pi", progress=False)
+    assert float(long.survival[-1]) < 2e-3
+    diff = abs(st.attrs["fp_mean_time"] - long.attrs["fp_mean_time"])
+    assert diff < 3.0 * st.attrs["fp_mean_time_stderr"], (diff / t_p,
+                                                          st.attrs["fp_mean_time_stderr"] / t_p)

@@ -526,9 +526,6 @@ class Config(_Section):
                 "inside the cosine of cases C and D is undefined; use case A or B, or a filter"
             )
         self._resolvable_times()
-        if self.first_passage is not None and self.time.stationary:
-            raise ValueError("first_passage with time.end = 'stationary': not supported yet; "
-                             "give a numeric time.end")
         if self.physical is not None:  # valid SI input that looks like a unit mistake
             import warnings
 

@@ -93,6 +93,8 @@ class Convergence:
     drifts: list[float] = field(default_factory=list)
     masses: list[float] = field(default_factory=list)
     converged: bool = False
+    #: what ``changes`` measure (PI with ``[first_passage]``: the survival's decay rate)
+    quantity: str = "L1 change of the joint (x1, x2) PDF per period"
 
     @classmethod
     def of(cls, cfg: Config, method: str) -> Convergence:
@@ -130,15 +132,15 @@ class Convergence:
             noise = ""
         if self.converged:
             op = "<" if self.method == "pi" else "<="
-            return (f"stationary after {self.periods} mesh periods: L1 change of the joint "
-                    f"(x1, x2) PDF per period {last:.3g} {op} tol {self.tol:g}{noise}")
+            return (f"stationary after {self.periods} mesh periods: {self.quantity} "
+                    f"{last:.3g} {op} tol {self.tol:g}{noise}")
         hint = "raise time.max_periods (or time.tol if the change has levelled off)"
         lost = (self.masses[-2] - self.masses[-1]) if self.periods >= 2 else 0.0
         if self.method == "pi" and lost > 0.5 * self.tol:
             hint = (f"{lost:.3g} of it is probability lost through the grid's faces per period:"
                     " widen [grid] (or raise time.tol)")
         return (f"warning: not stationary after time.max_periods = {self.max_periods} mesh "
-                f"periods: L1 change per period still {last:.3g} > tol {self.tol:g}{noise}; "
+                f"periods: {self.quantity} still {last:.3g} > tol {self.tol:g}{noise}; "
                 f"{hint}")
 
     def annotate(self, ds: xr.Dataset) -> xr.Dataset:
@@ -149,8 +151,7 @@ class Convergence:
         ds["period"].attrs["long_name"] = "mesh period n (the period sample at n t_p)"
         ds["stationary_change"] = ("period", np.asarray(self.changes))
         ds["stationary_change"].attrs.update(
-            long_name="L1 change of the joint (x1, x2) PDF from the period sample n - 1 to n",
-            units="1")
+            long_name=f"{self.quantity}, from the period sample n - 1 to n", units="1")
         ds["stationary_mass"] = ("period", np.asarray(self.masses))
         ds["stationary_mass"].attrs.update(long_name="probability mass on the grid at the "
                                            "period sample n", units="1")

@@ -112,6 +112,12 @@ def solve_mcs_stationary(cfg: Config, *, progress: bool = True, workers: int | N
         raise ValueError('step_times: not with time.end = "stationary" (the schedule is '
                          "PI's fixed one, period by period)")
     refuse_checkpoint(checkpoint)
+    if cfg.first_passage is not None:
+        from ..config import ConfigError
+
+        raise ConfigError("config error: first_passage with time.end = 'stationary' runs with "
+                          "--method pi only (MCS does not carry the paths' events from period "
+                          "to period yet); give MCS a numeric time.end")
     wall0 = time.perf_counter()
     grid = resolve_grid(cfg) if grid is None else grid
     times, dt = step_times_for(cfg)

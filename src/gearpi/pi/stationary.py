@@ -3,6 +3,8 @@ the criterion, the saved period and the result's convergence record)."""
 
 from __future__ import annotations
 
+import math
+
 import xarray as xr
 
 from ..analysis import l1_distance
@@ -17,7 +19,10 @@ def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | N
     """PI to the periodic steady state (:mod:`gearpi.stationary`). The engine runs its normal
     loop over the candidate saves of :meth:`Config.save_times`; its ``on_save`` hook compares
     each period sample with the previous one, keeps only the last ``save_phases + 1`` saves
-    and stops the run when :class:`~gearpi.stationary.Convergence` says so.
+    and stops the run when :class:`~gearpi.stationary.Convergence` says so. With
+    ``[first_passage]`` the period's change is the relative change of the survival's decay
+    rate per period (tested against ``time.tol``), and the result's ``fp_mean_time``
+    (:func:`gearpi.first_passage.mean_time_to_event`) extrapolates the settled decay.
 
     Parameters
     ----------
@@ -46,12 +51,29 @@ def solve_pi_stationary(cfg: Config, *, progress: bool = True, pullback: str | N
     k, t_p = cfg.time.save_phases, cfg.gear().t_p
     x1, x2 = eng.grid["x1"].nodes, eng.grid["x2"].nodes
 
+    survival, rates = [], []
+    if eng.fp is not None:
+        conv.quantity = "relative change of the survival's decay rate per period"
+
+    def change_of(saved: list) -> float:
+        """The period's change: the joint PDF's L1 change, or with ``[first_passage]`` the
+        relative change of the survival's decay rate ``-ln(S_n / S_{n-1}) / t_p`` (the
+        surviving density's shape has settled when its decay rate has)."""
+        if eng.fp is None:
+            return l1_distance(saved[-1][1], saved[-1 - k][1], x1, x2)
+        survival.append(1.0 - eng.fp.initial - sum(eng.history["first_passage"]))
+        if len(survival) >= 2:
+            rates.append(-math.log(survival[-1] / survival[-2]) / t_p
+                         if survival[-1] > 0.0 and survival[-2] > 0.0 else math.nan)
+        if len(rates) < 2 or not rates[-1] > 0.0:
+            return math.inf
+        return abs(rates[-1] - rates[-2]) / rates[-1]
+
     def on_save(saved_t: list, saved: list) -> bool:
         stop = False
         j = phase_index(saved_t[-1], t_p, k)
         if j > 0 and j % k == 0:  # a period sample; the previous one is k saves back
-            stop = conv.check(l1_distance(saved[-1][1], saved[-1 - k][1], x1, x2),
-                              saved[-1][2])
+            stop = conv.check(change_of(saved), saved[-1][2])
         del saved_t[: -(k + 1)], saved[: -(k + 1)]
         return stop
 
