@@ -2,7 +2,7 @@
 against MCS counting.
 
     .venv/bin/python benchmarks/bench_first_passage.py tails [--start paper|stationary]
-    .venv/bin/python benchmarks/bench_first_passage.py survival --case A|linear05
+    .venv/bin/python benchmarks/bench_first_passage.py survival --case A|B|linear05
         [--end 10] [--samples 1000000] [--seed 1]
 
 ``tails``: the linear model (backlash off, constant stiffness, F_ah = 0, F2 filter), PI with
@@ -16,7 +16,8 @@ PDF (x1 std 0.5, x2 std 0.25) on 361 x 373 x 41 over x1 [-3.75, 4.35], x2 [-4.2,
 
 ``survival``: PI (default grid) against MCS-rkm (same chain) counting first passages;
 prints S at every period with MCS's 95 % Wilson band. ``A``: the paper's case A, first
-back-side impact; ``linear05``: the linear model from near its stationary law, x1 > 0.5.
+back-side impact; ``B``: the paper's case B (the same with the noise on the stiffness),
+first back-side impact; ``linear05``: the linear model from near its stationary law, x1 > 0.5.
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ def survival(case: str, end: float, samples: int, seed: int) -> None:
     from gearpi.config import load_config
 
     ov = {"A": ("first_passage.event='back_impact'",),
+          "B": ("model.case='B'", "first_passage.event='back_impact'"),
           "linear05": (*LINEAR, *STARTS["stationary"], "first_passage.event='above'",
                        "first_passage.level=0.5")}[case]
     cfg = load_config(PAPER, [*ov, f"time.end={end}", 'mcs.scheme="rkm"',
@@ -104,7 +106,7 @@ def main(argv=None) -> None:
     a = sub.add_parser("tails")
     a.add_argument("--start", choices=tuple(STARTS), default="paper")
     b = sub.add_parser("survival")
-    b.add_argument("--case", choices=("A", "linear05"), default="A")
+    b.add_argument("--case", choices=("A", "B", "linear05"), default="A")
     b.add_argument("--end", type=float, default=10.0)
     b.add_argument("--samples", type=int, default=1_000_000)
     b.add_argument("--seed", type=int, default=1)

@@ -308,6 +308,7 @@ def test_pi_result_exceedance_uses_the_tail_rule():
     """add_reliability integrates a PI result's exceedance with the spline, an MCS result's
     with its histogram; the regimes keep the piecewise-linear rule."""
     assert R.tail_rule("trapezoid") == R.TAIL_RULE and R.tail_rule("histogram") == "histogram"
+    assert R.tail_rule("trapezoid", 5) == "trapezoid"  # too few nodes for the quintic
     cfg = linear_cfg("time.end=0.2", "grid.x1.n=41", "grid.x2.n=31", "grid.x3.n=9")
     ds = R.add_reliability(solve_exact(cfg), rule="trapezoid")
     p, x = ds.pdf_x1.values, ds.x1.values

@@ -296,10 +296,11 @@ def default_rule(ds: xr.Dataset) -> str:
     return "histogram" if ds.attrs.get("method") == "mcs" else "trapezoid"
 
 
-def tail_rule(rule: str) -> str:
-    """The rule of the exceedance for a result integrated with ``rule``: PI's node values
-    (``"trapezoid"``) -> :data:`TAIL_RULE`; a histogram stays a histogram."""
-    return TAIL_RULE if rule == "trapezoid" else rule
+def tail_rule(rule: str, n: int = TAIL_SPLINE_DEGREE + 1) -> str:
+    """The rule of the exceedance for a result integrated with ``rule`` on ``n`` x1 nodes:
+    PI's node values (``"trapezoid"``) -> :data:`TAIL_RULE` (the trapezoid rule on fewer
+    nodes than the spline needs); a histogram stays a histogram."""
+    return TAIL_RULE if rule == "trapezoid" and n > TAIL_SPLINE_DEGREE else rule
 
 
 def _x1(ds, rule):
@@ -332,7 +333,7 @@ def reliability_arrays(ds: xr.Dataset, levels=None, rule: str | None = None) -> 
         "p_backside_impact": (("time",), cdf(p, x, [BACKSIDE_LEVEL], r)[:, 0]),
         "p_regime": (("time", "regime"), regime_probabilities(p, x, r)),
         # PI's node values: their spline keeps the tail's relative accuracy (module docstring)
-        "exceedance": (("time", "level"), exceedance(p, x, levels, tail_rule(r))),
+        "exceedance": (("time", "level"), exceedance(p, x, levels, tail_rule(r, x.size))),
         "upcrossing_rate": (("time", "level"), up),
         "downcrossing_rate": (("time", "level"), down),
         "contact_loss_rate": (("time",), loss[:, 0]),
