@@ -8,6 +8,7 @@ realises, so ``P(x1 > a) = Phi((mu - a) / sigma)`` is known at every level.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.stats import norm
 
 from conftest import linear_cfg
@@ -65,3 +66,20 @@ def test_linear_tails_1e3_to_1e8_within_5_percent():
     np.testing.assert_array_equal(rel.exceedance.values[:, 0],
                                   R.exceedance(ds.pdf_x1.values, ds.x1.values, [0.9],
                                                R.TAIL_RULE)[:, 0])
+
+
+@pytest.mark.slow
+def test_linear_tails_from_the_paper_start():
+    """The same from the paper's initial PDF (x1 std 0.5, x2 std 0.25: at 1 t_p the x1 tails
+    are the initial PDF's 7-std tails carried round their orbit), on 361 x 373 x 41 over x1
+    [-3.75, 4.35], x2 [-4.2, 4.2], x3 +-7 std: within 5 % at 1e-3..1e-8 at 1, 5, 10 t_p.
+    Measured (258-506 s at load 5-12; benchmarks/bench_first_passage.py tails --start paper): at
+    most 1.2e-5 at 1 t_p, 2.1e-3 at 5 t_p, 2.3e-3 at 10 t_p (at 1e-8)."""
+    grid = ("grid.x1.min=-3.75", "grid.x1.max=4.35", "grid.x1.n=361", "grid.x2.min=-4.2",
+            "grid.x2.max=4.2", "grid.x2.n=373", "grid.x3.min=-7", "grid.x3.max=7",
+            "grid.x3.n=41")
+    cfg = linear_cfg("model.stiffness.kind='constant'", "model.F_ah=0.0", "time.end=10",
+                     "time.save=[1,5,10]", *grid)
+    err = tail_errors(solve(cfg, "pi", progress=False), cfg)
+    assert err.shape == (3, 2, 6)
+    assert np.abs(err).max() < TAIL_RTOL, err
