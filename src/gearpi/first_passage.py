@@ -165,7 +165,7 @@ def add_to_result(ds, problem, data_vars: dict, coords: dict, initial: float):
     ds.attrs.update(fp_event=event_label(problem), fp_initial=float(initial),
                     fp_rule="event at the first step end with x1 in the event region")
     try:  # E[T] with the exponential tail of the last periods (nan if it cannot be formed)
-        m = mean_time_to_event(coords["fp_time"], data_vars["survival"][1], cfg.gear().t_p)
+        m = mean_time_to_event(coords["fp_time"], data_vars["survival"][1], problem.t_p)
     except ValueError:
         m = {"mean": math.nan, "stderr": math.nan, "rate": math.nan}
     ds.attrs.update(fp_mean_time=m["mean"], fp_mean_time_stderr=m["stderr"],

@@ -111,14 +111,14 @@ def solve_mcs_stationary(problem: Problem, *, progress: bool = True,
         raise ValueError('step_times: not with time.end = "stationary" (the schedule is '
                          "PI's fixed one, period by period)")
     refuse_checkpoint(checkpoint)
-    if cfg.first_passage is not None:
-        from ..config import ConfigError
+    wall0 = time.perf_counter()
+    problem = as_problem(problem)
+    if problem.first_passage is not None:
+        from ..errors import ConfigError
 
         raise ConfigError("config error: first_passage with time.end = 'stationary' runs with "
                           "--method pi only (MCS does not carry the paths' events from period "
                           "to period yet); give MCS a numeric time.end")
-    wall0 = time.perf_counter()
-    problem = as_problem(problem)
     grid = problem.grid
     times, dt = step_times_for(problem)
     saves = np.asarray(problem.save_times)  # j t_p / k, j = 0 .. max_periods k
