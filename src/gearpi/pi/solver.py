@@ -41,6 +41,7 @@ from ..problem import Problem, as_problem
 from ..tolerances import SAME_INSTANT_RTOL
 from .absorb import add_to_result as fp_result
 from .absorb import pi_setup
+from .active import ActiveSet
 from .box import next_box
 from .checkpointing import checkpoint_state, restore
 from .kernel import gaussian_kernel
@@ -136,12 +137,16 @@ class FirstOrderZ:
         self.kernels = _CachedKernels()
         self.faces = ("x3_lo", "x3_hi")
 
-    def apply(self, t, h, src, dst, slice_mass):
+    def kernel(self, h):
+        """The :class:`~gearpi.pi.kernel.Kernel1D` of ``Z(h)`` (cached)."""
         def build():
             Phi, Q = self.flt.transition(h)
             return gaussian_kernel(self.z, Phi[0, 0], Q[0, 0])
 
-        k = self.kernels.get(round(h, KERNEL_KEY_DIGITS), build)
+        return self.kernels.get(round(h, KERNEL_KEY_DIGITS), build)
+
+    def apply(self, t, h, src, dst, slice_mass):
+        k = self.kernel(h)
         np.matmul(k.K, src.reshape(src.shape[0], -1), out=dst.reshape(dst.shape[0], -1))
         return {"x3_lo": float(k.lo @ slice_mass), "x3_hi": float(k.hi @ slice_mass)}
 
@@ -300,7 +305,11 @@ class PIEngine:
         self.p /= self.red.mass(self.p)
         self.q = np.empty_like(self.p)
         self.coef = new_coefficients(S, a1.n, a2.n)
-        self.faces = ("x1_lo", "x1_hi", "x2_lo", "x2_hi", *self.zop.faces)
+        #: the active set (issue 17, :mod:`.active`); None: the dense engine
+        self.active = (ActiveSet(self, opt.active_threshold) if opt.active_threshold
+                       else None)
+        self.faces = ("x1_lo", "x1_hi", "x2_lo", "x2_hi", *self.zop.faces,
+                      *(("dropped",) if self.active else ()))
         #: the configured (x1, x2) axes: the domain, and the grid of the saved PDFs
         self.domain = (a1, a2)
         #: the axes the density lives on now (the domain unless ``[pi] adapt_box``)
@@ -311,6 +320,8 @@ class PIEngine:
                                           "clipped_nodes", *(f"loss_{f}" for f in self.faces),
                                           "box_x1_min", "box_x1_max", "box_x2_min",
                                           "box_x2_max")}
+        if self.active:
+            self.history["active_nodes"] = []
         self.timing = {"x": 0.0, "z": 0.0, "other": 0.0}
         #: the absorbing event region of [first_passage] (issue 18), None without it
         self.fp = pi_setup(self)
@@ -318,7 +329,10 @@ class PIEngine:
     # -- operators on the state ------------------------------------------------------------
     def z_step(self, t: float, h: float) -> dict:
         t0 = time.perf_counter()
-        losses = self.zop.apply(t, h, self.p, self.q, self.red.slice_mass(self.p))
+        if self.active:
+            losses = self.active.z_step(self, t, h)
+        else:
+            losses = self.zop.apply(t, h, self.p, self.q, self.red.slice_mass(self.p))
         self.p, self.q = self.q, self.p
         self.timing["z"] += time.perf_counter() - t0
         return losses
@@ -327,15 +341,21 @@ class PIEngine:
         """The gear step: prefilter, then pull the nodes of the next box (the current one, or
         :func:`~gearpi.pi.box.next_box` with ``adapt_box``) back into the current spline."""
         t0 = time.perf_counter()
-        Lb, kb, Lf, kf = step_constants(t, dt, self.fs, self.gp)
+        opt = self.problem.pi
+        Lb, kb, Lf, kf = step_constants(t, dt, self.fs, self.gp, opt.substeps, opt.chain,
+                                        self.flt)
         old = self.box
         new = self._next_box(t, dt, Lf, kf) if self.adapt else old
         losses = advective_losses(self, dt, Lf, kf, new)
         if new != old:
             merge_losses(losses, trim_losses(self, new))
-        prefilter_slices(self.p, self.coef, self.f1, self.f2)
-        pullback(self.coef, self.q, box_spec(old), box_spec(new), t, dt, self.fs, Lb, kb, Lf,
-                 kf, self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode, self.order)
+        if self.active:
+            self.active.x_step(self, t, dt, Lb, kb, Lf, kf, old, new)
+        else:
+            prefilter_slices(self.p, self.coef, self.f1, self.f2)
+            pullback(self.coef, self.q, box_spec(old), box_spec(new), t, dt, self.fs, Lb, kb,
+                     Lf, kf, self.gp, math.exp(2.0 * self.gp.zeta * dt), self.mode,
+                     self.order)
         self.p, self.q = self.q, self.p
         self.set_box(new)
         self.timing["x"] += time.perf_counter() - t0
@@ -348,6 +368,8 @@ class PIEngine:
             self.zop.set_box(*box)
 
     def native_marginals(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.active:
+            return self.active.marginals(self)
         j = self.red.joint(self.p)
         return j @ self.red.w["x2"], self.red.w["x1"] @ j
 
@@ -371,21 +393,28 @@ class PIEngine:
         """Clip negatives (not with ``[first_passage]``: the signed ringing at the cut keeps its
         mass), renormalise to ``m_before - losses``, record the step."""
         t0 = time.perf_counter()
-        # [first_passage]: the event region's probability removed (pi.absorb), and no clipping:
-        # the cut density's spline rings at the level, and clipping the negative lobes gained
-        # mass that the renormalisation then took from the survivors (measured: 5 % of the
-        # survival at 6 t_p, docs/first-passage.md)
-        if self.fp is None:
-            absorbed = 0.0
-            m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"], self.red.w["x2"],
-                                                  self.red.wz)
-        else:
-            absorbed = self.fp(self.p, self.box[0], self.red.w["x1"], self.red.w["x2"],
-                               self.red.wz)
+        # [first_passage]: the event region's probability removed (pi.absorb), and, on the
+        # dense engine, no clipping: the cut density's spline rings at the level, and clipping
+        # the negative lobes gained mass that the renormalisation then took from the survivors
+        # (measured: 5 % of the survival at 6 t_p, docs/first-passage.md)
+        absorbed = 0.0 if self.fp is None else self.fp(self.p, self.box[0], self.red.w["x1"],
+                                                       self.red.w["x2"], self.red.wz)
+        if self.active:
+            # the tiles below the threshold are dropped: a loss with its name (pi.active)
+            m_raw, clipped, n_neg, dropped, _ = self.active.finish(self)
+            losses["dropped"] = dropped
+            m_raw += absorbed - dropped
+        elif self.fp is not None:
             m_raw, clipped, n_neg = self.red.mass(self.p) + absorbed, 0.0, 0
+        else:
+            m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"],
+                                                  self.red.w["x2"], self.red.wz)
         loss = sum(losses.values())
         target = m_before - loss
-        self.p *= target / m_raw
+        if self.active:
+            self.active.scale(self, target / m_raw)
+        else:
+            self.p *= target / m_raw
         absorbed *= target / m_raw
         h = self.history
         h["t"].append(t1)
@@ -399,6 +428,8 @@ class PIEngine:
         h["clipped_nodes"].append(int(n_neg))
         for f in self.faces:
             h[f"loss_{f}"].append(losses.get(f, 0.0))
+        if self.active:
+            h["active_nodes"].append(self.active.nodes)
         for a in self.box:
             h[f"box_{a.name}_min"].append(a.min)
             h[f"box_{a.name}_max"].append(a.max)
@@ -470,7 +501,8 @@ class PIEngine:
             n_steps += 1
             if progress:
                 _show(bar, self.problem.time_scale, t1, n_steps, mass,
-                      time.perf_counter() - wall0)
+                      time.perf_counter() - wall0, None if self.active is None
+                      else self.active.nodes)
             t = t1
             t1 = t2
             if checkpoint is not None:
@@ -493,11 +525,14 @@ def _progress_bar(problem: Problem, t_end: float, progress: bool):
                            "[{elapsed}<{remaining}{postfix}]")
 
 
-def _show(bar, time_scale: float, t1: float, n_steps: int, mass: float, elapsed: float) -> None:
-    """Move ``bar`` to model time ``t1``, with the steps per second and the mass."""
+def _show(bar, time_scale: float, t1: float, n_steps: int, mass: float, elapsed: float,
+          active: int | None = None) -> None:
+    """Move ``bar`` to model time ``t1``, with the steps per second, the mass and the nodes
+    the active set computed (``active``; None: the dense engine)."""
     bar.n = round(t1 / time_scale, 6)
+    extra = {} if active is None else {"active": f"{active:,}"}
     bar.set_postfix(steps_s=f"{n_steps / max(elapsed, 1e-9):.0f}", mass=f"{mass:.8f}",
-                    refresh=False)
+                    **extra, refresh=False)
     bar.update(0)
 
 
