@@ -589,15 +589,20 @@ class ActiveSet:
         return losses
 
     def finish(self, eng) -> tuple[float, float, int, float, np.ndarray]:
-        """Clip the negatives on ``pm``, find the holding tiles (:func:`drop_cutoff`) and the
-        kept ones (holding, and their ring of adjacent tiles); returns ``(mass after
-        clipping, clipped mass, clipped nodes, dropped mass, tile masses)``. The caller
-        then calls :meth:`scale`."""
+        """Clip the negatives on ``pm`` (not with ``[first_passage]``), find the holding tiles
+        (:func:`drop_cutoff`) and the kept ones (holding, and their ring of adjacent
+        tiles); returns ``(mass after clipping, clipped mass, clipped nodes, dropped mass,
+        tile masses)``. The caller then calls :meth:`scale`."""
         p = eng.p
         tm, tneg = np.empty(self.pm.shape), np.empty(self.pm.shape)
         tcnt = np.empty(self.pm.shape, np.int64)
         w = eng.red.w
-        clip_tiles(p, self.pm, w["x1"], w["x2"], eng.red.wz, tm, tneg, tcnt)
+        if eng.fp is None:
+            clip_tiles(p, self.pm, w["x1"], w["x2"], eng.red.wz, tm, tneg, tcnt)
+        else:  # [first_passage]: no clipping, as the dense engine (PIEngine.finish_step)
+            clip_tiles(p.copy(), self.pm, w["x1"], w["x2"], eng.red.wz, tm, tneg, tcnt)
+            tm -= tneg
+            tneg[...], tcnt[...] = 0.0, 0
         m_raw = float(tm.sum())
         holding = tm > drop_cutoff(tm[self.pm], self.threshold * m_raw)
         keep = np.empty_like(holding)
