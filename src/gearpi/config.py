@@ -554,9 +554,6 @@ class Config(_Section):
             )
         self._resolvable_times()
         self._chain_options()
-        if self.first_passage is not None and self.time.stationary:
-            raise ValueError("first_passage with time.end = 'stationary': not supported yet; "
-                             "give a numeric time.end")
         if self.physical is not None:  # valid SI input that looks like a unit mistake
             import warnings
 

@@ -390,10 +390,13 @@ class PIEngine:
                         noise)
 
     def finish_step(self, t1: float, dt: float, m_before: float, losses: dict) -> None:
-        """Clip negatives, renormalise to ``m_before - losses``, record the step."""
+        """Clip negatives (not with ``[first_passage]``: the signed ringing at the cut keeps its
+        mass), renormalise to ``m_before - losses``, record the step."""
         t0 = time.perf_counter()
-        # [first_passage]: the event region's probability, removed before the clipping so
-        # that its interpolation ripples count with their sign (pi.absorb)
+        # [first_passage]: the event region's probability removed (pi.absorb), and, on the
+        # dense engine, no clipping: the cut density's spline rings at the level, and clipping
+        # the negative lobes gained mass that the renormalisation then took from the survivors
+        # (measured: 5 % of the survival at 6 t_p, docs/first-passage.md)
         absorbed = 0.0 if self.fp is None else self.fp(self.p, self.box[0], self.red.w["x1"],
                                                        self.red.w["x2"], self.red.wz)
         if self.active:
@@ -401,10 +404,11 @@ class PIEngine:
             m_raw, clipped, n_neg, dropped, _ = self.active.finish(self)
             losses["dropped"] = dropped
             m_raw += absorbed - dropped
+        elif self.fp is not None:
+            m_raw, clipped, n_neg = self.red.mass(self.p) + absorbed, 0.0, 0
         else:
             m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"],
                                                   self.red.w["x2"], self.red.wz)
-            m_raw += absorbed
         loss = sum(losses.values())
         target = m_before - loss
         if self.active:
