@@ -32,9 +32,7 @@ def test_config_events_and_one_line_errors():
                        "has its own level"),
                       (["first_passage.event='impact'"], "first_passage.event"),
                       (["first_passage.event='above'", "first_passage.level=1",
-                        "first_passage.lvl=2"], "unknown key"),
-                      (["first_passage.event='back_impact'", "time.end='stationary'"],
-                       "not supported yet")):
+                        "first_passage.lvl=2"], "unknown key")):
         with pytest.raises(ConfigError) as err:
             _fp(*ov)
         msg = str(err.value)
@@ -207,10 +205,11 @@ def test_linear_level_crossing_pi_vs_mcs():
 def test_case_a_back_impact_pi_vs_mcs():
     """The paper's case A (backlash, square stiffness, F2), first back-side impact (x1 < -1)
     over 3 t_p: PI on 241 x 181 x 15 against MCS-rkm with 20000 paths, survival inside the
-    99 % Wilson band at 1, 2, 3 t_p. Measured (n = 20000, seed 5): PI 0.9496 / 0.9224 /
-    0.8813, MCS 0.9496 / 0.9217 / 0.8841, 99 % bands 0.9454-0.9534 / 0.9166-0.9264 /
-    0.8781-0.8898; MCS with 1e5 paths 0.8834 at 3 t_p (95 % band 0.8814-0.8854): PI's grid
-    error ~0.002 (see the linear test), hence the 99 % band of 20000 paths."""
+    99 % Wilson band at 1, 2, 3 t_p. Measured (n = 20000, seed 5): PI 0.9496 / 0.9225 /
+    0.8814 (0.9496 / 0.9224 / 0.8813 when PI still clipped), MCS 0.9496 / 0.9217 /
+    0.8841, 99 % bands 0.9454-0.9534 / 0.9166-0.9264 / 0.8781-0.8898; MCS with 1e5 paths
+    0.8834 at 3 t_p (95 % band 0.8814-0.8854): PI's grid error ~0.002 (see the linear
+    test), hence the 99 % band of 20000 paths."""
     cfg = load_config(PAPER_TOML, ["time.end=3", "grid.x1.n=241", "grid.x2.n=181",
                                    "grid.x3.n=15", 'mcs.scheme="rkm"', "mcs.n_samples=20000",
                                    "mcs.seed=5", "first_passage.event='back_impact'"])
@@ -223,12 +222,13 @@ def test_case_a_back_impact_10tp_1e6_paths():
     """Case A, first back-side impact over 10 t_p: PI on its default grid (241 x 161 x 31)
     against MCS-rkm with 1e6 paths (95 % Wilson band, half width ~6e-4 at S ~ 0.5).
 
-    Measured (~67 s PI, ~23 s MCS on 2 cores): inside the band at 1 t_p (PI 0.94984, MCS
-    0.94961, band 0.94941-0.95027); from 2 t_p PI is below it, by 0.0005 at 2 t_p growing to
-    0.0042 at 10 t_p (PI 0.54132, MCS 0.54548, band 0.54450-0.54645; 0.8 % relative): PI
-    absorbs a little too much, its O(h) error of cutting the density at the level
-    (docs/first-passage.md). So this test holds PI to the band at 1 t_p and to 1 % of the
-    survival over 10 t_p; the issue's "within the band at 10 t_p" is NOT met yet."""
+    Measured (70 s PI, 33 s MCS on 2 cores; benchmarks/bench_first_passage.py survival
+    --case A): inside the band at 1 t_p (PI 0.94965, MCS 0.94984, band 0.94941-0.95027);
+    from 2 t_p PI is below it, by 0.0005 at 2 t_p growing to 0.0041 at 10 t_p (PI 0.54141,
+    MCS 0.54548, band 0.54450-0.54645; 0.75 % relative): PI absorbs a little too much, its
+    O(h) error of cutting the density at the level (docs/first-passage.md). So this test
+    holds PI to the band at 1 t_p and to 1 % of the survival over 10 t_p; the issue's
+    "within the band at 10 t_p" is NOT met yet."""
     cfg = load_config(PAPER_TOML, ["time.end=10", 'mcs.scheme="rkm"', "mcs.n_samples=1000000",
                                    "first_passage.event='back_impact'"])
     pi = solve(cfg, "pi", progress=False)
@@ -342,3 +342,123 @@ def test_checkpoint_resume_keeps_the_first_passages(tmp_path, method):
     assert first.exists()
     again = solve(cfg, method, progress=False, checkpoint=ck())
     np.testing.assert_array_equal(again.survival.values, ref.survival.values)
+
+
+# -- mean time to the event (exponential tail) ---------------------------------------------
+def test_mean_time_exponential_closed_form():
+    """A geometric first-passage time on the steps (S_k = S0 q^k, 50 steps per period, 5
+    periods): E[T] = S0 dt / (1 - q) to rounding (1e-12), the rate -ln(q) / dt, stderr 0;
+    a survival that does not decay, or a run shorter than the rate's periods, is refused."""
+    from gearpi.first_passage import mean_time_to_event
+
+    t_p, lam, s0 = 2.0, 0.3, 0.9
+    t = np.linspace(0.0, 5 * t_p, 251)
+    dt = t[1]
+    r = mean_time_to_event(t, s0 * np.exp(-lam * t), t_p)
+    assert abs(r["mean"] / (s0 * dt / -np.expm1(-lam * dt)) - 1.0) < 1e-12
+    assert abs(r["rate"] / lam - 1.0) < 1e-12 and r["stderr"] < 1e-15
+    with pytest.raises(ValueError, match="does not decay"):
+        mean_time_to_event(t, np.full(t.size, 0.5), t_p)
+    with pytest.raises(ValueError, match="shorter"):
+        mean_time_to_event(t[:100], s0 * np.exp(-lam * t[:100]), t_p)
+
+
+def test_mean_time_tail_fit_against_mcs_paths():
+    """The exponential tail fitted over 4-6 t_p of an MCS survival (linear model from near its
+    stationary law, x1 > 0.5, 1.75 std above the mean) against the same paths' mean of
+    min(T, 40 t_p) (18 of 1e5 paths left then: their residual E[T - 40 t_p]+ ~ 8e-4 t_p):
+    the difference is the tail model's error, within 3 standard errors of the paths'
+    (T - 6 t_p)+ and the fit's stderr.
+    Not PI: its survival is 0.003 low from the first tenth of a period on
+    (:func:`test_high_density_level_not_biased_by_clipping`), which the mean time carries."""
+    from gearpi.first_passage import mean_time_to_event
+
+    cfg = linear_cfg(*LINEAR, "initial.mean=[0.3,0.0]", "initial.std=[0.11,0.11]",
+                     "time.end=40", "grid.x1.n=41", "grid.x2.n=31", "grid.x3.n=11",
+                     'mcs.scheme="rkm"', "mcs.n_samples=100000",
+                     "first_passage.event='above'", "first_passage.level=0.5")
+    mc = solve(cfg, "mcs", progress=False)
+    t_p, n = cfg.gear().t_p, cfg.mcs.n_samples
+    t, c = mc.fp_time.values, mc.first_passage_count.values
+    assert n - c.sum() < 100  # nearly every path has had its event by 40 t_p
+    paths_mean = ((c * t).sum() + (n - c.sum()) * t[-1]) / n  # E[min(T, 40 t_p)]
+    k = int(np.argmin(np.abs(t - 6 * t_p))) + 1
+    fit = mean_time_to_event(t[:k], mc.survival.values[:k], t_p)
+    rest = np.clip(t - t[k - 1], 0.0, None)
+    alive = n - c.sum()
+    r1 = ((c * rest).sum() + alive * rest[-1]) / n
+    r2 = ((c * rest**2).sum() + alive * rest[-1] ** 2) / n
+    se = np.sqrt((r2 - r1**2) / n)
+    assert abs(fit["mean"] - paths_mean) < 3.0 * np.hypot(se, fit["stderr"]), (
+        fit["mean"] / t_p, paths_mean / t_p, se / t_p)
+    # the 40 t_p run's own attribute: E[min(T, 40 t_p)] plus its (tiny) tail
+    assert 0.0 < mc.attrs["fp_mean_time"] - paths_mean < 2e-3 * t_p
+
+
+def test_high_density_level_not_biased_by_clipping():
+    """Linear model from near its stationary law, x1 > 0.5 (1.75 std above the mean: the cut
+    falls where the density is high) over 6 t_p: PI inside the 99 % Wilson band of 2e5 MCS
+    paths at 3 and 6 t_p, and no clipping with [first_passage].
+
+    Measured (seed 9), PI / MCS (95 % band): 0.1 t_p 0.93443 / 0.93784 (0.93677-0.93889),
+    1 t_p 0.72119 / 0.72420 (0.72224-0.72615), 3 t_p 0.46727 / 0.46935 (0.46716-0.47154),
+    6 t_p 0.24592 / 0.24728 (0.24540-0.24918): PI absorbs 0.003 too much in the first tenth
+    of a period (the freshly cut initial density; S(0) is 0.96505 against the exact 0.96548)
+    and keeps that deficit, so it is outside the band before ~3 t_p (not asserted there;
+    docs/first-passage.md). When PI clipped the negatives of the cut density's ringing
+    (5.3e-2 of mass over the run) and renormalised, S(6 t_p) was 0.2311, far outside."""
+    from test_tails import STATIONARY_START, TAIL_GRID
+
+    cfg = linear_cfg(*LINEAR, *STATIONARY_START, *TAIL_GRID, "time.end=6", 'mcs.scheme="rkm"',
+                     "mcs.n_samples=200000", "mcs.seed=9", "first_passage.event='above'",
+                     "first_passage.level=0.5")
+    pi = _pi_in_mcs_band(cfg, (3.0, 6.0))
+    assert float(pi.step_clipped_mass.sum()) == 0.0 and pi.attrs["total_clipped_mass"] == 0.0
+
+
+# -- [time] end = "stationary" with [first_passage] -----------------------------------------
+def _stationary_fp_cfg(*ov):
+    from test_tails import STATIONARY_START, TAIL_GRID
+
+    return linear_cfg(*LINEAR, *STATIONARY_START, *TAIL_GRID, "first_passage.event='above'",
+                      "first_passage.level=0.5", *ov)
+
+
+def test_stationary_first_passage_pi_stops_when_the_decay_settles():
+    """PI with time.end = "stationary": stops at the first period whose decay rate
+    -ln(S_n / S_{n-1}) / t_p changed by less than tol relative (here tol 1e-3: 5 periods,
+    measured changes inf, inf, 2.4e-2, 1.8e-3, 3.3e-5), its fp_mean_time is
+    mean_time_to_event of its own survival, and MCS refuses the combination in one line."""
+    from gearpi.first_passage import mean_time_to_event
+
+    cfg = _stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3", "time.max_periods=40")
+    ds = solve(cfg, "pi", progress=False)
+    assert ds.attrs["stationary_converged"] == 1, ds.attrs["stationary_message"]
+    ch = ds.stationary_change.values
+    assert ch[-1] < 1e-3 and np.all(ch[:-1] >= 1e-3)
+    assert "decay rate" in ds.attrs["stationary_message"]
+    t_p = cfg.gear().t_p
+    assert abs(ds.fp_time.values[-1] - ds.attrs["stationary_periods"] * t_p) < 1e-9 * t_p
+    m = mean_time_to_event(ds.fp_time.values, ds.survival.values, t_p)
+    assert m["mean"] == ds.attrs["fp_mean_time"] and m["stderr"] > 0.0
+    with pytest.raises(ConfigError, match="method pi only") as err:
+        solve(cfg, "mcs", progress=False)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.slow
+def test_stationary_first_passage_mean_time_against_a_long_run():
+    """The stationary PI run's extrapolated mean time (tail fitted over periods 2-5) against
+    the same PI followed to 30 t_p (S = 1.4e-3 left): within 3 of its stderr. Measured:
+    4.18156 t_p (stderr 8.5e-4) against 4.18264 (34 s at load 4.5). Against MCS (the same
+    chain, 1e5 paths followed to 40 t_p: 4.2330 t_p, standard error 0.0098) PI is 1.2 % short,
+    its survival's O(h) deficit (test_high_density_level_not_biased_by_clipping): not
+    asserted."""
+    t_p = _stationary_fp_cfg().gear().t_p
+    st = solve(_stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3",
+                                  "time.max_periods=40"), "pi", progress=False)
+    long = solve(_stationary_fp_cfg("time.end=30"), "pi", progress=False)
+    assert float(long.survival[-1]) < 2e-3
+    diff = abs(st.attrs["fp_mean_time"] - long.attrs["fp_mean_time"])
+    assert diff < 3.0 * st.attrs["fp_mean_time_stderr"], (diff / t_p,
+                                                          st.attrs["fp_mean_time_stderr"] / t_p)

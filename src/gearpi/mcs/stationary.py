@@ -113,6 +113,12 @@ def solve_mcs_stationary(problem: Problem, *, progress: bool = True,
     refuse_checkpoint(checkpoint)
     wall0 = time.perf_counter()
     problem = as_problem(problem)
+    if problem.first_passage is not None:
+        from ..errors import ConfigError
+
+        raise ConfigError("config error: first_passage with time.end = 'stationary' runs with "
+                          "--method pi only (MCS does not carry the paths' events from period "
+                          "to period yet); give MCS a numeric time.end")
     grid = problem.grid
     times, dt = step_times_for(problem)
     saves = np.asarray(problem.save_times)  # j t_p / k, j = 0 .. max_periods k
