@@ -188,8 +188,7 @@ def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float,
     Parameters
     ----------
     flt : NoiseFilter
-        The noise filter (:class:`gearpi.model.noise.NoiseFilter`), with at least one state
-        (the bound divides by its gain on F_s).
+        The noise filter (:class:`gearpi.model.noise.NoiseFilter`).
     lam : float
         The noise intensity ``lambda`` of the phase, eq. (5).
     t_p : float
