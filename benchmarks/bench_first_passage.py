@@ -4,6 +4,8 @@ against MCS counting.
     .venv/bin/python benchmarks/bench_first_passage.py tails [--start paper|stationary]
     .venv/bin/python benchmarks/bench_first_passage.py survival --case A|B|linear05
         [--end 10] [--samples 1000000] [--seed 1]
+    .venv/bin/python benchmarks/bench_first_passage.py stationary [--samples 200000]
+        [--seed 9] [--long 40] [--long-samples 100000] [--long-seed 5]
 
 ``tails``: the linear model (backlash off, constant stiffness, F_ah = 0, F2 filter), PI with
 its defaults (quintic, dt = t_p / 100) at 1, 5, 10 t_p on a grid that holds 1e-8 tails;
@@ -18,6 +20,12 @@ PDF (x1 std 0.5, x2 std 0.25) on 361 x 373 x 41 over x1 [-3.75, 4.35], x2 [-4.2,
 prints S at every period with MCS's 95 % Wilson band. ``A``: the paper's case A, first
 back-side impact; ``B``: the paper's case B (the same with the noise on the stiffness),
 first back-side impact; ``linear05``: the linear model from near its stationary law, x1 > 0.5.
+
+``stationary``: the mean time to the event of ``linear05`` with ``time.end = "stationary"``
+(``time.tol = 1e-3``): PI, MCS-rkm (its events carried from period to period), and an
+independent MCS run followed to ``--long`` periods; prints each E[T] with its standard
+errors (MCS: the paths' sampling error, ``fp_mean_time_sampling_stderr``, and the tail
+rate's spread, ``fp_mean_time_stderr``).
 """
 
 from __future__ import annotations
@@ -100,6 +108,33 @@ def survival(case: str, end: float, samples: int, seed: int) -> None:
               f"(+- {ds.attrs['fp_mean_time_stderr'] / t_p:.2g})")
 
 
+def stationary(samples: int, seed: int, long: float, long_samples: int, long_seed: int) -> None:
+    from gearpi.api import solve
+    from gearpi.config import load_config
+
+    ov = (*LINEAR, *STARTS["stationary"], "first_passage.event='above'",
+          "first_passage.level=0.5", 'mcs.scheme="rkm"')
+    st = ("time.end='stationary'", "time.tol=1e-3", "time.max_periods=40")
+    runs = (("PI stationary", "pi", (*st,)),
+            (f"MCS stationary, {samples} paths, seed {seed}", "mcs",
+             (*st, f"mcs.n_samples={samples}", f"mcs.seed={seed}")),
+            (f"MCS to {long:g} t_p, {long_samples} paths, seed {long_seed}", "mcs",
+             (f"time.end={long}", f"mcs.n_samples={long_samples}", f"mcs.seed={long_seed}")))
+    for label, method, extra in runs:
+        cfg = load_config(PAPER, [*ov, *extra])
+        t_p = cfg.gear().t_p
+        t0 = time.perf_counter()
+        ds = solve(cfg, method, progress=False)
+        wall = time.perf_counter() - t0
+        a = ds.attrs
+        se = (f", sampling se {a['fp_mean_time_sampling_stderr'] / t_p:.4f}"
+              if "fp_mean_time_sampling_stderr" in a else "")
+        print(f"{label}: E[T] {a['fp_mean_time'] / t_p:.5f} t_p (tail se "
+              f"{a['fp_mean_time_stderr'] / t_p:.2g}{se}), periods "
+              f"{a.get('stationary_periods', '-')}, S_end {float(ds.survival[-1]):.4g}, "
+              f"{wall:.1f} s")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -110,9 +145,17 @@ def main(argv=None) -> None:
     b.add_argument("--end", type=float, default=10.0)
     b.add_argument("--samples", type=int, default=1_000_000)
     b.add_argument("--seed", type=int, default=1)
+    c = sub.add_parser("stationary")
+    c.add_argument("--samples", type=int, default=200_000)
+    c.add_argument("--seed", type=int, default=9)
+    c.add_argument("--long", type=float, default=40.0)
+    c.add_argument("--long-samples", type=int, default=100_000)
+    c.add_argument("--long-seed", type=int, default=5)
     args = ap.parse_args(argv)
     if args.cmd == "tails":
         tails(args.start)
+    elif args.cmd == "stationary":
+        stationary(args.samples, args.seed, args.long, args.long_samples, args.long_seed)
     else:
         survival(args.case, args.end, args.samples, args.seed)
 

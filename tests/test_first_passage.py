@@ -428,7 +428,7 @@ def test_stationary_first_passage_pi_stops_when_the_decay_settles():
     """PI with time.end = "stationary": stops at the first period whose decay rate
     -ln(S_n / S_{n-1}) / t_p changed by less than tol relative (here tol 1e-3: 5 periods,
     measured changes inf, inf, 2.4e-2, 1.8e-3, 3.3e-5), its fp_mean_time is
-    mean_time_to_event of its own survival, and MCS refuses the combination in one line."""
+    mean_time_to_event of its own survival."""
     from gearpi.first_passage import mean_time_to_event
 
     cfg = _stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3", "time.max_periods=40")
@@ -441,9 +441,6 @@ def test_stationary_first_passage_pi_stops_when_the_decay_settles():
     assert abs(ds.fp_time.values[-1] - ds.attrs["stationary_periods"] * t_p) < 1e-9 * t_p
     m = mean_time_to_event(ds.fp_time.values, ds.survival.values, t_p)
     assert m["mean"] == ds.attrs["fp_mean_time"] and m["stderr"] > 0.0
-    with pytest.raises(ConfigError, match="method pi only") as err:
-        solve(cfg, "mcs", progress=False)
-    assert "\n" not in str(err.value)
 
 
 @pytest.mark.slow
@@ -462,3 +459,126 @@ def test_stationary_first_passage_mean_time_against_a_long_run():
     diff = abs(st.attrs["fp_mean_time"] - long.attrs["fp_mean_time"])
     assert diff < 3.0 * st.attrs["fp_mean_time_stderr"], (diff / t_p,
                                                           st.attrs["fp_mean_time_stderr"] / t_p)
+
+
+def _mcs_stationary_fp_cfg(n, *ov):
+    return _stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3", "time.max_periods=40",
+                              'mcs.scheme="rkm"', f"mcs.n_samples={n}", "grid.x1.n=41",
+                              "grid.x2.n=31", "grid.x3.n=11", *ov)
+
+
+def test_stationary_first_passage_mcs_keeps_the_paths(monkeypatch):
+    """The carried first-passage state draws no random numbers: a stationary MCS run with
+    [first_passage] has the paths of the same run without it (both held to 3 periods by a
+    drift test that cannot pass), bit for bit."""
+    import gearpi.stationary
+
+    monkeypatch.setattr(gearpi.stationary, "DRIFT_MARGIN", -1.0)  # never converged
+    cfg = ("time.max_periods=3", "mcs.chunk_size=500", "mcs.seed=11")
+    from gearpi.errors import StationaryWarning
+
+    with pytest.warns(StationaryWarning):
+        fp = solve(_mcs_stationary_fp_cfg(3000, *cfg), "mcs", progress=False)
+    from test_tails import STATIONARY_START, TAIL_GRID
+
+    plain = linear_cfg(*LINEAR, *STATIONARY_START, *TAIL_GRID, "time.end='stationary'",
+                       "time.tol=1e-3", 'mcs.scheme="rkm"', "mcs.n_samples=3000",
+                       "grid.x1.n=41", "grid.x2.n=31", "grid.x3.n=11", *cfg)
+    assert plain.first_passage is None
+    with pytest.warns(StationaryWarning):
+        base = solve(plain, "mcs", progress=False)
+    assert fp.attrs["stationary_periods"] == base.attrs["stationary_periods"] == 3
+    np.testing.assert_array_equal(fp.pdf_x1_x2.values, base.pdf_x1_x2.values)
+    assert "survival" in fp and "survival" not in base
+
+
+def test_stationary_first_passage_mcs_threads_and_carried_events():
+    """MCS with time.end = "stationary" and [first_passage]: the paths' events are carried
+    from period to period (each path counted at most once, the survival non-increasing and
+    inside the 99 % Wilson band of an independent fixed-horizon run to the same end, which
+    a path re-counted or re-armed at a period start would leave), the stop is the decay
+    rate's test (changes inf until period 3), fp_mean_time is mean_time_to_event of its
+    own survival, and the result is bit-identical for 1 and the default number of numba
+    threads (integer counts, per-chunk generators)."""
+    from gearpi.first_passage import mean_time_to_event
+
+    cfg = _mcs_stationary_fp_cfg(6000, "mcs.chunk_size=500", "mcs.seed=11")
+    ds = solve(cfg, "mcs", progress=False)
+    t_p, n = cfg.gear().t_p, 6000
+    periods = ds.attrs["stationary_periods"]
+    assert periods >= 3 and "decay rate" in ds.attrs["stationary_message"]
+    assert np.all(np.isinf(ds.stationary_change.values[:2]))
+    assert abs(ds.fp_time.values[-1] - periods * t_p) < 1e-9 * t_p
+    c = ds.first_passage_count.values
+    assert c.sum() <= n and np.all(c >= 0)
+    s = ds.survival.values
+    assert np.all(np.diff(s) <= 0) and np.all(ds.survival_lower <= s)
+    m = mean_time_to_event(ds.fp_time.values, s, t_p)
+    assert m["mean"] == ds.attrs["fp_mean_time"] and m["rate"] == ds.attrs["fp_tail_rate"]
+    assert ds.attrs["fp_mean_time_sampling_stderr"] > 0.0
+    old = nb.get_num_threads()
+    try:
+        nb.set_num_threads(1)
+        one = solve(cfg, "mcs", progress=False)
+    finally:
+        nb.set_num_threads(old)
+    np.testing.assert_array_equal(one.first_passage_count.values, c)
+    assert one.attrs["fp_mean_time"] == ds.attrs["fp_mean_time"]
+    np.testing.assert_array_equal(one.pdf_x1_x2.values, ds.pdf_x1_x2.values)
+    # an independent run (another seed) to the same end, in one piece
+    fixed = solve(_stationary_fp_cfg(f"time.end={periods}", 'mcs.scheme="rkm"',
+                                     "mcs.n_samples=6000", "mcs.seed=12", "grid.x1.n=41",
+                                     "grid.x2.n=31", "grid.x3.n=11"), "mcs", progress=False)
+    np.testing.assert_allclose(fixed.fp_time.values, ds.fp_time.values, rtol=0, atol=1e-12)
+    # two independent binomial estimates: their difference within 3.29 of its standard
+    # error (99.9 % per point; the ~12 points are strongly correlated)
+    for j in range(0, s.size, 25):
+        s_f = float(fixed.survival[j])
+        se = np.sqrt((s[j] * (1 - s[j]) + s_f * (1 - s_f)) / n)
+        assert abs(s[j] - s_f) <= 3.29 * se + 1e-12, (j, s[j], s_f, se)
+
+
+def _se(ds):
+    """The standard error of an MCS run's fp_mean_time: the paths' sampling error and the
+    tail rate's (its spread over the last periods) in quadrature."""
+    return float(np.hypot(ds.attrs["fp_mean_time_sampling_stderr"],
+                          ds.attrs["fp_mean_time_stderr"]))
+
+
+@pytest.mark.slow
+def test_stationary_first_passage_mcs_mean_time_against_a_long_run():
+    """The stationary MCS run's mean time (2e5 paths, stops at the decay rate's test, tail
+    extrapolated) against an independent fixed-horizon MCS run of the same chain followed to
+    40 t_p (1e5 paths, S = 1.7e-4 left: its tail is negligible), within 3 combined standard
+    errors (each run's sampling error and tail-rate spread, in quadrature; independent runs).
+    Measured: stationary 4.2338 t_p (6 periods, sampling se 0.0090, tail se 0.0052) against
+    4.2313 (sampling se 0.0147); another stationary run (1e5 paths, seed 4, 11 periods)
+    4.2153 (se 0.0148). The period-to-period changes over the sampling noise, periods 5-14
+    of 3 seeds at 1e5 paths: mean 0.89 (1 expected)."""
+    st = solve(_mcs_stationary_fp_cfg(200000, "mcs.seed=9"), "mcs", progress=False)
+    long = solve(_stationary_fp_cfg("time.end=40", 'mcs.scheme="rkm"', "mcs.n_samples=100000",
+                                    "mcs.seed=5", "grid.x1.n=41", "grid.x2.n=31",
+                                    "grid.x3.n=11"), "mcs", progress=False)
+    t_p = _stationary_fp_cfg().gear().t_p
+    assert st.attrs["stationary_converged"] == 1 and float(long.survival[-1]) < 1e-3
+    diff = st.attrs["fp_mean_time"] - long.attrs["fp_mean_time"]
+    se = np.hypot(_se(st), _se(long))
+    assert abs(diff) < 3.0 * se, (diff / t_p, se / t_p)
+
+
+@pytest.mark.slow
+def test_stationary_first_passage_mcs_against_pi():
+    """MCS's stationary mean time against PI's (both time.end = "stationary", tol 1e-3, the
+    same chain: rkm on PI's steps). PI's survival is known to run low here (it absorbs
+    0.003 too much in the first tenth of a period, then its deficit grows to 0.55 %
+    relative by 6 t_p; test_high_density_level_not_biased_by_clipping), so PI's E[T] is
+    short: against MCS paths followed to 40 t_p (4.2330, se 0.0098) PI followed to 30 t_p
+    gives 4.1826, 1.2 % (se 0.23 %) short. The band is that one-sided bias: PI below MCS,
+    by less than 2 % (1.2 % plus 3.4 of its standard errors). Measured: PI 4.1816 t_p
+    (5 periods), MCS 4.2338 (2e5 paths, 6 periods, se 0.0104): PI 1.23 % short (5.0 MCS
+    standard errors: NOT within MCS's statistical error)."""
+    cfg = _stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3", "time.max_periods=40")
+    pi = solve(cfg, "pi", progress=False)
+    mc = solve(_mcs_stationary_fp_cfg(200000, "mcs.seed=9"), "mcs", progress=False)
+    rel = 1.0 - pi.attrs["fp_mean_time"] / mc.attrs["fp_mean_time"]
+    assert 0.0 < rel < 0.02, (rel, _se(mc) / mc.attrs["fp_mean_time"])

@@ -240,3 +240,47 @@ def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS)
     return {"mean": integral + tail, "stderr": float(tail**2 * math.exp(-lam * dt) / s[-1]
                                                      * spread), "rate": lam,
             "rate_spread": spread, "integral": integral, "tail": tail}
+
+
+def mean_time_sampling_stderr(times, counts, n: int, t_p: float,
+                              periods: int = RATE_PERIODS) -> float:
+    """MCS: the sampling standard error of :func:`mean_time_to_event`'s ``mean`` from the
+    paths' first-passage counts ``counts`` (per step index of ``times``, of ``n`` paths).
+
+    The estimate is the paths' mean of ``Y = min(T, t_n) + 1{T > t_n} tau``, ``tau =
+    tail / S_n`` the geometric tail's residual mean time of a survivor, so with ``tau``
+    held fixed its standard error is ``sqrt(var(Y) / n)``. The sampling error of the tail's
+    rate is not in it: ``fp_mean_time_stderr`` (the spread of the last periods' rates, which
+    for MCS is mostly their sampling noise) covers it, and the two add in quadrature.
+    NaN where the mean time is (a run too short, a survival that does not decay).
+
+    Parameters
+    ----------
+    times : array (m,)
+        ``fp_time`` (model time, 0 first).
+    counts : array (m,)
+        Paths whose first passage is at each step index (``first_passage_count``).
+    n : int
+        Paths in all.
+    t_p : float
+        The mesh period (model time).
+    periods : int
+        As :func:`mean_time_to_event`.
+
+    Returns
+    -------
+    float
+        The standard error (model time).
+    """
+    t = np.asarray(times, dtype=float)
+    c = np.asarray(counts, dtype=float)
+    s = 1.0 - np.cumsum(c) / n
+    try:
+        m = mean_time_to_event(t, s, t_p, periods)
+    except ValueError:
+        return math.nan
+    alive = n - c.sum()
+    y_alive = t[-1] + m["tail"] / s[-1]
+    mean = ((c * t).sum() + alive * y_alive) / n
+    var = ((c * t * t).sum() + alive * y_alive**2) / n - mean**2
+    return float(math.sqrt(max(var, 0.0) * n / max(n - 1, 1) / n))

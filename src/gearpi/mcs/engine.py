@@ -168,7 +168,9 @@ def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
 
     ``gens``: the chunks' generators (default: fresh ones, :func:`chunk_generator`; given
     ones advance in place); ``states``: (sum of the chunk lengths, 4) sample states the
-    chunks start from (unless ``fresh``) and end in, chunk after chunk (default: none kept)."""
+    chunks start from (unless ``fresh``) and end in, chunk after chunk (default: none kept);
+    6 columns also carry the paths' first-passage ``(alive, armed)``
+    (:func:`kernels.simulate_chunk`)."""
     part = Tally.zeros(plan, count)
     if gens is None:
         gens = [chunk_generator(plan.seed, k) for k in range(first, first + count)]
@@ -178,8 +180,8 @@ def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
         states, offsets = np.empty((0, 4)), np.zeros(count + 1, np.int64)
     else:
         offsets = np.concatenate([[0], np.cumsum(sizes)])
-        if states.shape != (offsets[-1], 4):
-            raise ValueError(f"states: shape {states.shape}, expected ({offsets[-1]}, 4)")
+        if states.ndim != 2 or states.shape[0] != offsets[-1] or states.shape[1] not in (4, 6):
+            raise ValueError(f"states: shape {states.shape}, expected ({offsets[-1]}, 4 or 6)")
     K.simulate_batch(TypedList(gens), sizes, plan.consts, plan.save_at, plan.init, plan.gp,
                      plan.nf, plan.out, plan.scheme, plan.lin, plan.lo, plan.inv_h, plan.nbin,
                      plan.lev, plan.n_lev, plan.extra, plan.mark_ptr, plan.mark_save,

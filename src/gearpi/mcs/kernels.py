@@ -562,7 +562,9 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
     ``mark_save/mark_sign[mark_ptr[i]:mark_ptr[i + 1]]`` (``mark_ptr``: (n_steps + 2,)).
     ``state`` (n, 4) or (0, 4): the samples' ``(x1, x2, z0, z1)``; when it has ``n`` rows the
     samples start from it unless ``fresh`` (then from the initial law) and end in it (a run in
-    segments, :mod:`gearpi.mcs.stationary`).
+    segments, :mod:`gearpi.mcs.stationary`). A state of 6 columns also carries each path's
+    first-passage state, ``(alive, armed)`` as 1.0/0.0: a segment that is not ``fresh``
+    resumes them (no count at its time index 0: that instant ended the previous segment).
     Outputs (added to): ``marg`` (n_save, 4, n_max) int64, ``joint`` (n_save, n1, n2) int64,
     ``outside`` (n_save, 4, 3) int64 (below, above, NaN), ``sums`` (n_save, d),
     ``sums2`` (n_save, d, d); ``above`` (n_save, n_lev + 1), ``above_x`` (n_save, n_extra)
@@ -576,6 +578,7 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
     n_steps = consts.shape[0]
     n_pre, n_post = normals_per_step(scheme, nf)
     carry = state.shape[0] == n
+    carry_fp = carry and state.shape[1] >= 6  # the paths' (alive, armed) too
     a0, lh = lev[0], lev[1]
     X1 = np.empty(BLOCK)
     X2 = np.empty(BLOCK)
@@ -596,6 +599,9 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
             for i in range(m):
                 X1[i], X2[i] = state[start + i, 0], state[start + i, 1]
                 Z0[i], Z1[i] = state[start + i, 2], state[start + i, 3]
+                if carry_fp:
+                    alive[i] = state[start + i, 4] != 0.0
+                    armed[i] = state[start + i, 5] != 0.0
         else:
             _draw_initial(rng, m, init, nf, X1, X2, Z0, Z1)
         for i in range(m):
@@ -603,7 +609,8 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
             J[i] = level_index(X1[i], a0, lh, n_lev)
         bc[:] = 0
         bx[:] = 0
-        fp_start(m, X1, fp, alive, armed, fp_count)
+        if not (carry_fp and not fresh):
+            fp_start(m, X1, fp, alive, armed, fp_count)
         if save_at[0] >= 0:
             _record_block(save_at[0], m, X1, X2, Z0, Z1, x, d, lo, inv_h, nbin, idx, marg, joint,
                           outside, sums, sums2, a0, lh, n_lev, extra, above, above_x)
@@ -623,6 +630,9 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
             for i in range(m):
                 state[start + i, 0], state[start + i, 1] = X1[i], X2[i]
                 state[start + i, 2], state[start + i, 3] = Z0[i], Z1[i]
+                if carry_fp:
+                    state[start + i, 4] = 1.0 if alive[i] else 0.0
+                    state[start + i, 5] = 1.0 if armed[i] else 0.0
 
 
 @nb.njit(cache=True, parallel=True)
@@ -632,8 +642,8 @@ def simulate_batch(gens, sizes, consts, save_at, init, gp, nf, out, scheme, lin,
                    cross, cross_x, fp, fp_count):
     """:func:`simulate_chunk` for chunk ``j`` of the batch with ``gens[j]`` (a typed list of
     ``numpy.random.Generator``) into slot ``j`` of every output (leading axis: chunk).
-    ``states`` (sum of sizes, 4) with chunk ``j`` in rows ``offsets[j]:offsets[j + 1]``, or
-    (0, 4) with ``offsets`` all 0 for a run in one piece."""
+    ``states`` (sum of sizes, 4 or 6) with chunk ``j`` in rows ``offsets[j]:offsets[j + 1]``,
+    or (0, 4) with ``offsets`` all 0 for a run in one piece."""
     for jj in nb.prange(sizes.shape[0]):
         j = np.int64(jj)
         st = states[offsets[j] : offsets[j + 1]]

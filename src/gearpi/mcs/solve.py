@@ -198,10 +198,12 @@ def assemble(problem: Problem, plan: Plan, tally: Tally, times, dt,
                                           "over (crossing_window_start, time]")
     ds.attrs["counting"] = COUNTING_NOTE
     if plan.fp[0]:  # [first_passage] (issue 18)
-        from ..first_passage import add_to_result, mcs_survival
+        from ..first_passage import add_to_result, mcs_survival, mean_time_sampling_stderr
 
         fp_vars, fp_coords = mcs_survival(times, tally.fp_count, n)
         ds = add_to_result(ds, problem, fp_vars, fp_coords, tally.fp_count[0] / n)
+        ds.attrs["fp_mean_time_sampling_stderr"] = mean_time_sampling_stderr(
+            times, tally.fp_count, n, problem.t_p)
     return ds
 
 

@@ -6,7 +6,9 @@ plan (the steps of the whole-horizon schedule that fall in it, the period's save
 run it from where the previous segment left them, and the merged histogram of the period
 sample is compared with the previous one. To continue, the samples' states ``(x1, x2, z0,
 z1)`` and the chunks' generators are kept between segments: memory grows with ``n_samples``
-here, 32 bytes per sample (1e6 samples: 32 MB), unlike the one-piece run. The generators
+here, 32 bytes per sample (1e6 samples: 32 MB; 48 with ``[first_passage]``, whose
+``(alive, armed)`` per path travel with the state: a path's event is counted once, and the
+survival covers the whole run), unlike the one-piece run. The generators
 advance in place (numba draws from the Python object's bit generator; a dask task returns
 its chunks' generators, pickled with their state), so the random stream of chunk ``k`` is
 consumed in a fixed order: block after block within a segment, segment after segment. Hence
@@ -17,6 +19,7 @@ stream over all its steps before the next block.
 
 from __future__ import annotations
 
+import math
 import time
 from contextlib import nullcontext
 
@@ -57,11 +60,12 @@ class _Ensemble:
     """The samples' states and the chunks' generators between segments, and how a segment
     is run over all chunks: locally (numba threads) or on dask (``client``)."""
 
-    def __init__(self, plan: Plan, client=None):
+    def __init__(self, plan: Plan, client=None, fp: bool = False):
         self.n, self.size = plan.n_samples, plan.chunk_size
         self.n_chunks = plan.n_chunks
         self.gens = [chunk_generator(plan.seed, k) for k in range(self.n_chunks)]
-        self.states = np.empty((self.n, 4))
+        # (x1, x2, z0, z1), and with [first_passage] each path's (alive, armed)
+        self.states = np.empty((self.n, 6 if fp else 4))
         self.client = client
 
     def rows(self, first: int, count: int) -> slice:
@@ -94,6 +98,60 @@ class _Ensemble:
         return tally
 
 
+class _FirstPassage:
+    """The first passages of a stationary run, period by period, and its test.
+
+    ``counts`` (time index of the whole run) gathers each period's counts (a later period's
+    index 0 is the previous period's end, counted there). Per period ``j`` the survival's
+    decay rate ``lambda_j = -ln(S_j / S_{j-1}) / t_p`` (``S_j`` at ``j t_p``), of ``d_j``
+    events among ``r_j`` paths at risk, has the sampling variance (Greenwood)
+    ``v_j = d_j / (r_j (r_j - d_j)) / t_p^2``, and rates of disjoint periods are
+    (asymptotically) independent. PI's rule, the relative change ``|lambda_n - lambda_{n-1}|
+    / lambda_n`` below ``tol``, cannot be met by a sampled rate, so the MCS rule of
+    :mod:`gearpi.stationary` is applied to the rates: ``change <= noise + tol`` and
+    ``drift <= DRIFT_MARGIN noise + tol``, with ``noise = sqrt(2 / pi) sqrt(v_n + v_{n-1}) /
+    lambda_n`` the expected relative change of two independent rates of the same law
+    (Gaussian) and ``drift = |lambda_n - lambda_{floor(n/2)}| / lambda_n`` (whose own noise,
+    ``v_{floor(n/2)} <= v_{n-1}`` as the paths at risk only decrease, is at most ``noise``).
+    As for PI, the first period's rate (from the initial law) is not compared: the first
+    change is at period 3."""
+
+    def __init__(self, n: int, t_p: float):
+        self.n, self.t_p = n, t_p
+        self.counts = np.zeros(0, np.int64)
+        self.survival: list[float] = []  # S at j t_p, j = 1, 2, ...
+        self.rates: list[float] = []  # lambda_j, j = 2, 3, ... (PI's: from period 2)
+        self.var: list[float] = []
+
+    def add_period(self, seg_counts: np.ndarray, first: bool) -> tuple[float, float, float]:
+        """Book a period's counts; its ``(change, noise, drift)`` (class docstring;
+        ``(inf, 0, inf)``, failing the test, before three periods or while the survival does
+        not decay)."""
+        seg = np.asarray(seg_counts, np.int64)
+        if not first and seg[0] != 0:
+            raise RuntimeError("first passage counted at a segment's start")
+        self.counts = np.concatenate([self.counts, seg if first else seg[1:]])
+        done = int(self.counts.sum())
+        at_risk = self.n - (done - int(seg[1:].sum()))
+        events = int(seg[1:].sum()) if not first else done - int(seg[0])
+        self.survival.append(1.0 - done / self.n)
+        if len(self.survival) >= 2:
+            s0, s1 = self.survival[-2], self.survival[-1]
+            self.rates.append(-math.log(s1 / s0) / self.t_p if s1 > 0.0 else math.nan)
+            self.var.append(events / (at_risk * (at_risk - events)) / self.t_p**2
+                            if 0 < events < at_risk else math.nan)
+        inf = (math.inf, 0.0, math.inf)  # not comparable yet: fails the test
+        if len(self.rates) < 2 or not self.rates[-1] > 0.0 or not self.rates[-2] > 0.0:
+            return inf
+        lam = self.rates[-1]
+        noise = math.sqrt(2.0 / math.pi) * math.sqrt(self.var[-1] + self.var[-2]) / lam
+        half = self.rates[len(self.survival) // 2 - 2] if len(self.survival) >= 4 else \
+            self.rates[0]
+        if not math.isfinite(noise):
+            return inf
+        return abs(lam - self.rates[-2]) / lam, noise, abs(lam - half) / lam
+
+
 def _segment_task(plan: Plan, first: int, count: int, gens, states, fresh: bool):
     nb.set_num_threads(1)  # one worker = one core
     states = np.ascontiguousarray(states)
@@ -113,12 +171,6 @@ def solve_mcs_stationary(problem: Problem, *, progress: bool = True,
     refuse_checkpoint(checkpoint)
     wall0 = time.perf_counter()
     problem = as_problem(problem)
-    if problem.first_passage is not None:
-        from ..errors import ConfigError
-
-        raise ConfigError("config error: first_passage with time.end = 'stationary' runs with "
-                          "--method pi only (MCS does not carry the paths' events from period "
-                          "to period yet); give MCS a numeric time.end")
     grid = problem.grid
     times, dt = step_times_for(problem)
     saves = np.asarray(problem.save_times)  # j t_p / k, j = 0 .. max_periods k
@@ -129,6 +181,9 @@ def solve_mcs_stationary(problem: Problem, *, progress: bool = True,
     x1, x2 = grid["x1"], grid["x2"]
     cell = n * x1.h * x2.h
     distributed = workers is not None or scheduler is not None
+    fp = _FirstPassage(n, problem.t_p) if problem.first_passage is not None else None
+    if fp is not None:
+        conv.quantity = "relative change of the survival's decay rate per period"
     with (tqdm(total=conv.max_periods, unit="t_p", disable=not progress,
                desc="mcs stationary") as bar,
           dask_client(workers, scheduler) if distributed else nullcontext() as client):
@@ -142,7 +197,7 @@ def solve_mcs_stationary(problem: Problem, *, progress: bool = True,
             plan, _, _ = make_plan(problem, times=times[at[lo] : at[hi] + 1],
                                    save=list(seg_save), dt=dt, cache=transitions)
             if ens is None:
-                ens = _Ensemble(plan, client)
+                ens = _Ensemble(plan, client, fp=fp is not None)
             tally = ens.segment(plan, fresh=p == 1)
             if p == 1:  # the initial state is the period sample 0
                 prev, prev_window = _take(tally, slice(0, 1)), plan.window[:1]
@@ -150,10 +205,14 @@ def solve_mcs_stationary(problem: Problem, *, progress: bool = True,
             joints[p] = joint = tally.joint[-1] / cell
             for old in [q for q in joints if q < p // 2]:
                 del joints[old]  # kept: the period samples floor(p / 2) .. p
-            stop = conv.check(l1_distance(joint, joints[p - 1], x1.nodes, x2.nodes),
-                              tally.marg[-1, 0].sum() / n,  # mass: paths in the grid
-                              sampling_l1(joint, n, x1.nodes, x2.nodes, n_other=n),
-                              l1_distance(joint, joints[p // 2], x1.nodes, x2.nodes))
+            mass = tally.marg[-1, 0].sum() / n  # paths in the grid
+            if fp is None:
+                stop = conv.check(l1_distance(joint, joints[p - 1], x1.nodes, x2.nodes), mass,
+                                  sampling_l1(joint, n, x1.nodes, x2.nodes, n_other=n),
+                                  l1_distance(joint, joints[p // 2], x1.nodes, x2.nodes))
+            else:
+                change, noise, drift = fp.add_period(tally.fp_count, first=p == 1)
+                stop = conv.check(change, mass, noise, drift)
             bar.update(1)
             bar.set_postfix(change=f"{conv.changes[-1]:.3g}", noise=f"{conv.noises[-1]:.3g}",
                             refresh=False)
@@ -168,6 +227,8 @@ def solve_mcs_stationary(problem: Problem, *, progress: bool = True,
         final, window = _concat(prev, final), np.concatenate([prev_window, window])
     plan = plan._replace(window=window, n_save=final.sums.shape[0])
     t_final = saves[hi + 1 - final.sums.shape[0] : hi + 1]
+    if fp is not None:  # the whole run's first passages, from t = 0
+        final.fp_count = fp.counts
     ds = assemble(problem, plan, final, times[: at[hi] + 1], dt, save_times=t_final)
     ds.attrs["wall_time_s"] = time.perf_counter() - wall0
     ds.attrs["numba_threads"] = nb.get_num_threads()
