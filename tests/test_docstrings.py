@@ -10,11 +10,12 @@ import importlib
 import inspect
 
 import pytest
+import typer
 from numpydoc.validate import validate  # the dev extra: a missing numpydoc must not pass
 
 #: modules whose public functions (and the public methods and properties of their public
-#: classes) are checked. Still to be added: first_passage, reliability, pi.solver,
-#: pi.stationary, pi.absorb, mcs.stationary, mcs.fp_kernels.
+#: classes) are checked. Still to be added: first_passage, mcs.stationary. The typer
+#: commands of gearpi.cli are not checked (:func:`_typer_commands`).
 MODULES = (
     "gearpi.analysis",
     "gearpi.checkpoint",
@@ -60,6 +61,12 @@ MODULES = (
     "gearpi.mcs.engine",
     "gearpi.mcs.kernels",
     "gearpi.mcs.solve",
+    "gearpi.mcs.fp_kernels",
+    "gearpi.pi.absorb",
+    "gearpi.pi.solver",
+    "gearpi.pi.stationary",
+    "gearpi.reliability",
+    "gearpi.cli",
 )
 #: GL08 no docstring; PR01 a parameter not documented, PR02 a documented parameter that does
 #: not exist, PR03 parameters out of order, PR07 a parameter without description, PR10 no
@@ -75,12 +82,28 @@ def _defined_here(obj, module) -> bool:
     return getattr(obj, "__module__", None) == module.__name__
 
 
+def _typer_commands(module) -> set:
+    """Ids of the functions of ``module`` that are commands (or the callback) of its typer apps.
+
+    typer prints a command's whole docstring as its ``--help`` text, so numpydoc sections
+    there would clutter the help; their parameters are documented by the ``help=`` of their
+    ``typer.Option`` / ``typer.Argument`` instead, and these functions are not checked."""
+    funcs = set()
+    for obj in vars(module).values():
+        if isinstance(obj, typer.Typer):
+            funcs.update(id(c.callback) for c in obj.registered_commands)
+            if obj.registered_callback is not None:
+                funcs.add(id(obj.registered_callback.callback))
+    return funcs
+
+
 def public_names(module_name: str) -> list[str]:
     """The dotted names of the public functions, methods and properties of ``module_name``."""
     module = importlib.import_module(module_name)
+    commands = _typer_commands(module)
     names = []
     for name, obj in vars(module).items():
-        if name.startswith("_") or not _defined_here(obj, module):
+        if name.startswith("_") or not _defined_here(obj, module) or id(obj) in commands:
             continue
         if inspect.isclass(obj):
             for meth, member in vars(obj).items():
@@ -108,3 +131,5 @@ def test_numpydoc_sections(name):
 def test_the_check_finds_the_functions():
     assert "gearpi.model.gear.backlash" in NAMES  # an njit dispatcher
     assert "gearpi.analysis.l1_distance" in NAMES
+    assert "gearpi.cli.fail" in NAMES
+    assert "gearpi.cli.run" not in NAMES  # a typer command: its help is its docstring

@@ -33,7 +33,20 @@ QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar."
 
 
 def fail(message: str, code: int = 2):
-    """Print one line to stderr and exit (code 2: bad input)."""
+    """Print one line to stderr and exit (code 2: bad input).
+
+    Parameters
+    ----------
+    message : str
+        The error; only its first line is printed (``"error"`` if empty).
+    code : int, optional
+        The exit code: 2 bad input, 3 refused by a guard, 1 failed, 130/143 interrupted.
+
+    Raises
+    ------
+    typer.Exit
+        Always, with ``code``.
+    """
     typer.echo(message.splitlines()[0] if message else "error", err=True)
     raise typer.Exit(code)
 

@@ -78,9 +78,29 @@ TAIL_SPLINE_DEGREE = 5
 
 # -- piecewise-linear densities on a uniform axis -------------------------------------------
 def segments(nodes, rule: str) -> tuple[np.ndarray, np.ndarray]:
-    """Left ends ``a`` (n_seg,) and right ends ``b`` of the pieces of the density on ``nodes``
-    (uniform, (n,)): between nodes (trapezoid, ``n - 1`` pieces) or bins centred on the nodes
-    (histogram, ``n`` pieces)."""
+    """Left ends ``a`` and right ends ``b`` of the pieces of the density on ``nodes``: between
+    nodes (trapezoid, ``n - 1`` pieces) or bins centred on the nodes (histogram, ``n``
+    pieces).
+
+    Parameters
+    ----------
+    nodes : array_like
+        (n,): the uniform x1 nodes (half-backlash units).
+    rule : {"trapezoid", "histogram"}, optional
+        How the density between the nodes is taken (module docstring).
+
+    Returns
+    -------
+    a : numpy.ndarray
+        (n_seg,): the left ends.
+    b : numpy.ndarray
+        (n_seg,): the right ends.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``rule``.
+    """
     x = np.asarray(nodes, dtype=float)
     if rule == "trapezoid":
         return x[:-1], x[1:]
@@ -102,7 +122,24 @@ def piece_moment(a, b, pl, pr, lo, hi, power: int) -> np.ndarray:
 
     Exact: ``p_k(x) = c0 + c1 x`` has the antiderivative ``c0 x^(n+1)/(n+1) + c1
     x^(n+2)/(n+2)`` of ``x^n p_k``. ``lo, hi`` broadcast against the leading axes
-    (``lo, hi`` shaped (..., 1) give one bound per row)."""
+    (``lo, hi`` shaped (..., 1) give one bound per row).
+
+    Parameters
+    ----------
+    a, b : numpy.ndarray
+        (n_seg,): the pieces' left and right ends (:func:`segments`).
+    pl, pr : numpy.ndarray
+        (..., n_seg): the density at the left and right end of each piece.
+    lo, hi : float or array_like
+        The integration bounds (infinite allowed), broadcast against ``pl``.
+    power : int
+        ``n``, the power of ``x``.
+
+    Returns
+    -------
+    numpy.ndarray
+        (...): the sum over the pieces.
+    """
     c1 = (pr - pl) / (b - a)
     c0 = pl - c1 * a
     x0 = np.clip(np.asarray(lo, dtype=float), a, b)
@@ -128,8 +165,21 @@ def spline_tail(pdf, nodes, levels, upper: bool) -> np.ndarray:
     node values can dip below zero between them, so the result is clipped at 0 (it is
     otherwise not guaranteed non-increasing in the level).
 
-    ``pdf``: (..., n); ``nodes``: uniform (n,), n >= 6; ``levels``: (m,); returns
-    (..., m).
+    Parameters
+    ----------
+    pdf : array_like
+        (..., n): the node values.
+    nodes : array_like
+        (n,): uniform x1 nodes (half-backlash units), n >= 6.
+    levels : array_like
+        (m,): the levels (x1).
+    upper : bool
+        The upper tail (``int_level^{x_max}``), else the lower one.
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., m), >= 0.
 
     Raises
     ------
@@ -153,8 +203,25 @@ def spline_tail(pdf, nodes, levels, upper: bool) -> np.ndarray:
 def cdf(pdf, nodes, levels, rule: str = "trapezoid") -> np.ndarray:
     """``P(X < level)`` = ``int_{grid start}^{level} p(x) dx`` of the density on ``nodes``.
 
-    ``pdf``: (..., n); ``levels``: (m,); returns (..., m). At a level past the grid's end it
-    is the mass on the grid. ``rule = "spline"``: :func:`spline_tail`."""
+    At a level past the grid's end it is the mass on the grid. ``rule = "spline"``:
+    :func:`spline_tail`.
+
+    Parameters
+    ----------
+    pdf : array_like
+        (..., n): the density at the nodes (PI's node values or MCS's bin densities).
+    nodes : array_like
+        (n,): the uniform x1 nodes (half-backlash units).
+    levels : array_like
+        (m,): the levels (x1).
+    rule : {"trapezoid", "histogram", "spline"}, optional
+        How the density between the nodes is taken (module docstring).
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., m).
+    """
     if rule == TAIL_RULE:
         return spline_tail(pdf, nodes, levels, upper=False)
     a, b = segments(nodes, rule)
@@ -164,15 +231,49 @@ def cdf(pdf, nodes, levels, rule: str = "trapezoid") -> np.ndarray:
 
 
 def total_mass(pdf, nodes, rule: str = "trapezoid") -> np.ndarray:
-    """The integral of the density on its grid, (...)."""
+    """The integral of the density on its grid.
+
+    Parameters
+    ----------
+    pdf : array_like
+        (..., n): the density at the nodes (PI's node values or MCS's bin densities).
+    nodes : array_like
+        (n,): the uniform x1 nodes (half-backlash units).
+    rule : {"trapezoid", "histogram"}, optional
+        How the density between the nodes is taken (module docstring).
+
+    Returns
+    -------
+    numpy.ndarray
+        (...).
+    """
     a, b = segments(nodes, rule)
     pl, pr = _ends(pdf, rule)
     return piece_moment(a, b, pl, pr, -np.inf, np.inf, 0)
 
 
 def moments(pdf, nodes, rule: str = "trapezoid") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean, standard deviation and RMS ``sqrt(E[X^2])`` conditional on the grid, (...) each:
-    ``E[X^n] = int x^n p dx / int p dx`` (exact for the piecewise-linear density)."""
+    """Mean, standard deviation and RMS ``sqrt(E[X^2])`` conditional on the grid:
+    ``E[X^n] = int x^n p dx / int p dx`` (exact for the piecewise-linear density).
+
+    Parameters
+    ----------
+    pdf : array_like
+        (..., n): the density at the nodes (PI's node values or MCS's bin densities).
+    nodes : array_like
+        (n,): the uniform x1 nodes (half-backlash units).
+    rule : {"trapezoid", "histogram"}, optional
+        How the density between the nodes is taken (module docstring).
+
+    Returns
+    -------
+    mean : numpy.ndarray
+        (...): the mean (x1, half-backlash units); NaN where there is no mass on the grid.
+    std : numpy.ndarray
+        (...): the standard deviation.
+    rms : numpy.ndarray
+        (...): the RMS.
+    """
     a, b = segments(nodes, rule)
     pl, pr = _ends(pdf, rule)
     m0, m1, m2 = (piece_moment(a, b, pl, pr, -np.inf, np.inf, n) for n in (0, 1, 2))
@@ -188,7 +289,24 @@ def quantiles(pdf, nodes, probs, rule: str = "trapezoid") -> np.ndarray:
     ``pdf``: (..., n); ``probs``: (m,) in (0, 1); returns (..., m). Inverts the exact CDF: on
     a piece with ``p(a + s) = pl + (pr - pl) s / w`` the CDF is ``C + pl s + (pr - pl)
     s^2 / (2 w)``, solved for ``s`` in the cancellation-free form ``s = 2 r / (pl +
-    sqrt(pl^2 + 2 (pr - pl) r / w))``."""
+    sqrt(pl^2 + 2 (pr - pl) r / w))``.
+
+    Parameters
+    ----------
+    pdf : array_like
+        (..., n): the density at the nodes (PI's node values or MCS's bin densities).
+    nodes : array_like
+        (n,): the uniform x1 nodes (half-backlash units).
+    probs : array_like
+        (m,): the probability levels ``q``, in (0, 1).
+    rule : {"trapezoid", "histogram"}, optional
+        How the density between the nodes is taken (module docstring).
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., m): the levels ``x_q`` (x1, half-backlash units).
+    """
     a, b = segments(nodes, rule)
     pl, pr = _ends(pdf, rule)
     w = b - a
@@ -211,7 +329,24 @@ def exceedance(pdf, nodes, levels, rule: str = "trapezoid") -> np.ndarray:
     """``P(X > level)`` = mass on the grid above ``level``, (..., m); non-increasing in the
     level for a non-negative density (``"trapezoid"``, ``"histogram"``). ``rule =
     "spline"``: the tail of the node values' quintic spline, integrated from the grid's
-    upper end (:func:`spline_tail`; relative accuracy kept down to 1e-8 and below)."""
+    upper end (:func:`spline_tail`; relative accuracy kept down to 1e-8 and below).
+
+    Parameters
+    ----------
+    pdf : array_like
+        (..., n): the density at the nodes (PI's node values or MCS's bin densities).
+    nodes : array_like
+        (n,): the uniform x1 nodes (half-backlash units).
+    levels : array_like
+        (m,): the levels (x1).
+    rule : {"trapezoid", "histogram", "spline"}, optional
+        How the density between the nodes is taken (module docstring).
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., m).
+    """
     if rule == TAIL_RULE:
         return spline_tail(pdf, nodes, levels, upper=True)
     return total_mass(pdf, nodes, rule)[..., None] - cdf(pdf, nodes, levels, rule)
@@ -219,7 +354,22 @@ def exceedance(pdf, nodes, levels, rule: str = "trapezoid") -> np.ndarray:
 
 def regime_probabilities(pdf, nodes, rule: str = "trapezoid") -> np.ndarray:
     """``(P(x1 < -1), P(-1 <= x1 <= 1), P(x1 > 1))`` (back side, no contact, contact) on the
-    last axis, (..., 3); they sum to the mass on the grid."""
+    last axis; they sum to the mass on the grid (regimes: eq. (2)).
+
+    Parameters
+    ----------
+    pdf : array_like
+        (..., n): the density at the nodes (PI's node values or MCS's bin densities).
+    nodes : array_like
+        (n,): the uniform x1 nodes (half-backlash units).
+    rule : {"trapezoid", "histogram"}, optional
+        How the density between the nodes is taken (module docstring).
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., 3), in the order of :data:`REGIMES`.
+    """
     c = cdf(pdf, nodes, [BACKSIDE_LEVEL, CONTACT_LEVEL], rule)
     mass = total_mass(pdf, nodes, rule)
     return np.stack([c[..., 0], c[..., 1] - c[..., 0], mass - c[..., 1]], axis=-1)
@@ -236,7 +386,26 @@ def crossing_rates(joint, x1, x2, levels, rule: str = "trapezoid"
     crossings per unit model time. ``p(a, v)`` is interpolated linearly between the x1
     nodes (both rules, see :func:`_section`); along ``v`` the integral is exact for the
     rule's piecewise-linear (or constant) density, split at ``v = 0``.
-    Levels outside the grid give 0."""
+    Levels outside the grid give 0.
+
+    Parameters
+    ----------
+    joint : array_like
+        (..., n1, n2): the joint PDF ``p(x1, x2)`` at the nodes.
+    x1, x2 : array_like
+        (n1,), (n2,): the uniform nodes (model units).
+    levels : array_like
+        (m,): the levels ``a`` (x1).
+    rule : {"trapezoid", "histogram"}, optional
+        How the density between the nodes is taken (module docstring).
+
+    Returns
+    -------
+    up : numpy.ndarray
+        (..., m): ``nu+`` (crossings per unit model time).
+    down : numpy.ndarray
+        (..., m): ``nu-`` (crossings per unit model time).
+    """
     p_a = _section(np.asarray(joint, dtype=float), x1, np.asarray(levels, dtype=float), rule)
     a, b = segments(x2, rule)
     pl, pr = _ends(p_a, rule)
@@ -277,7 +446,22 @@ def gaussian_crossing_rates(mean, cov, levels) -> tuple[np.ndarray, np.ndarray]:
     3.3; the non-stationary correlated case e.g. Y. K. Lin, "Probabilistic Theory of
     Structural Dynamics" (McGraw-Hill 1967), section 9.2.
 
-    ``mean``: (2,); ``cov``: (2, 2); ``levels``: (m,); returns two (m,) arrays."""
+    Parameters
+    ----------
+    mean : array_like
+        (2,): ``(m_x, m_v)`` (model units).
+    cov : array_like
+        (2, 2): the covariance of ``(x, v)``.
+    levels : array_like
+        (m,): the levels ``a``.
+
+    Returns
+    -------
+    up : numpy.ndarray
+        (m,): ``nu+(a)`` (crossings per unit model time).
+    down : numpy.ndarray
+        (m,): ``nu-(a)`` (crossings per unit model time).
+    """
     mx, mv = (float(v) for v in mean)
     sx, sv = math.sqrt(cov[0][0]), math.sqrt(cov[1][1])
     rho = cov[0][1] / (sx * sv)
@@ -292,14 +476,38 @@ def gaussian_crossing_rates(mean, cov, levels) -> tuple[np.ndarray, np.ndarray]:
 
 # -- on result Datasets ---------------------------------------------------------------------
 def default_rule(ds: xr.Dataset) -> str:
-    """``"histogram"`` for MCS results (bins centred on the nodes), else ``"trapezoid"``."""
+    """``"histogram"`` for MCS results (bins centred on the nodes), else ``"trapezoid"``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result (its ``method`` attribute).
+
+    Returns
+    -------
+    str
+        The rule.
+    """
     return "histogram" if ds.attrs.get("method") == "mcs" else "trapezoid"
 
 
 def tail_rule(rule: str, n: int = TAIL_SPLINE_DEGREE + 1) -> str:
     """The rule of the exceedance for a result integrated with ``rule`` on ``n`` x1 nodes:
     PI's node values (``"trapezoid"``) -> :data:`TAIL_RULE` (the trapezoid rule on fewer
-    nodes than the spline needs); a histogram stays a histogram."""
+    nodes than the spline needs); a histogram stays a histogram.
+
+    Parameters
+    ----------
+    rule : {"trapezoid", "histogram"}
+        The result's rule.
+    n : int, optional
+        Number of x1 nodes.
+
+    Returns
+    -------
+    str
+        The exceedance's rule.
+    """
     return TAIL_RULE if rule == "trapezoid" and n > TAIL_SPLINE_DEGREE else rule
 
 
@@ -308,19 +516,61 @@ def _x1(ds, rule):
 
 
 def p_contact_loss(ds: xr.Dataset, rule: str | None = None) -> np.ndarray:
-    """``P(x1 < 1)`` (time,): teeth out of drive-side contact."""
+    """``P(x1 < 1)``: teeth out of drive-side contact.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result (docs/results.md) with ``pdf_x1`` over ``(time, x1)``.
+    rule : {"trapezoid", "histogram"}, optional
+        Default: :func:`default_rule` of ``ds``.
+
+    Returns
+    -------
+    numpy.ndarray
+        (time,).
+    """
     p, x, r = _x1(ds, rule)
     return cdf(p, x, [CONTACT_LEVEL], r)[:, 0]
 
 
 def p_backside_impact(ds: xr.Dataset, rule: str | None = None) -> np.ndarray:
-    """``P(x1 < -1)`` (time,): back-side contact."""
+    """``P(x1 < -1)``: back-side contact.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result (docs/results.md) with ``pdf_x1`` over ``(time, x1)``.
+    rule : {"trapezoid", "histogram"}, optional
+        Default: :func:`default_rule` of ``ds``.
+
+    Returns
+    -------
+    numpy.ndarray
+        (time,).
+    """
     p, x, r = _x1(ds, rule)
     return cdf(p, x, [BACKSIDE_LEVEL], r)[:, 0]
 
 
 def reliability_arrays(ds: xr.Dataset, levels=None, rule: str | None = None) -> dict:
-    """Every measure of :func:`add_reliability` as ``name -> (dims, values)``."""
+    """Every measure of :func:`add_reliability` as ``name -> (dims, values)``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result (docs/results.md) with ``pdf_x1`` and ``pdf_x1_x2`` over ``time``.
+    levels : array_like, optional
+        (m,): the levels of the exceedance and the crossing rates (x1); default the x1
+        nodes.
+    rule : {"trapezoid", "histogram"}, optional
+        Default: :func:`default_rule` of ``ds``.
+
+    Returns
+    -------
+    dict
+        Name -> ``(dims, values)``, the variables of :func:`add_reliability`.
+    """
     p, x, r = _x1(ds, rule)
     levels = x if levels is None else np.asarray(levels, dtype=float)
     joint = ds["pdf_x1_x2"].transpose("time", "x1", "x2").values
@@ -372,7 +622,23 @@ def add_reliability(ds: xr.Dataset, levels=None, rule: str | None = None) -> xr.
     contact_loss_per_period(time)``, ``contact_loss_last_period`` (scalar, by
     :func:`events_per_period`), ``x1_quantile(time, quantile)``, ``x1_mean, x1_std,
     x1_rms(time)``; CF ``long_name``/``units`` on each; attribute ``reliability_rule``.
-    Measures ``ds`` already holds are replaced (the MCS's ``*_counted`` ones are kept)."""
+    Measures ``ds`` already holds are replaced (the MCS's ``*_counted`` ones are kept).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result (docs/results.md) with ``pdf_x1`` and ``pdf_x1_x2`` over ``time``.
+    levels : array_like, optional
+        (m,): the levels (x1); default the x1 nodes.
+    rule : {"trapezoid", "histogram"}, optional
+        Default: :func:`default_rule` of ``ds``.
+
+    Returns
+    -------
+    xarray.Dataset
+        A new Dataset, ``ds`` with the measures and the coordinates ``level``, ``quantile``,
+        ``regime``.
+    """
     rule = rule or default_rule(ds)
     # measures already there (gearpi.api.solve adds them) are replaced, levels and all
     ds = ds.drop_vars([n for n in (*_ATTRS, "level", "quantile") if n in ds.variables])
@@ -398,7 +664,22 @@ def events_per_period(rate, time, t_p: float) -> float:
     do not cover a whole period (need ``time[0] <= T - t_p`` and at least 3 samples in it).
     For a periodic response this is the mean number of events per period. Its accuracy is
     that of the time sampling: with 21 saves over the period the linear model's count is
-    1.5 % below the converged integral (the square-wave stiffness puts kinks in the rate)."""
+    1.5 % below the converged integral (the square-wave stiffness puts kinks in the rate).
+
+    Parameters
+    ----------
+    rate : array_like
+        (time,): the rate ``nu(t)`` (per unit model time).
+    time : array_like
+        (time,): the save times (model time, sorted).
+    t_p : float
+        The mesh period (model time).
+
+    Returns
+    -------
+    float
+        The expected number of crossings in the last period, or ``nan``.
+    """
     t = np.asarray(time, dtype=float)
     r = np.asarray(rate, dtype=float)
     start = t[-1] - t_p

@@ -26,9 +26,30 @@ from ..first_passage import FP_ABOVE, FP_BELOW, FP_CONTACT
 
 
 def survival_weights(nodes: np.ndarray, code: int, level: float) -> np.ndarray:
-    """Fraction ``w_i`` (n1,) of node i's cell outside the event region (1: safe, 0: in the
-    region). ``nodes``: the uniform x1 nodes of the box; ``code``: FP_BELOW (``x1 < level``),
-    FP_ABOVE (``x1 > level``) or FP_CONTACT (``x1 <= level``, every path armed)."""
+    """Fraction ``w_i`` of node i's cell outside the event region (1: safe, 0: in the region).
+
+    Node i's cell is ``[x_i - h/2, x_i + h/2]`` clipped to the box (module docstring).
+
+    Parameters
+    ----------
+    nodes : array_like
+        (n1,): the uniform x1 nodes of the box (half-backlash units), n1 >= 2.
+    code : int
+        FP_BELOW (``x1 < level``), FP_ABOVE (``x1 > level``) or FP_CONTACT (``x1 <= level``,
+        every path armed) of :mod:`gearpi.first_passage`.
+    level : float
+        The event level (x1, half-backlash units).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n1,) in [0, 1].
+
+    Raises
+    ------
+    ValueError
+        ``code`` is not an event (FP_NONE).
+    """
     x = np.asarray(nodes, dtype=float)
     h = x[1] - x[0]
     lo = np.maximum(x - 0.5 * h, x[0])
@@ -46,8 +67,17 @@ def survival_weights(nodes: np.ndarray, code: int, level: float) -> np.ndarray:
 class Absorber:
     """The event region of one PI run on its current box (weights rebuilt when the box moves).
 
-    ``wz`` (S,), ``w2`` (n2,): trapezoid weights of the slices and of x2 (the engine's
-    :class:`~gearpi.pi.solver.Marginals`)."""
+    Called on the density after each step (:meth:`__call__`); ``wz`` (S,), ``w2`` (n2,):
+    trapezoid weights of the slices and of x2 (the engine's
+    :class:`~gearpi.pi.solver.Marginals`).
+
+    Parameters
+    ----------
+    code : int
+        The event code (:func:`survival_weights`).
+    level : float
+        The event level (x1, half-backlash units).
+    """
 
     def __init__(self, code: int, level: float):
         self.code, self.level = code, level
@@ -55,6 +85,18 @@ class Absorber:
         self._w = None
 
     def weights(self, a1) -> np.ndarray:
+        """:func:`survival_weights` of the x1 axis ``a1`` (cached while the axis stays).
+
+        Parameters
+        ----------
+        a1 : gearpi.grid.Axis
+            The x1 axis the density lives on now (the engine's box).
+
+        Returns
+        -------
+        numpy.ndarray
+            (n1,) in [0, 1].
+        """
         key = (a1.min, a1.max, a1.n)
         if key != self._key:
             self._key, self._w = key, survival_weights(a1.nodes, self.code, self.level)
@@ -62,8 +104,22 @@ class Absorber:
 
     def __call__(self, p: np.ndarray, a1, w1: np.ndarray, w2: np.ndarray,
                  wz: np.ndarray) -> float:
-        """Apply to ``p`` (S, n1, n2) on the x1 axis ``a1`` (weights ``w1`` (n1,), ``w2``
-        (n2,), ``wz`` (S,)); returns the removed mass (probability)."""
+        """Remove the density in the event region from ``p`` (in place): ``p <- p w``.
+
+        Parameters
+        ----------
+        p : numpy.ndarray
+            (S, n1, n2): the density's slices (model units), changed in place.
+        a1 : gearpi.grid.Axis
+            The x1 axis of ``p`` (the engine's box).
+        w1, w2, wz : numpy.ndarray
+            Trapezoid weights of x1 (n1,), x2 (n2,) and the slices (S,).
+
+        Returns
+        -------
+        float
+            The removed mass ``m_k`` (probability).
+        """
         w = self.weights(a1)
         cut = np.flatnonzero(w < 1.0)
         if cut.size == 0:
@@ -76,11 +132,28 @@ class Absorber:
 
 
 def pi_setup(engine) -> Absorber | None:
-    """The :class:`Absorber` of ``engine`` (a :class:`~gearpi.pi.solver.PIEngine` just
-    built; None without ``[first_passage]``): absorbs the initial density's mass in the
-    region (``initial``, the atom ``P(T = 0)``) and adds ``first_passage`` to the step
-    history. contact_loss needs every path armed at t = 0: an initial mass at ``x1 <= 1``
-    above :data:`~gearpi.first_passage.CONTACT_ARMED_TOL` is a :class:`ConfigError`."""
+    """The :class:`Absorber` of ``engine``, applied once to its initial density.
+
+    Absorbs the initial density's mass in the region (the absorber's ``initial``, the atom
+    ``P(T = 0)``) and adds ``first_passage`` to the engine's step history. contact_loss
+    needs every path armed at t = 0.
+
+    Parameters
+    ----------
+    engine : gearpi.pi.solver.PIEngine
+        The engine, just built (its density ``p`` is changed in place).
+
+    Returns
+    -------
+    Absorber or None
+        None without ``[first_passage]``.
+
+    Raises
+    ------
+    ConfigError
+        contact_loss with an initial mass at ``x1 <= 1`` above
+        :data:`~gearpi.first_passage.CONTACT_ARMED_TOL`.
+    """
     from ..config import ConfigError
     from ..first_passage import CONTACT_ARMED_TOL, FP_NONE, event_code
 
@@ -102,7 +175,26 @@ def pi_setup(engine) -> Absorber | None:
 
 
 def add_to_result(ab: Absorber, ds, problem, history: dict):
-    """The survival, density and hazard of a PI run into its result ``ds`` (returned)."""
+    """The survival, density and hazard of a PI run into its result ``ds``.
+
+    Parameters
+    ----------
+    ab : Absorber
+        The run's absorber (:func:`pi_setup`), with its ``initial`` mass.
+    ds : xarray.Dataset
+        The run's result (:func:`gearpi.pi.result.assemble`).
+    problem : Problem
+        The run.
+    history : dict
+        The engine's step history: ``"t"`` (step end times, model time) and
+        ``"first_passage"`` (the mass removed at each step).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds`` with the first-passage variables of
+        :func:`gearpi.first_passage.add_to_result` (over the step times from 0, model time).
+    """
     from ..first_passage import add_to_result as put
     from ..first_passage import pi_survival
 

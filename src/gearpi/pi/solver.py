@@ -90,10 +90,24 @@ def _openblas_controls() -> tuple:
 
 @contextmanager
 def blas_threads(n: int):
-    """Limit OpenBLAS to ``n`` threads inside the block (restored after). A PI step calls BLAS
-    for products of a few MFLOP at most (the 31 x 31 filter kernel, marginals); with more
-    than one thread OpenBLAS's idle workers spin after every call and took the cores from the
-    numba kernels that follow (measured: pullback 2x slower inside a run than alone)."""
+    """Limit OpenBLAS to ``n`` threads inside the block (restored after).
+
+    A PI step calls BLAS for products of a few MFLOP at most (the 31 x 31 filter kernel,
+    marginals); with more than one thread OpenBLAS's idle workers spin after every call and
+    took the cores from the numba kernels that follow (measured: pullback 2x slower inside
+    a run than alone). Every OpenBLAS loaded in the process is limited (Linux; elsewhere the
+    block runs unchanged).
+
+    Parameters
+    ----------
+    n : int
+        Number of BLAS threads inside the block.
+
+    Yields
+    ------
+    None
+        Control to the block.
+    """
     ctl = _openblas_controls()
     old = [get() for get, _ in ctl]
     for _, put in ctl:
@@ -138,7 +152,18 @@ class FirstOrderZ:
         self.faces = ("x3_lo", "x3_hi")
 
     def kernel(self, h):
-        """The :class:`~gearpi.pi.kernel.Kernel1D` of ``Z(h)`` (cached)."""
+        """The :class:`~gearpi.pi.kernel.Kernel1D` of ``Z(h)`` on the x3 nodes (cached).
+
+        Parameters
+        ----------
+        h : float
+            The half step (model time).
+
+        Returns
+        -------
+        Kernel1D
+            The Gaussian transition of x3 over ``h`` (:func:`~gearpi.pi.kernel.gaussian_kernel`).
+        """
         def build():
             Phi, Q = self.flt.transition(h)
             return gaussian_kernel(self.z, Phi[0, 0], Q[0, 0])
@@ -146,6 +171,27 @@ class FirstOrderZ:
         return self.kernels.get(round(h, KERNEL_KEY_DIGITS), build)
 
     def apply(self, t, h, src, dst, slice_mass):
+        """``dst = Z(h) src`` on the slices: the kernel ``K`` (n3, n3) along the x3 slices.
+
+        Parameters
+        ----------
+        t : float
+            The time (model time; the transition does not depend on it).
+        h : float
+            The half step (model time).
+        src : numpy.ndarray
+            Shape (S, n1, n2), ``S = n3``, the density's slices.
+        dst : numpy.ndarray
+            Shape (S, n1, n2), overwritten with the result.
+        slice_mass : numpy.ndarray
+            Shape (S,), the (x1, x2) mass of each slice of ``src``.
+
+        Returns
+        -------
+        dict
+            ``{"x3_lo": mass lost, "x3_hi": mass lost}``: the probability leaving through
+            the x3 faces (the kernel's exact out-fractions).
+        """
         k = self.kernel(h)
         np.matmul(k.K, src.reshape(src.shape[0], -1), out=dst.reshape(dst.shape[0], -1))
         return {"x3_lo": float(k.lo @ slice_mass), "x3_hi": float(k.hi @ slice_mass)}
@@ -161,12 +207,40 @@ class WhiteZ:
         self.set_box(grid["x1"], grid["x2"])
 
     def set_box(self, a1, a2) -> None:
-        """The (x1, x2) axes the density lives on now (the engine's adaptive box)."""
+        """Set the (x1, x2) axes the density lives on now (the engine's adaptive box).
+
+        Parameters
+        ----------
+        a1, a2 : gearpi.grid.Axis
+            The x1 and x2 axes.
+        """
         self.x2 = a2.nodes
         self.w1 = a1.weights
         self.box_key = round(a2.h, KERNEL_KEY_DIGITS)  # the kernel depends on the spacing only
 
     def apply(self, t, h, src, dst, slice_mass):
+        """``dst = Z(h) src``: ``x2 <- x2 + N(0, v)``, ``v`` the noise variance over
+        ``[t, t + h]`` (:func:`~gearpi.model.gear.white_noise_variance`).
+
+        Parameters
+        ----------
+        t : float
+            The start of the half step (model time; case B's variance depends on it).
+        h : float
+            The half step (model time).
+        src : numpy.ndarray
+            Shape (1, n1, n2), the density.
+        dst : numpy.ndarray
+            Shape (1, n1, n2), overwritten with the result.
+        slice_mass : numpy.ndarray or None
+            Not used (the interface of the filters' operators).
+
+        Returns
+        -------
+        dict
+            ``{"x2_lo": mass lost, "x2_hi": mass lost}``: the probability leaving through
+            the x2 faces (the kernel's exact out-fractions).
+        """
         v = white_noise_variance(t, h, self.gp)
         k = self.kernels.get((round(v, KERNEL_KEY_DIGITS + 3), self.box_key),
                              lambda: gaussian_kernel(self.x2, 1.0, v))
@@ -177,8 +251,21 @@ class WhiteZ:
 
 
 def make_z_operator(grid: Grid, problem: Problem):
-    """The ``Z(h)`` operator of ``problem``'s noise on ``grid``: :class:`WhiteZ`,
-    :class:`FirstOrderZ` or the 4D system's :class:`~gearpi.pi.kernel2d.SecondOrderZ`."""
+    """The ``Z(h)`` operator of ``problem``'s noise on ``grid``.
+
+    Parameters
+    ----------
+    grid : Grid
+        The run's grid (2D, 3D or 4D).
+    problem : Problem
+        The run: its noise filter (and, for white noise, the gear's numbers).
+
+    Returns
+    -------
+    WhiteZ, FirstOrderZ or SecondOrderZ
+        :class:`WhiteZ` (white noise), :class:`FirstOrderZ` (first-order filter) or the 4D
+        system's :class:`~gearpi.pi.kernel2d.SecondOrderZ`.
+    """
     flt = problem.noise
     if flt.n_states == 0:
         return WhiteZ(grid, problem.gear.params())
@@ -191,7 +278,21 @@ def make_z_operator(grid: Grid, problem: Problem):
 
 # -- the state --------------------------------------------------------------------------------
 def slice_values(grid: Grid, flt) -> np.ndarray:
-    """Frozen F_s of every slice (S,): the filter output's node value (0 for white noise)."""
+    """Frozen F_s of every slice: the filter output's node value (0 for white noise).
+
+    Parameters
+    ----------
+    grid : Grid
+        The run's grid.
+    flt : NoiseFilter
+        The noise filter (``n_states`` 0, 1 or 2).
+
+    Returns
+    -------
+    numpy.ndarray
+        (S,): ``S = 1`` (white noise), ``n3`` (the x3 nodes) or ``n3 * n4`` (the x4 nodes,
+        slice ``s = i3 * n4 + i4``).
+    """
     if flt.n_states == 0:
         return np.zeros(1)
     if flt.n_states == 1:
@@ -200,7 +301,22 @@ def slice_values(grid: Grid, flt) -> np.ndarray:
 
 
 def initial_density(problem: Problem, grid: Grid) -> np.ndarray:
-    """Eq. (20) for (x1, x2) times the filter's stationary density, (S, n1, n2), at nodes."""
+    """The initial PDF at the nodes: eq. (20) for (x1, x2) times the filter's stationary
+    density.
+
+    Parameters
+    ----------
+    problem : Problem
+        The run (a Config is turned into one): ``initial_mean``, ``initial_std`` (model
+        units) and the noise filter.
+    grid : Grid
+        The run's grid.
+
+    Returns
+    -------
+    numpy.ndarray
+        (S, n1, n2), C-contiguous, not normalised on the grid (the engine does that).
+    """
     problem = as_problem(problem)
     m, s = problem.initial_mean, problem.initial_std
     x1, x2 = grid["x1"].nodes, grid["x2"].nodes
@@ -236,20 +352,77 @@ class Marginals:
         self.set_box(self.grid["x1"], self.grid["x2"])
 
     def set_box(self, a1, a2) -> None:
-        """Weights of the (x1, x2) axes the density lives on now (the adaptive box)."""
+        """Set the weights of the (x1, x2) axes the density lives on now (the adaptive box).
+
+        Parameters
+        ----------
+        a1, a2 : gearpi.grid.Axis
+            The x1 and x2 axes.
+        """
         self.w["x1"], self.w["x2"] = a1.weights, a2.weights
         self.w12 = np.outer(self.w["x1"], self.w["x2"]).ravel()
 
     def slice_mass(self, p):
+        """The (x1, x2) mass of each slice.
+
+        Parameters
+        ----------
+        p : numpy.ndarray
+            (S, n1, n2): the density's slices on the current box.
+
+        Returns
+        -------
+        numpy.ndarray
+            (S,).
+        """
         return p.reshape(p.shape[0], -1) @ self.w12
 
     def mass(self, p) -> float:
+        """The total mass (probability on the grid, trapezoid rule on every axis).
+
+        Parameters
+        ----------
+        p : numpy.ndarray
+            (S, n1, n2): the density's slices on the current box.
+
+        Returns
+        -------
+        float
+            The mass.
+        """
         return float(self.wz @ self.slice_mass(p))
 
     def joint(self, p):
+        """The joint PDF of (x1, x2): the slices integrated over the filter axes.
+
+        Parameters
+        ----------
+        p : numpy.ndarray
+            (S, n1, n2): the density's slices on the current box.
+
+        Returns
+        -------
+        numpy.ndarray
+            (n1, n2).
+        """
         return np.tensordot(self.wz, p, axes=1)
 
     def all(self, p) -> tuple[dict, np.ndarray]:
+        """Every marginal and the joint PDF of (x1, x2).
+
+        Parameters
+        ----------
+        p : numpy.ndarray
+            (S, n1, n2): the density's slices on the current box.
+
+        Returns
+        -------
+        marginals : dict
+            Axis name -> marginal PDF on its nodes: ``"x1"`` (n1,), ``"x2"`` (n2,) and the
+            filter's ``"x3"`` (n3,), ``"x4"`` (n4,).
+        joint : numpy.ndarray
+            (n1, n2): the joint PDF of (x1, x2).
+        """
         j = self.joint(p)
         out = {"x1": j @ self.w["x2"], "x2": self.w["x1"] @ j}
         sm = self.slice_mass(p)
@@ -264,7 +437,18 @@ class Marginals:
 
 
 def box_spec(box) -> np.ndarray:
-    """``(x1min, h1, x2min, h2)`` of a box ``(x1 axis, x2 axis)`` for :func:`pullback`."""
+    """``(x1min, h1, x2min, h2)`` of a box for :func:`~gearpi.pi.pullback.pullback`.
+
+    Parameters
+    ----------
+    box : tuple of gearpi.grid.Axis
+        ``(x1 axis, x2 axis)``.
+
+    Returns
+    -------
+    numpy.ndarray
+        (4,) float64: the first node and the spacing of x1, then of x2 (model units).
+    """
     a1, a2 = box
     return np.array([a1.min, a1.h, a2.min, a2.h])
 
@@ -328,6 +512,21 @@ class PIEngine:
 
     # -- operators on the state ------------------------------------------------------------
     def z_step(self, t: float, h: float) -> dict:
+        """``Z(h)`` on the density (the noise's half step, from ``p`` into ``q``, then swapped).
+
+        Parameters
+        ----------
+        t : float
+            The start of the half step (model time).
+        h : float
+            The half step (model time; merged half steps: their sum).
+
+        Returns
+        -------
+        dict
+            Face -> probability lost through it (the operator's faces: :meth:`WhiteZ.apply`,
+            :meth:`FirstOrderZ.apply`, :meth:`~gearpi.pi.kernel2d.SecondOrderZ.apply`).
+        """
         t0 = time.perf_counter()
         if self.active:
             losses = self.active.z_step(self, t, h)
@@ -338,8 +537,24 @@ class PIEngine:
         return losses
 
     def x_step(self, t: float, dt: float) -> dict:
-        """The gear step: prefilter, then pull the nodes of the next box (the current one, or
-        :func:`~gearpi.pi.box.next_box` with ``adapt_box``) back into the current spline."""
+        """``X(dt)``, the gear step: prefilter, then pull the nodes of the next box (the
+        current one, or :func:`~gearpi.pi.box.next_box` with ``adapt_box``) back into the
+        current spline.
+
+        Parameters
+        ----------
+        t : float
+            The start of the step (model time).
+        dt : float
+            The step (model time).
+
+        Returns
+        -------
+        dict
+            Face -> probability lost through it: the advective losses through the x faces
+            (:func:`~gearpi.pi.losses.advective_losses`) and, when the box moves, the mass
+            trimmed off (:func:`~gearpi.pi.losses.trim_losses`).
+        """
         t0 = time.perf_counter()
         opt = self.problem.pi
         Lb, kb, Lf, kf = step_constants(t, dt, self.fs, self.gp, opt.substeps, opt.chain,
@@ -362,12 +577,28 @@ class PIEngine:
         return losses
 
     def set_box(self, box) -> None:
+        """Move the density's (x1, x2) axes to ``box`` (the weights and the operators with it).
+
+        Parameters
+        ----------
+        box : tuple of gearpi.grid.Axis
+            ``(x1 axis, x2 axis)``.
+        """
         self.box = box
         self.red.set_box(*box)
         if hasattr(self.zop, "set_box"):
             self.zop.set_box(*box)
 
     def native_marginals(self) -> tuple[np.ndarray, np.ndarray]:
+        """The x1 and x2 marginals on the nodes of the current box.
+
+        Returns
+        -------
+        pdf_x1 : numpy.ndarray
+            (n1,) on the box's x1 nodes.
+        pdf_x2 : numpy.ndarray
+            (n2,) on the box's x2 nodes.
+        """
         if self.active:
             return self.active.marginals(self)
         j = self.red.joint(self.p)
@@ -390,8 +621,22 @@ class PIEngine:
                         noise)
 
     def finish_step(self, t1: float, dt: float, m_before: float, losses: dict) -> None:
-        """Clip negatives (not with ``[first_passage]``: the signed ringing at the cut keeps its
-        mass), renormalise to ``m_before - losses``, record the step."""
+        """Finish a step: absorb the event region (``[first_passage]``), clip negatives (not
+        with ``[first_passage]``: the signed ringing at the cut keeps its mass), renormalise
+        to ``m_before - losses``, record the step in :attr:`history`.
+
+        Parameters
+        ----------
+        t1 : float
+            The step's end (model time).
+        dt : float
+            The step (model time).
+        m_before : float
+            The mass before the step.
+        losses : dict
+            Face -> probability lost through it in the step (``"dropped"`` is added with the
+            active set).
+        """
         t0 = time.perf_counter()
         # [first_passage]: the event region's probability removed (pi.absorb), and, on the
         # dense engine, no clipping: the cut density's spline rings at the level, and clipping
@@ -438,12 +683,28 @@ class PIEngine:
     # -- the run -----------------------------------------------------------------------------
     @_single_threaded_blas
     def run(self, progress: bool = True, checkpoint=None, on_save=None) -> xr.Dataset:
-        """Evolve to the last save time. ``checkpoint``: a :class:`gearpi.checkpoint.
-        Checkpointer` (or None): the state after each step is offered to it, and a run it
-        resumes continues bit-identically to an uninterrupted one. ``on_save(saved_t,
-        saved)``: called after each save (not the one at t = 0) with the lists of saved times
-        and :func:`~gearpi.pi.result.snapshot` s, which it may shorten; True ends the run there
-        (:func:`gearpi.pi.stationary.solve_pi_stationary`)."""
+        """Evolve to the last save time (OpenBLAS single-threaded meanwhile,
+        :func:`blas_threads`).
+
+        Parameters
+        ----------
+        progress : bool
+            Show a progress bar (in mesh periods t_p).
+        checkpoint : Checkpointer, optional
+            A :class:`gearpi.checkpoint.Checkpointer`: the state after each step is offered
+            to it, and a run it resumes continues bit-identically to an uninterrupted one.
+        on_save : callable, optional
+            ``on_save(saved_t, saved)``: called after each save (not the one at t = 0) with
+            the lists of saved times (model time) and :func:`~gearpi.pi.result.snapshot` s,
+            which it may shorten; True ends the run there
+            (:func:`gearpi.pi.stationary.solve_pi_stationary`).
+
+        Returns
+        -------
+        xarray.Dataset
+            The result (:func:`gearpi.pi.result.assemble`; with ``[first_passage]`` its
+            survival, density and hazard, :func:`gearpi.pi.absorb.add_to_result`).
+        """
         sched = Schedule(self.problem, self.grid["x1"].nodes)
         x1_now = lambda: self.box[0].nodes  # noqa: E731 - the adaptive box moves the nodes
 
