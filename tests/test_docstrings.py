@@ -14,7 +14,7 @@ import typer
 from numpydoc.validate import validate  # the dev extra: a missing numpydoc must not pass
 
 #: modules whose public functions (and the public methods and properties of their public
-#: classes) are checked. Still to be added: first_passage, mcs.stationary. The typer
+#: classes) are checked: every module of the package that defines functions. The typer
 #: commands of gearpi.cli are not checked (:func:`_typer_commands`).
 MODULES = (
     "gearpi.analysis",
@@ -67,6 +67,8 @@ MODULES = (
     "gearpi.pi.stationary",
     "gearpi.reliability",
     "gearpi.cli",
+    "gearpi.first_passage",
+    "gearpi.mcs.stationary",
 )
 #: GL08 no docstring; PR01 a parameter not documented, PR02 a documented parameter that does
 #: not exist, PR03 parameters out of order, PR07 a parameter without description, PR10 no

@@ -57,7 +57,23 @@ CONTACT_ARMED_TOL = 1e-9
 
 def event_code(problem) -> tuple[int, float]:
     """``(code, level)`` of ``problem.first_passage`` (a :class:`~gearpi.problem.Problem`'s;
-    ``(FP_NONE, nan)`` when absent)."""
+    ``(FP_NONE, nan)`` when absent).
+
+    Parameters
+    ----------
+    problem : Problem
+        The run; its ``first_passage`` (a ``[first_passage]`` table, or None) is read.
+
+    Returns
+    -------
+    code : int
+        :data:`FP_NONE`, :data:`FP_BELOW` (``"below"``, ``"back_impact"``),
+        :data:`FP_ABOVE` (``"above"``) or :data:`FP_CONTACT` (``"contact_loss"``): the
+        event code of the kernels.
+    level : float
+        The level of x1 (over half the backlash): the event's ``level``, -1 for
+        ``"back_impact"``, 1 for ``"contact_loss"``; NaN without ``[first_passage]``.
+    """
     fp = problem.first_passage
     if fp is None:
         return FP_NONE, math.nan
@@ -69,7 +85,19 @@ def event_code(problem) -> tuple[int, float]:
 
 
 def event_label(problem) -> str:
-    """A one-line description of the event, e.g. ``"x1 < -1 (back_impact)"``."""
+    """A one-line description of the event, e.g. ``"x1 < -1 (back_impact)"``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The run, with a ``[first_passage]`` table (``problem.first_passage`` not None).
+
+    Returns
+    -------
+    str
+        The event region of x1 (over half the backlash) and the event's name, e.g.
+        ``"x1 > 0.5 (above)"`` or ``"x1 crossing 1 downwards (contact_loss)"``.
+    """
     code, a = event_code(problem)
     if code == FP_CONTACT:
         return f"x1 crossing {a:g} downwards (contact_loss)"
@@ -80,7 +108,26 @@ def wilson_interval(k, n, confidence: float = CONFIDENCE) -> tuple[np.ndarray, n
     """Wilson score interval of a binomial proportion ``k / n`` (arrays broadcast): bounds
     ``(c -+ w)`` with ``c = (p + z^2 / 2n) / (1 + z^2 / n)``,
     ``w = z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n)``, ``z`` the normal quantile
-    of ``(1 + confidence) / 2``. NaN where ``n = 0``."""
+    of ``(1 + confidence) / 2``. NaN where ``n = 0``.
+
+    Parameters
+    ----------
+    k : array_like
+        Successes (counts, ``0 <= k <= n``).
+    n : array_like
+        Trials (counts; broadcast with ``k``).
+    confidence : float, optional
+        Two-sided confidence of the interval, in (0, 1).
+
+    Returns
+    -------
+    lower : numpy.ndarray
+        Lower bounds of the proportion (float, the broadcast shape of ``k`` and ``n``), in
+        [0, 1]; exactly 0 where ``k <= 0``, NaN where ``n = 0``.
+    upper : numpy.ndarray
+        Upper bounds (same shape), in [0, 1]; exactly 1 where ``k >= n``, NaN where
+        ``n = 0``.
+    """
     from scipy.stats import norm
 
     k, n = np.asarray(k, dtype=float), np.asarray(n, dtype=float)
@@ -123,7 +170,26 @@ def pi_survival(times, initial_absorbed: float, absorbed) -> tuple[dict, dict]:
     """PI's variables ``(data_vars, coords)`` over ``fp_time`` = (0, step times) (n + 1,):
     ``S_0 = 1 - initial_absorbed``, ``S_k = S_{k-1} - absorbed_k`` (the probability removed
     from the event region at step k, ``step_first_passage``). Probability lost through the
-    grid's faces is not an event: it counts as surviving (``step_loss`` gives it)."""
+    grid's faces is not an event: it counts as surviving (``step_loss`` gives it).
+
+    Parameters
+    ----------
+    times : array_like (n + 1,)
+        ``fp_time``: 0, then the step times (model time, increasing).
+    initial_absorbed : float
+        Probability in the event region at t = 0 (removed before the first step):
+        ``1 - S(0)``.
+    absorbed : array_like (n,)
+        Probability removed from the event region at each step (``step_first_passage``).
+
+    Returns
+    -------
+    data_vars : dict
+        ``name -> (("fp_time",), values (n + 1,))`` for ``survival`` (dimensionless),
+        ``first_passage_density`` and ``hazard`` (per unit model time; NaN at ``t_0``).
+    coords : dict
+        ``{"fp_time": times}`` (float, (n + 1,), model time).
+    """
     s = (1.0 - initial_absorbed) - np.concatenate([[0.0], np.cumsum(absorbed)])
     return _vars(times, s, {})
 
@@ -131,7 +197,30 @@ def pi_survival(times, initial_absorbed: float, absorbed) -> tuple[dict, dict]:
 def mcs_survival(times, counts, n: int, confidence: float = CONFIDENCE) -> tuple[dict, dict]:
     """MCS's variables ``(data_vars, coords)`` over ``fp_time`` (n_steps + 1,) from
     ``counts[k]``, the paths whose first passage is at ``t_k`` (int, (n_steps + 1,)), of
-    ``n`` paths: survival, density, hazard and their Wilson bands (module docstring)."""
+    ``n`` paths: survival, density, hazard and their Wilson bands (module docstring).
+
+    Parameters
+    ----------
+    times : array_like (n_steps + 1,)
+        ``fp_time``: 0, then the step times (model time, increasing).
+    counts : array_like of int (n_steps + 1,)
+        Paths whose first passage is at each ``t_k`` (index 0: the paths that start in the
+        event region).
+    n : int
+        Paths in all.
+    confidence : float, optional
+        Two-sided confidence of the Wilson bands.
+
+    Returns
+    -------
+    data_vars : dict
+        ``name -> (("fp_time",), values (n_steps + 1,))`` for ``survival``,
+        ``survival_lower``, ``survival_upper`` (dimensionless), ``first_passage_density``,
+        ``hazard``, ``hazard_lower``, ``hazard_upper`` (per unit model time; NaN at
+        ``t_0``) and ``first_passage_count`` (int, the ``counts``).
+    coords : dict
+        ``{"fp_time": times}`` (float, (n_steps + 1,), model time).
+    """
     counts = np.asarray(counts, dtype=np.int64)
     done = np.cumsum(counts)
     s = 1.0 - done / n
@@ -146,11 +235,36 @@ def mcs_survival(times, counts, n: int, confidence: float = CONFIDENCE) -> tuple
 
 
 def add_to_result(ds, problem, data_vars: dict, coords: dict, initial: float):
-    """Put the first-passage variables into the result ``ds`` (in place, returned), with
+    """Put the first-passage variables into the result ``ds`` (returned), with
     their attributes and ``fp_event``, ``fp_rule``, ``fp_initial`` (= 1 - S(0)),
     ``fp_mean_time``, ``fp_mean_time_stderr``, ``fp_tail_rate`` (:func:`mean_time_to_event`,
     model time; nan when the run is shorter than :data:`RATE_PERIODS` periods or ``S`` does
-    not decay over them)."""
+    not decay over them).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The run's result.
+    problem : Problem
+        The run, with a ``[first_passage]`` table; its ``t_p`` (model time) sets the periods
+        of the tail's rate.
+    data_vars : dict
+        ``name -> (dims, values)`` over ``fp_time``, with ``survival``
+        (:func:`pi_survival`, :func:`mcs_survival`).
+    coords : dict
+        ``{"fp_time": times}`` (model time, (n + 1,)).
+    initial : float
+        Probability in the event region at t = 0 (``1 - S(0)``), the ``fp_initial``
+        attribute.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds`` with the coordinate ``fp_time``, the variables of ``data_vars`` (with
+        ``long_name`` and ``units``) and the ``fp_*`` attributes (a new Dataset: ``ds``
+        itself is not changed). ``fp_mean_time``, ``fp_mean_time_stderr`` are in model
+        time, ``fp_tail_rate`` per unit model time.
+    """
     ds = ds.assign_coords(coords)
     ds["fp_time"].attrs.update(long_name="step times of the first-passage variables (model "
                                          "time)", units="1")

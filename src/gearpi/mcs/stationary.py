@@ -164,7 +164,43 @@ def solve_mcs_stationary(problem: Problem, *, progress: bool = True,
                          step_times=None, checkpoint=None) -> xr.Dataset:
     """MCS run to the periodic steady state of ``problem`` (module docstring; options as
     :func:`gearpi.mcs.solve_mcs`, without ``step_times``; no checkpoints yet: a checkpoint
-    control without a folder still stops the run on SIGINT/SIGTERM between periods)."""
+    control without a folder still stops the run on SIGINT/SIGTERM between periods).
+
+    Parameters
+    ----------
+    problem : Problem
+        The run, with ``[time] end = "stationary"`` (a Config is turned into one).
+    progress : bool, optional
+        Show a progress bar over the mesh periods (``t_p``).
+    workers : int, optional
+        Run on a loopback dask LocalCluster of this many single-threaded processes.
+    scheduler : str, optional
+        Run on the dask cluster at this address.
+    step_times : None
+        Refused: the schedule is PI's fixed one, period by period.
+    checkpoint : Checkpointer, optional
+        Only one without a folder (the stop-on-signal control, checked between periods):
+        the samples' states and the convergence history are not saved.
+
+    Returns
+    -------
+    xarray.Dataset
+        The result (method ``"mcs"``) at the save times of the final mesh period (1 or
+        ``save_phases + 1`` of them, model time), PDFs on the grid in model units, with the
+        convergence record (``stationary_*`` variables over ``period`` and attributes,
+        :meth:`gearpi.stationary.Convergence.annotate`); with ``[first_passage]`` the
+        survival, density and hazard over the whole run's step times from t = 0
+        (``fp_time``, model time).
+
+    Raises
+    ------
+    ValueError
+        ``step_times`` is given.
+    CheckpointRefused
+        A checkpoint with a folder.
+    RuntimeError
+        A first passage counted at a period's start (an inconsistent segment).
+    """
     if step_times is not None:
         raise ValueError('step_times: not with time.end = "stationary" (the schedule is '
                          "PI's fixed one, period by period)")
