@@ -184,13 +184,6 @@ def test_event_stepping_refuses_the_options():
 
 
 # -- case C chains ----------------------------------------------------------------------------
-def test_active_set_refuses_substeps():
-    # the active set's tile pullback (gearpi.pi.active) takes one RK4 step per gear step: with
-    # sub-steps it would silently run a different chain, so the pair is refused
-    with pytest.raises(ValueError, match="active_threshold"):
-        load_config(PAPER_TOML, ["pi.active_threshold=1e-8", "pi.substeps=2"])
-
-
 def test_chain_factors_reduce_to_frozen():
     """Both chains are the frozen one at lambda = 0 and for a frozen filter (gamma = 0);
     the bridge's factors are the OU's conditional law given the midpoint value."""

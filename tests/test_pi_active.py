@@ -26,7 +26,10 @@ WHITE = ("noise.preset='none'", "noise.kind='white'", "grid.x1={min=-2.5, max=3.
 CASES = {"3D": GRID_3D, "3D-event": (*GRID_3D, "pi.stepping='event'"),
          "3D-adaptive": (*GRID_3D, "pi.stepping='adaptive'"),
          "3D-caseD-box": (*GRID_3D, "model.case='D'", "pi.adapt_box=true"),
-         "4D": GRID_4D, "2D": WHITE}
+         "4D": GRID_4D, "2D": WHITE,
+         # sub-steps: the tile pullback shares the dense one's departure points
+         # (gearpi.pi.pullback.departures), so it runs the same chain
+         "3D-substeps": (*GRID_3D, "pi.substeps=2")}
 
 
 def _pair(sets, thr):

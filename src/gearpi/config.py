@@ -577,10 +577,6 @@ class Config(_Section):
             raise ValueError("pi.substeps > 1 or pi.chain != 'frozen' with pi.stepping = "
                              "'event': the event pullback splits one frozen RK4 step at the "
                              "kink and has neither; use stepping = 'fixed' or 'adaptive'")
-        if self.pi.substeps > 1 and self.pi.active_threshold:
-            raise ValueError("pi.substeps > 1 with pi.active_threshold: the active set's "
-                             "tile pullback takes one RK4 step per gear step; use one of "
-                             "the two")
 
     def _resolvable_times(self):
         """Save times (and 0) closer than the schedule's resolution would be merged into one

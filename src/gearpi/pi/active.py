@@ -51,12 +51,12 @@ import time
 import numba as nb
 import numpy as np
 
-from ..model.gear import backlash, backlash_region
-from .pullback import MODE_EVENT, MODE_NEWTON, _newton_inverse, event_inverse, rk4_frozen
+from ..model.gear import backlash
+from .pullback import departures
 from .spline import PAD, PAD_LO, PREFILTER_ROWS, spline_cells, spline_gather
 
 #: bumped with every change to the kernels :func:`pullback_active` inlines (module docstring)
-INLINED_KERNELS_REVISION = 1
+INLINED_KERNELS_REVISION = 2
 #: tile edge in nodes (x1 and x2)
 TILE = 16
 #: nodes beyond the spline's support where the destination of a pullback can still read a
@@ -425,7 +425,7 @@ def pullback_active(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode,
     fs : numpy.ndarray
         Shape (S,), the frozen ``F_s`` of each slice.
     Lb, kb : numpy.ndarray
-        The backward step's stage loadings (S, 4) and stiffness (4,).
+        The backward step's stage loadings (S, 4) or (S, 4 m) and stiffness (4,) or (4 m,).
     Lf, kf : numpy.ndarray
         The forward step's (read by ``"newton"`` only).
     gp : GearParams
@@ -452,6 +452,7 @@ def pullback_active(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode,
     zeta2 = 2.0 * gp.zeta
     B1, B2 = cmask.shape[1], cmask.shape[2]
     T = TILE
+    sub = Lb.shape[1] > 4  # X(dt) in sub-steps: the constants of stage_constants_chain
     for task in nb.prange(S * B1):
         s = task // B1
         a = task % B1
@@ -474,26 +475,8 @@ def pullback_active(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode,
             j0, j1 = b * T, min(e * T, m2)
             L = j1 - j0
             for i1 in range(r_lo, r_hi):
-                y1 = y1min + i1 * k1
-                if mode == MODE_EVENT:
-                    r0 = backlash_region(y1)
-                    for k in range(L):
-                        y2 = y2min + (j0 + k) * k2
-                        x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
-                        if bl and backlash_region(x1) != r0:
-                            x1, x2 = event_inverse(t + dt, dt, y1, y2, fs[s], gp)
-                        u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
-                elif mode == MODE_NEWTON:
-                    for k in range(L):
-                        y2 = y2min + (j0 + k) * k2
-                        x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
-                        x1, x2 = _newton_inverse(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
-                        u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
-                else:
-                    for k in range(L):
-                        y2 = y2min + (j0 + k) * k2
-                        x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
-                        u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+                departures(y1min + i1 * k1, y2min, k2, j0, L, t, dt, lb, kb, lf, kf, fs[s],
+                           gp, zeta2, bl, mode, sub, x1min, ih1, x2min, ih2, u1, u2)
                 spline_cells(u1[:L], u2[:L], n1, n2, w, order, jac, off, wa, wb)
                 spline_gather(coef[s].reshape(-1), w, order, off, wa, wb, q[s, i1, j0:j1])
             b = e

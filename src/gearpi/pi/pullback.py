@@ -400,6 +400,120 @@ def event_inverse(t1, dt, y1, y2, fs, gp):
     return gear_rk4_step(t1 - sig, -(dt - sig), z1, z2, fs, gp)
 
 
+@nb.njit(cache=True, inline="always")
+def departures(y1, y2min, k2, j0, n, t, dt, lb, kb, lf, kf, f_s, gp, zeta2, bl, mode, sub,
+               x1min, ih1, x2min, ih2, u1, u2):
+    """The pulled-back points ``R_s^{-1}(x')`` of the destination nodes ``x' = (y1, y2min +
+    (j0 + k) k2)``, ``k = 0 .. n - 1``, of one slice, in the source's index units: ``u1[k] =
+    (x1 - x1min) ih1``, ``u2[k] = (x2 - x2min) ih2`` (written in place).
+
+    The one computation of the departure points, shared by :func:`pullback`, the active
+    set's tile pullback (:func:`gearpi.pi.active.pullback_active`) and
+    :func:`departure_x1`: the backward RK4 step (one step, or ``m`` sub-steps when ``sub``),
+    then Newton's method on the forward map (``"newton"``) or the split at a kink crossing
+    (``"event"``, one step only).
+
+    Parameters
+    ----------
+    y1 : float
+        The destination row's x1.
+    y2min, k2 : float
+        The destination's first x2 node and its spacing.
+    j0, n : int
+        The first destination x2 node (index) and how many.
+    t, dt : float
+        The step's start and length (model time), ``dt > 0``.
+    lb, kb, lf, kf : numpy.ndarray
+        The slice's backward stage loadings (4,) or (4 m,), the backward stiffness, and the
+        forward ones (:func:`step_constants`).
+    f_s : float
+        The slice's frozen ``F_s`` (read by ``"event"``).
+    gp : GearParams
+        The model's numbers.
+    zeta2 : float
+        ``2 zeta``.
+    bl : bool
+        Whether the backlash is modelled.
+    mode : int
+        :data:`MODE_BACKWARD`, :data:`MODE_NEWTON` or :data:`MODE_EVENT`.
+    sub : bool
+        Sub-stepped constants (``lb.size > 4``; not with ``"event"``).
+    x1min, ih1, x2min, ih2 : float
+        The source grid's first nodes and inverse spacings (``0, 1, 0, 1``: the points
+        themselves).
+    u1, u2 : numpy.ndarray
+        Shape (>= n,), receive the points.
+    """
+    if mode == MODE_EVENT:
+        r0 = backlash_region(y1)
+        for k in range(n):
+            y2 = y2min + (j0 + k) * k2
+            x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+            if bl and backlash_region(x1) != r0:  # crossed a kink: split the step there
+                x1, x2 = event_inverse(t + dt, dt, y1, y2, f_s, gp)
+            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+    elif sub and mode == MODE_NEWTON:
+        for k in range(n):
+            y2 = y2min + (j0 + k) * k2
+            x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
+            x1, x2 = _newton_inverse_sub(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
+            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+    elif sub:
+        for k in range(n):
+            y2 = y2min + (j0 + k) * k2
+            x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
+            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+    elif mode == MODE_NEWTON:
+        for k in range(n):
+            y2 = y2min + (j0 + k) * k2
+            x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+            x1, x2 = _newton_inverse(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
+            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+    else:
+        for k in range(n):
+            y2 = y2min + (j0 + k) * k2
+            x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+
+
+@nb.njit(cache=True, parallel=True)
+def departure_x1(dep, lo, dst, t, dt, fs, Lb, kb, Lf, kf, gp, mode):
+    """The pulled-back x1 of the destination rows ``lo .. lo + nr - 1`` of every slice
+    (:func:`departures`, the points :func:`pullback` interpolates at): ``dep[s, r, j]`` for
+    the node ``(y1min + (lo + r) k1, y2min + j k2)``. Used by the absorbing event region of
+    ``[first_passage]`` (:mod:`gearpi.pi.absorb`), on the rows next to the level.
+
+    Parameters
+    ----------
+    dep : numpy.ndarray
+        Shape (S, nr, m2), receives the departure x1 (half-backlash units).
+    lo : int
+        The first destination row.
+    dst : numpy.ndarray
+        Shape (4,), ``(y1min, k1, y2min, k2)`` of the destination nodes.
+    t, dt : float
+        The step's start and length (model time).
+    fs : numpy.ndarray
+        Shape (S,), the frozen ``F_s`` of each slice.
+    Lb, kb, Lf, kf : numpy.ndarray
+        The step's stage constants (:func:`step_constants`).
+    gp : GearParams
+        The model's numbers.
+    mode : int
+        :data:`MODE_BACKWARD`, :data:`MODE_NEWTON` or :data:`MODE_EVENT`.
+    """
+    S, nr, m2 = dep.shape
+    bl = gp.backlash
+    zeta2 = 2.0 * gp.zeta
+    sub = Lb.shape[1] > 4
+    for r in nb.prange(S * nr):
+        s = r // nr
+        i = r % nr
+        u2 = np.empty(m2)
+        departures(dst[0] + (lo + i) * dst[1], dst[2], dst[3], 0, m2, t, dt, Lb[s], kb, Lf[s],
+                   kf, fs[s], gp, zeta2, bl, mode, sub, 0.0, 1.0, 0.0, 1.0, dep[s, i], u2)
+
+
 #: bumped with every change to :func:`~gearpi.pi.spline.spline_cells` / ``spline_gather``: an
 #: edit of this file is what invalidates numba's cache of :func:`pullback` (module docstring)
 SPLINE_KERNELS_REVISION = 3
@@ -475,40 +589,8 @@ def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order)
         for r in range(task * ROWS_PER_TASK, min(rows, (task + 1) * ROWS_PER_TASK)):
             s = r // m1
             i1 = r % m1
-            y1 = y1min + i1 * k1
-            lb = Lb[s]
-            if mode == MODE_EVENT:
-                r0 = backlash_region(y1)
-                for i2 in range(m2):
-                    y2 = y2min + i2 * k2
-                    x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
-                    if bl and backlash_region(x1) != r0:  # crossed a kink: split the step there
-                        x1, x2 = event_inverse(t + dt, dt, y1, y2, fs[s], gp)
-                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
-            elif sub and mode == MODE_NEWTON:
-                lf = Lf[s]
-                for i2 in range(m2):
-                    y2 = y2min + i2 * k2
-                    x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
-                    x1, x2 = _newton_inverse_sub(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
-                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
-            elif sub:
-                for i2 in range(m2):
-                    y2 = y2min + i2 * k2
-                    x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
-                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
-            elif mode == MODE_NEWTON:
-                lf = Lf[s]
-                for i2 in range(m2):
-                    y2 = y2min + i2 * k2
-                    x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
-                    x1, x2 = _newton_inverse(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
-                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
-            else:
-                for i2 in range(m2):
-                    y2 = y2min + i2 * k2
-                    x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
-                    u1[i2], u2[i2] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+            departures(y1min + i1 * k1, y2min, k2, 0, m2, t, dt, Lb[s], kb, Lf[s], kf, fs[s],
+                       gp, zeta2, bl, mode, sub, x1min, ih1, x2min, ih2, u1, u2)
             spline_cells(u1, u2, n1, n2, w, order, jac, off, wa, wb)
             spline_gather(coef[s].reshape(-1), w, order, off, wa, wb, q[s, i1])
 
