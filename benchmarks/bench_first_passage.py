@@ -2,8 +2,10 @@
 against MCS counting.
 
     .venv/bin/python benchmarks/bench_first_passage.py tails [--start paper|stationary]
-    .venv/bin/python benchmarks/bench_first_passage.py survival --case A|B|linear05
-        [--end 10] [--samples 1000000] [--seed 1]
+    .venv/bin/python benchmarks/bench_first_passage.py survival
+        --case A|B|C|D|A-contact|linear05 [--end 10] [--samples 1000000] [--seeds 1 2 ...]
+        [--set grid.x1.n=481 ...]
+    .venv/bin/python benchmarks/bench_first_passage.py rare [--level 0.93] [--grids 161 321]
     .venv/bin/python benchmarks/bench_first_passage.py stationary [--samples 200000]
         [--seed 9] [--long 40] [--long-samples 100000] [--long-seed 5]
 
@@ -16,10 +18,15 @@ PDF (x1 std 0.5, x2 std 0.25) on 361 x 373 x 41 over x1 [-3.75, 4.35], x2 [-4.2,
 +-7 std (the tails at 1 t_p come from the initial PDF's 7-std tails and their orbit);
 ``stationary``: from N(0.3, 0.11^2) x N(0, 0.11^2) on the fast test's 81 x 77 x 41 grid.
 
-``survival``: PI (default grid) against MCS-rkm (same chain) counting first passages;
-prints S at every period with MCS's 95 % Wilson band. ``A``: the paper's case A, first
-back-side impact; ``B``: the paper's case B (the same with the noise on the stiffness),
-first back-side impact; ``linear05``: the linear model from near its stationary law, x1 > 0.5.
+``survival``: PI (default grid, or ``--set`` overrides) against MCS-rkm (same chain)
+counting first passages, pooled over ``--seeds``; prints S at every period with the pooled
+paths' 95 % Wilson band. ``A``-``D``: the paper's cases, first back-side impact;
+``A-contact``: case A's first loss of contact from an initial PDF in contact;
+``linear05``: the linear model from near its stationary law, x1 > 0.5.
+
+``rare``: a first passage of probability ~1e-6 (the linear model, x1 above 5.7 std):
+PI's estimate on two grids, Rice's rate as a check, and the MCS paths and time the same
+relative error would need.
 
 ``stationary``: the mean time to the event of ``linear05`` with ``time.end = "stationary"``
 (``time.tol = 1e-3``): PI, MCS-rkm (its events carried from period to period), and an
@@ -80,32 +87,57 @@ def tails(start: str) -> None:
                 print(f"{t / t_p:5.0f}  {rule:9s}  {name}  " + " ".join(f"{v:+9.2e}" for v in e))
 
 
-def survival(case: str, end: float, samples: int, seed: int) -> None:
+#: the survival cases: the paper's cases A-D, first back-side impact; case A's first loss of
+#: contact from an initial PDF in contact (PI's contact_loss needs every path armed at t = 0:
+#: x1 ~ N(1.4, 0.06^2) puts 1e-11 of the mass at x1 <= 1); the linear model at 1.75 std
+SURVIVAL_CASES = {
+    "A": ("first_passage.event='back_impact'",),
+    "B": ("model.case='B'", "first_passage.event='back_impact'"),
+    "C": ("model.case='C'", "first_passage.event='back_impact'"),
+    "D": ("model.case='D'", "first_passage.event='back_impact'"),
+    "A-contact": ("first_passage.event='contact_loss'", "initial.mean=[1.4,0.0]",
+                  "initial.std=[0.06,0.06]"),
+    "linear05": (*LINEAR, *STARTS["stationary"], "first_passage.event='above'",
+                 "first_passage.level=0.5"),
+}
+
+
+def survival(case: str, end: float, samples: int, seeds: list, pi_sets: list) -> None:
+    """PI against MCS-rkm pooled over ``seeds`` (``samples`` paths each): S at every
+    period with the pooled paths' 95 % Wilson band; ``pi_sets``: overrides for PI only."""
     from gearpi.api import solve
     from gearpi.config import load_config
+    from gearpi.first_passage import wilson_interval
 
-    ov = {"A": ("first_passage.event='back_impact'",),
-          "B": ("model.case='B'", "first_passage.event='back_impact'"),
-          "linear05": (*LINEAR, *STARTS["stationary"], "first_passage.event='above'",
-                       "first_passage.level=0.5")}[case]
-    cfg = load_config(PAPER, [*ov, f"time.end={end}", 'mcs.scheme="rkm"',
-                              f"mcs.n_samples={samples}", f"mcs.seed={seed}"])
+    base = [*SURVIVAL_CASES[case], f"time.end={end}", 'mcs.scheme="rkm"',
+            f"mcs.n_samples={samples}"]
+    cfg = load_config(PAPER, [*base, *pi_sets])
     t0 = time.perf_counter()
     pi = solve(cfg, "pi", progress=False)
     t_pi = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    mc = solve(cfg, "mcs", progress=False)
-    t_mc = time.perf_counter() - t0
-    print(f"PI {pi.attrs['grid_shape']} {t_pi:.1f} s; MCS {samples} paths {t_mc:.1f} s")
+    counts, t_mc, mc = None, 0.0, None
+    for seed in seeds:
+        t0 = time.perf_counter()
+        mc = solve(load_config(PAPER, [*base, f"mcs.seed={seed}"]), "mcs", progress=False)
+        t_mc += time.perf_counter() - t0
+        c = mc.first_passage_count.values.astype(np.int64)
+        counts = c if counts is None else counts + c
+    n = samples * len(seeds)
+    alive = n - np.cumsum(counts)
+    print(f"PI {pi.attrs['grid_shape']} {t_pi:.1f} s; MCS {len(seeds)} x {samples} paths "
+          f"{t_mc:.1f} s")
     t_p = cfg.gear().t_p
-    print("t/t_p  PI        MCS       band")
+    print("t/t_p  PI        MCS       95 % band          PI - MCS")
     for k in range(0, int(end) + 1):
         j = int(np.argmin(np.abs(mc.fp_time.values - k * t_p)))
-        print(f"{k:5d}  {float(pi.survival[j]):.5f}  {float(mc.survival[j]):.5f}  "
-              f"{float(mc.survival_lower[j]):.5f}-{float(mc.survival_upper[j]):.5f}")
-    for name, ds in (("PI", pi), ("MCS", mc)):
-        print(f"{name} mean time to the event {ds.attrs['fp_mean_time'] / t_p:.4f} t_p "
-              f"(+- {ds.attrs['fp_mean_time_stderr'] / t_p:.2g})")
+        jp = int(np.argmin(np.abs(pi.fp_time.values - k * t_p)))
+        lo, hi = wilson_interval(alive[j], n, 0.95)
+        s_pi, s_mc = float(pi.survival[jp]), alive[j] / n
+        flag = "" if lo <= s_pi <= hi else "  outside"
+        print(f"{k:5d}  {s_pi:.5f}  {s_mc:.5f}  {float(lo):.5f}-{float(hi):.5f}  "
+              f"{s_pi - s_mc:+.5f}{flag}")
+    print(f"PI mean time to the event {pi.attrs['fp_mean_time'] / t_p:.4f} t_p "
+          f"(+- {pi.attrs['fp_mean_time_stderr'] / t_p:.2g})")
 
 
 def stationary(samples: int, seed: int, long: float, long_samples: int, long_seed: int) -> None:
@@ -135,29 +167,90 @@ def stationary(samples: int, seed: int, long: float, long_samples: int, long_see
               f"{wall:.1f} s")
 
 
+def rare(level: float, end: float, grids: list, mcs_paths: int) -> None:
+    """A rare first passage: the linear model from near its stationary law (F2), x1 above
+    ``level`` within ``end`` periods. PI's event probability ``P = 1 - S`` on each x1 node
+    count of ``grids`` (161 x1 nodes and up: the density at the level is 1e-7 of its
+    peak), its change between the finest two as PI's error estimate, Rice's upcrossing rate
+    of the stationary Gaussian as a check of the magnitude, and the MCS paths and time a
+    binomial estimate of ``P`` needs for the same relative error (the time at the MCS rate
+    measured on ``mcs_paths`` paths of the same run)."""
+    from gearpi.api import solve
+    from gearpi.config import load_config
+
+    ov = [*LINEAR, *STARTS["stationary"], "first_passage.event='above'",
+          f"first_passage.level={level}", f"time.end={end}", 'mcs.scheme="rkm"']
+    out = []
+    for n1 in grids:
+        cfg = load_config(PAPER, [*ov, f"grid.x1.n={n1}"])
+        t0 = time.perf_counter()
+        ds = solve(cfg, "pi", progress=False)
+        wall = time.perf_counter() - t0
+        p = ds.attrs["fp_initial"] + float(ds.step_first_passage.values.sum())
+        out.append((n1, p, wall))
+        print(f"PI {ds.attrs['grid_shape']}: P(T <= {end:g} t_p) = {p:.6e}, {wall:.1f} s")
+    rel = abs(out[-1][1] / out[-2][1] - 1.0)
+    print(f"PI's change between the two finest grids: {rel:.2%} (its error estimate)")
+    # Rice: stationary Gaussian x1 (mean m, std s1) and x2 (std s2): nu+ = s2 / (2 pi s1)
+    # exp(-(a - m)^2 / (2 s1^2)) per unit time; discrete monitoring misses a few per cent
+    cfg = load_config(PAPER, [*ov, f"mcs.n_samples={mcs_paths}", "mcs.seed=1"])
+    t0 = time.perf_counter()
+    mc = solve(cfg, "mcs", progress=False)
+    t_mc = time.perf_counter() - t0
+    steps = mc.fp_time.size - 1
+    rate = mcs_paths * steps / t_mc
+    x1 = mc.x1.values
+    pdf = mc.pdf_x1.values[-1]
+    h = x1[1] - x1[0]
+    mean = float((x1 * pdf).sum() * h)
+    s1 = float(np.sqrt(((x1 - mean) ** 2 * pdf).sum() * h))
+    x2 = mc.x2.values
+    q = mc.pdf_x2.values[-1]
+    s2 = float(np.sqrt((x2**2 * q).sum() * (x2[1] - x2[0])))
+    t_end = end * cfg.gear().t_p
+    nu = s2 / (2 * np.pi * s1) * np.exp(-0.5 * ((level - mean) / s1) ** 2)
+    print(f"Rice (stationary Gaussian, MCS moments m {mean:.4f}, s1 {s1:.4f}, s2 {s2:.4f}): "
+          f"1 - exp(-nu t) = {-np.expm1(-nu * t_end):.3e}")
+    p = out[-1][1]
+    n_need = (1.0 - p) / (p * rel * rel)
+    print(f"MCS rate {rate:.3g} path-steps/s ({mcs_paths} paths x {steps} steps in "
+          f"{t_mc:.1f} s); a binomial estimate of P = {p:.3g} to {rel:.2%} needs "
+          f"{n_need:.3g} paths, {n_need * steps / rate:.3g} s; PI took {out[-1][2]:.1f} s")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     a = sub.add_parser("tails")
     a.add_argument("--start", choices=tuple(STARTS), default="paper")
     b = sub.add_parser("survival")
-    b.add_argument("--case", choices=("A", "B", "linear05"), default="A")
+    b.add_argument("--case", choices=tuple(SURVIVAL_CASES), default="A")
     b.add_argument("--end", type=float, default=10.0)
     b.add_argument("--samples", type=int, default=1_000_000)
-    b.add_argument("--seed", type=int, default=1)
+    b.add_argument("--seeds", type=int, nargs="+", default=[1])
+    b.add_argument("--set", dest="pi_sets", action="append", default=[],
+                   help="a config override for PI only (e.g. grid.x1.n=481)")
     c = sub.add_parser("stationary")
     c.add_argument("--samples", type=int, default=200_000)
     c.add_argument("--seed", type=int, default=9)
     c.add_argument("--long", type=float, default=40.0)
     c.add_argument("--long-samples", type=int, default=100_000)
     c.add_argument("--long-seed", type=int, default=5)
+    r = sub.add_parser("rare")
+    r.add_argument("--level", type=float, default=0.93)
+    r.add_argument("--end", type=float, default=10.0)
+    r.add_argument("--grids", type=int, nargs="+", default=[161, 321])
+    r.add_argument("--mcs-paths", type=int, default=200_000)
     args = ap.parse_args(argv)
+    if args.cmd == "rare":
+        rare(args.level, args.end, args.grids, args.mcs_paths)
+        return
     if args.cmd == "tails":
         tails(args.start)
     elif args.cmd == "stationary":
         stationary(args.samples, args.seed, args.long, args.long_samples, args.long_seed)
     else:
-        survival(args.case, args.end, args.samples, args.seed)
+        survival(args.case, args.end, args.samples, args.seeds, args.pi_sets)
 
 
 if __name__ == "__main__":

@@ -186,17 +186,15 @@ def _pi_in_mcs_band(cfg, periods, confidence=0.99):
 def test_linear_level_crossing_pi_vs_mcs():
     """Linear model (no backlash, constant stiffness, F_ah = 0), first passage of x1 above
     a = 1, two initial std above the initial mean (and 1.4 above the static equilibrium 0.3)
-    over 2 t_p: PI on 241 x 161 x 15 against MCS on the same chain (rkm, same steps), 20000
-    paths, survival inside MCS's 99 % Wilson band at 0.5, 1 and 2 t_p.
+    over 2 t_p: PI on 241 x 161 x 15 against MCS on the same chain (rkm, same steps), 4e5
+    paths, survival inside MCS's 99 % Wilson band (half width ~0.0017) at 0.5, 1 and 2 t_p.
 
-    Tolerance: the band. Measured (n = 20000, seed 3): at 0.5 / 1 / 2 t_p PI 0.8010 /
-    0.8004 / 0.8003, MCS 0.7973 / 0.7964 / 0.7962, 99 % bands 0.7899-0.8045 / 0.7889-0.8036 /
-    0.7888-0.8034; with 2e5 paths MCS 0.7969 (95 % band 0.7952-0.7987). PI's own error,
-    about 0.003 here, is O(h) in the x1 spacing (the density is cut at the level;
-    docs/first-passage.md), so the 99 % band of 20000 paths (half width ~0.007) is the
-    strictest this grid meets with margin. Clipping before absorbing gave 0.745 (fails)."""
+    Measured (session 8): PI 0.79702 / 0.79640 / 0.79634; MCS 2e6 paths (seed 3) 0.79705 /
+    0.79642 / 0.79636 (standard error 2.8e-4): PI within 3e-5. Before the cut moved into the
+    step (pi.absorb: the ghosts and the departure points), PI was 0.8003, 12 standard
+    errors of the 2e6 paths above, and only a 20000-path band held it."""
     cfg = linear_cfg(*LINEAR, "time.end=2", "grid.x1.n=241", "grid.x2.n=161",
-                     "grid.x3.n=15", 'mcs.scheme="rkm"', "mcs.n_samples=20000", "mcs.seed=3",
+                     "grid.x3.n=15", 'mcs.scheme="rkm"', "mcs.n_samples=400000", "mcs.seed=3",
                      "first_passage.event='above'", "first_passage.level=1.0")
     pi = _pi_in_mcs_band(cfg, (0.5, 1.0, 2.0))
     assert 0.7 < float(pi.survival[-1]) < 0.9  # the event is neither certain nor rare
@@ -204,14 +202,12 @@ def test_linear_level_crossing_pi_vs_mcs():
 
 def test_case_a_back_impact_pi_vs_mcs():
     """The paper's case A (backlash, square stiffness, F2), first back-side impact (x1 < -1)
-    over 3 t_p: PI on 241 x 181 x 15 against MCS-rkm with 20000 paths, survival inside the
-    99 % Wilson band at 1, 2, 3 t_p. Measured (n = 20000, seed 5): PI 0.9496 / 0.9225 /
-    0.8814 (0.9496 / 0.9224 / 0.8813 when PI still clipped), MCS 0.9496 / 0.9217 /
-    0.8841, 99 % bands 0.9454-0.9534 / 0.9166-0.9264 / 0.8781-0.8898; MCS with 1e5 paths
-    0.8834 at 3 t_p (95 % band 0.8814-0.8854): PI's grid error ~0.002 (see the linear
-    test), hence the 99 % band of 20000 paths."""
+    over 3 t_p: PI on 241 x 181 x 15 against MCS-rkm with 2e5 paths, survival inside the
+    99 % Wilson band (half width ~0.0019 at 3 t_p) at 1, 2, 3 t_p. Measured (session 8,
+    seed 5): PI 0.95015 / 0.92343 / 0.88294; MCS 2e5 paths 0.95032 / 0.92368 / 0.88329, 1e6
+    paths 0.95024 / 0.92349 / 0.88311: PI within 2e-4 of the 1e6 paths."""
     cfg = load_config(PAPER_TOML, ["time.end=3", "grid.x1.n=241", "grid.x2.n=181",
-                                   "grid.x3.n=15", 'mcs.scheme="rkm"', "mcs.n_samples=20000",
+                                   "grid.x3.n=15", 'mcs.scheme="rkm"', "mcs.n_samples=200000",
                                    "mcs.seed=5", "first_passage.event='back_impact'"])
     pi = _pi_in_mcs_band(cfg, (1.0, 2.0, 3.0))
     assert float(pi.survival[-1]) < 0.95  # impacts do happen within 3 t_p
@@ -397,22 +393,21 @@ def test_mean_time_tail_fit_against_mcs_paths():
 
 def test_high_density_level_not_biased_by_clipping():
     """Linear model from near its stationary law, x1 > 0.5 (1.75 std above the mean: the cut
-    falls where the density is high) over 6 t_p: PI inside the 99 % Wilson band of 2e5 MCS
-    paths at 3 and 6 t_p, and no clipping with [first_passage].
+    falls where the density is high) over 6 t_p: PI (161 x 77 x 41) inside the 99 % Wilson
+    band of 2e5 MCS paths at 1, 3 and 6 t_p, and no clipping with [first_passage].
 
-    Measured (seed 9), PI / MCS (95 % band): 0.1 t_p 0.93443 / 0.93784 (0.93677-0.93889),
-    1 t_p 0.72119 / 0.72420 (0.72224-0.72615), 3 t_p 0.46727 / 0.46935 (0.46716-0.47154),
-    6 t_p 0.24592 / 0.24728 (0.24540-0.24918): PI absorbs 0.003 too much in the first tenth
-    of a period (the freshly cut initial density; S(0) is 0.96505 against the exact 0.96548)
-    and keeps that deficit, so it is outside the band before ~3 t_p (not asserted there;
-    docs/first-passage.md). When PI clipped the negatives of the cut density's ringing
-    (5.3e-2 of mass over the run) and renormalised, S(6 t_p) was 0.2311, far outside."""
+    Measured (seed 9), PI / MCS (95 % band): 1 t_p 0.72415 / 0.72420 (0.72224-0.72615),
+    3 t_p 0.46929 / 0.46935 (0.46716-0.47154), 6 t_p 0.24715 / 0.24728 (0.24540-0.24918).
+    PI's x1 spacing matters here, where the density at the level is high: 81 / 161 / 321 x1
+    nodes give 0.46631 / 0.46929 / 0.47027 at 3 t_p (h1 = sigma / 5 is too coarse; sigma /
+    10 is inside). When PI clipped the negatives of the cut density's ringing (5.3e-2 of
+    mass over the run) and renormalised, S(6 t_p) was 0.2311, far outside."""
     from test_tails import STATIONARY_START, TAIL_GRID
 
-    cfg = linear_cfg(*LINEAR, *STATIONARY_START, *TAIL_GRID, "time.end=6", 'mcs.scheme="rkm"',
-                     "mcs.n_samples=200000", "mcs.seed=9", "first_passage.event='above'",
-                     "first_passage.level=0.5")
-    pi = _pi_in_mcs_band(cfg, (3.0, 6.0))
+    cfg = linear_cfg(*LINEAR, *STATIONARY_START, *TAIL_GRID, "grid.x1.n=161", "time.end=6",
+                     'mcs.scheme="rkm"', "mcs.n_samples=200000", "mcs.seed=9",
+                     "first_passage.event='above'", "first_passage.level=0.5")
+    pi = _pi_in_mcs_band(cfg, (1.0, 3.0, 6.0))
     assert float(pi.step_clipped_mass.sum()) == 0.0 and pi.attrs["total_clipped_mass"] == 0.0
 
 
@@ -569,16 +564,18 @@ def test_stationary_first_passage_mcs_mean_time_against_a_long_run():
 @pytest.mark.slow
 def test_stationary_first_passage_mcs_against_pi():
     """MCS's stationary mean time against PI's (both time.end = "stationary", tol 1e-3, the
-    same chain: rkm on PI's steps). PI's survival is known to run low here (it absorbs
-    0.003 too much in the first tenth of a period, then its deficit grows to 0.55 %
-    relative by 6 t_p; test_high_density_level_not_biased_by_clipping), so PI's E[T] is
-    short: against MCS paths followed to 40 t_p (4.2330, se 0.0098) PI followed to 30 t_p
-    gives 4.1826, 1.2 % (se 0.23 %) short. The band is that one-sided bias: PI below MCS,
-    by less than 2 % (1.2 % plus 3.4 of its standard errors). Measured: PI 4.1816 t_p
-    (5 periods), MCS 4.2338 (2e5 paths, 6 periods, se 0.0104): PI 1.23 % short (5.0 MCS
-    standard errors: NOT within MCS's statistical error)."""
-    cfg = _stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3", "time.max_periods=40")
+    same chain: rkm on PI's steps): within 3 MCS standard errors.
+
+    PI on 321 x 77 x 41 (x1 at sigma / 51). Measured (session 8): PI 4.2171 t_p (5 periods;
+    161 / 321 / 641 x1 nodes: 4.1998 / 4.2171 / 4.2046; with 153 x2 nodes 4.2215 / 4.2119 at
+    321 / 641); MCS 4.2338 (2e5 paths, 6 periods, se 0.0104), MCS paths followed to 40 t_p
+    4.2313 (se 0.0147): PI 0.4 % (1.6 se) short. Before the cut moved into the step
+    (pi.absorb), PI on 81 x1 nodes was 1.23 % (5 se) short; on 81 nodes now 2 %: h1 =
+    sigma / 5 is too coarse for a level where the density is high
+    (test_high_density_level_not_biased_by_clipping)."""
+    cfg = _stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3", "time.max_periods=40",
+                             "grid.x1.n=321")
     pi = solve(cfg, "pi", progress=False)
     mc = solve(_mcs_stationary_fp_cfg(200000, "mcs.seed=9"), "mcs", progress=False)
-    rel = 1.0 - pi.attrs["fp_mean_time"] / mc.attrs["fp_mean_time"]
-    assert 0.0 < rel < 0.02, (rel, _se(mc) / mc.attrs["fp_mean_time"])
+    diff = pi.attrs["fp_mean_time"] - mc.attrs["fp_mean_time"]
+    assert abs(diff) < 3.0 * _se(mc), (diff / cfg.gear().t_p, _se(mc) / cfg.gear().t_p)

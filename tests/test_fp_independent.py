@@ -63,12 +63,12 @@ def test_white_noise_survival_pi_and_mcs_vs_fd():
     of 0.01 changes 0.50332 by +2e-4; 4 time steps per interval instead of 2 by +2e-4), so
     the reference is the first-order Richardson value ``2 S(h/2) - S(h)`` of h1 = 0.005 and
     0.0025, and its error is taken as ``|S(h) - S(h/2)|`` (the fine solution's own error at
-    first order, twice the extrapolation's expected residual). PI's own O(h1) error: 0.006 at
-    h1 = 0.025 (docs/first-passage.md), so 0.006 * h1 / 0.025 = 0.0027 on this grid. MCS:
-    its 99 % Wilson band. Measured at 1 / 2 / 3 t_p: FD reference 0.73289 / 0.59829 /
-    0.49074 (error 0.0040 / 0.0055 / 0.0063), PI 0.73465 / 0.60093 / 0.49389 (|PI - FD|
-    0.0018 / 0.0026 / 0.0032 against tolerances 0.0067 / 0.0082 / 0.0090), MCS 0.73278 /
-    0.59840 / 0.49269; 136 s on 2 loaded cores (BENCHMARKS.md, issue 18, session 7)."""
+    first order, twice the extrapolation's expected residual). PI converges in h1 (81 / 161
+    / 321 / 641 / 1281 nodes: 0.48884 / 0.49227 / 0.49317 / 0.49263 / 0.49271 at 3 t_p,
+    against MCS 1e6 0.49302 +- 0.0010): its own error here, 0.001, is inside the FD's. MCS:
+    its 99 % Wilson band. Measured at 1 / 2 / 3 t_p (session 8): FD reference 0.73289 /
+    0.59829 / 0.49074 (error 0.0040 / 0.0055 / 0.0063), PI 0.73411 / 0.59970 / 0.49227
+    (|PI - FD| 0.0012 / 0.0014 / 0.0015), MCS 0.73278 / 0.59840 / 0.49269."""
     t = (1.0, 2.0, 3.0)
     idx = [round(k * 100) for k in t]
     _, s_h, _ = _fd(0.005, 0.01, 300)
@@ -80,7 +80,7 @@ def test_white_noise_survival_pi_and_mcs_vs_fd():
     pi = solve(cfg, "pi", progress=False)
     mc = solve(cfg, "mcs", progress=False)
     assert abs(pi.fp_time.values[1] - DT) < 1e-12 and abs(mc.fp_time.values[1] - DT) < 1e-12
-    pi_err = 0.006 * (1.8 / 160) / 0.025
+    pi_err = 0.001  # PI's own, measured against its finer grids and 1e6 MCS paths above
     n = cfg.mcs.n_samples
     alive = n - np.cumsum(mc.first_passage_count.values)
     rows = []
@@ -90,3 +90,82 @@ def test_white_noise_survival_pi_and_mcs_vs_fd():
         rows.append((k, s_pi, s_mc, float(ref[i]), float(fd_err[i])))
         assert abs(s_pi - ref[i]) <= fd_err[i] + pi_err, rows[-1]
         assert lo - fd_err[i] <= ref[i] <= hi + fd_err[i], (*rows[-1], lo, hi)
+
+
+# -- PI's cut against the exact chain ---------------------------------------------------------
+def _exact_first_step(pi_cfg, level):
+    """The chain's first step exactly: P(x1(0) <= a < x1(dt)) for the white-noise linear
+    model from N(0.3, 0.11^2) x N(0, 0.11^2). The step is X (RK4, linear: ``x(dt) = c + M
+    x``) after Z's half step (x2 += N(0, v)), so x1(dt) given x1(0) is Gaussian; the
+    integral over x1(0) is done by adaptive quadrature to 1e-12."""
+    from scipy import integrate, stats
+
+    from gearpi.model.gear import white_noise_variance
+    from gearpi.model.sde import gear_rk4_step
+
+    gp = pi_cfg.gear().params()
+    c = np.array(gear_rk4_step(0.0, DT, 0.0, 0.0, 0.0, gp))
+    m11 = gear_rk4_step(0.0, DT, 1.0, 0.0, 0.0, gp)[0] - c[0]
+    m12 = gear_rk4_step(0.0, DT, 0.0, 1.0, 0.0, gp)[0] - c[0]
+    v = white_noise_variance(0.0, 0.5 * DT, gp)
+    sd = abs(m12) * math.sqrt(0.11**2 + v)
+
+    def f(x):
+        return stats.norm.pdf(x, 0.3, 0.11) * stats.norm.sf(level, c[0] + m11 * x, sd)
+
+    step, _ = integrate.quad(f, 0.3 - 12 * 0.11, level, epsabs=1e-15, epsrel=1e-12,
+                             limit=400)
+    return float(stats.norm.sf(level, 0.3, 0.11)), step
+
+
+@pytest.mark.parametrize("frac", [0.0, 0.4, 0.72, 0.9])
+def test_pi_first_step_matches_the_exact_chain_wherever_the_level_falls(frac):
+    """One PI step (161 x 153) against the exact chain, with the level at several places in
+    its cell (0.72: on a cell edge): the atom P(T = 0) within 3e-4 relative, the first
+    step's first passages within 1e-3 relative. Measured: 1.3e-4..1.6e-4 and 1.8e-4..3.9e-4.
+    The cut of sessions 6-7 (node values times cell parts) was off by -2.1e-2..+1.1e-2 in
+    the step, depending on where the level fell: the layer a step carries into the region
+    is thinner than a cell (|x2| dt ~ 0.01 against h1 = 0.011), and its mass was taken at
+    the node's value instead of the cubic through the nodes."""
+    level = 0.5 + frac * 1.8 / 160
+    cfg = linear_cfg(*WHITE, "time.end=0.01", "grid.x1.n=161", "grid.x2.n=153",
+                     f"first_passage.level={level!r}")
+    ds = solve(cfg, "pi", progress=False)
+    p0, step = _exact_first_step(cfg, level)
+    assert abs(ds.attrs["fp_initial"] / p0 - 1.0) < 3e-4, (ds.attrs["fp_initial"], p0)
+    got = float(ds.step_first_passage.values[0])
+    assert abs(got / step - 1.0) < 1e-3, (got, step)
+
+
+def test_pi_survival_is_smooth_in_the_level():
+    """S(1 t_p) as the level moves across two cells of 81 x1 nodes (nine levels, a quarter
+    cell apart): a smooth function of the level, a quadratic fits it to within 2e-3.
+    Measured: 5.8e-4 (S rises by 0.15 over the two cells, by 0.013-0.023 a quarter cell). The
+    cut of sessions 6-7 (node values times cell parts, at the step end) gave 0.031 on the same
+    levels: S fell and rose again within each cell (quarter-cell steps -0.005..+0.065)."""
+    h = 1.8 / 80
+    f = np.arange(9) * 0.25
+    s = []
+    for k in f:
+        cfg = linear_cfg(*WHITE, "time.end=1", "grid.x1.n=81", "grid.x2.n=153",
+                         f"first_passage.level={float(0.5 + k * h)!r}")
+        s.append(float(solve(cfg, "pi", progress=False).survival[-1]))
+    fit = np.polyval(np.polyfit(f, s, 2), f)
+    assert np.abs(fit - s).max() < 2e-3, (s, np.abs(fit - s).max())
+
+
+def test_white_noise_pi_survival_inside_the_mcs_band():
+    """White noise, x1 > 0.5, 3 t_p: PI on 161 x 153 and 321 x 153 inside the 99 % Wilson
+    band of 1e6 MCS paths (rkm, the same chain) at 1, 2 and 3 t_p. Measured: PI 161 0.73411
+    / 0.59970 / 0.49227, 321 0.73420 / 0.60028 / 0.49317; MCS (seed 7) 0.73450 / 0.60057 /
+    0.49302, 95 % bands 0.73364-0.73537 / 0.59961-0.60153 / 0.49204-0.49400."""
+    n = 1_000_000
+    base = (*WHITE, "time.end=3", "grid.x2.n=153", 'mcs.scheme="rkm"', f"mcs.n_samples={n}",
+            "mcs.seed=7")
+    mc = solve(linear_cfg(*base), "mcs", progress=False)
+    alive = n - np.cumsum(mc.first_passage_count.values)
+    for n1 in (161, 321):
+        pi = solve(linear_cfg(*base, f"grid.x1.n={n1}"), "pi", progress=False)
+        for k in (100, 200, 300):
+            lo, hi = wilson_interval(alive[k], n, 0.99)
+            assert lo <= float(pi.survival[k]) <= hi, (n1, k, float(pi.survival[k]), lo, hi)

@@ -12,7 +12,7 @@ from ..model.gear import backlash_array
 from .box import outside_mass
 
 
-def face_density(p: np.ndarray, axis: int, a, pos: float):
+def face_density(p: np.ndarray, axis: int, a, pos: float, rw: np.ndarray | None = None):
     """``p`` (S, n1, n2) interpolated linearly along ``axis`` (1: x1, 2: x2) at ``pos`` on the
     axis ``a``; None outside ``[a.min, a.max]`` (the density is zero there).
 
@@ -26,6 +26,9 @@ def face_density(p: np.ndarray, axis: int, a, pos: float):
         The box's axis along ``axis``.
     pos : float
         The face's position on that axis (model units).
+    rw : numpy.ndarray, optional
+        (n1,): weights of the x1 rows applied first (the survivors of ``[first_passage]``,
+        :meth:`gearpi.pi.absorb.Absorber.surviving`).
 
     Returns
     -------
@@ -38,6 +41,11 @@ def face_density(p: np.ndarray, axis: int, a, pos: float):
     i = min(max(int(math.floor(u)), 0), a.n - 2)
     w = min(max(u - i, 0.0), 1.0)
     lo, hi = np.take(p, i, axis=axis), np.take(p, i + 1, axis=axis)
+    if rw is not None:
+        if axis == 1:
+            lo, hi = lo * rw[i], hi * rw[i + 1]
+        else:
+            lo, hi = lo * rw[None, :], hi * rw[None, :]
     return (1.0 - w) * lo + w * hi
 
 
@@ -90,15 +98,17 @@ def advective_losses(eng, dt: float, Lf: np.ndarray, k: np.ndarray, new=None) ->
     a1, a2 = eng.box
     new = eng.box if new is None else new
     p, w, wz = eng.p, eng.red.w, eng.red.wz
+    # [first_passage]: the survivors, not the ghosts next to the level (pi.absorb)
+    rw = None if eng.fp is None else eng.fp.weights(a1)
     x1, x2 = a1.nodes, a2.nodes
     f = backlash_array(x1, eng.gp.backlash)
     out = {}
     for face, pos, sign in (("x1_lo", new[0].min, -1.0), ("x1_hi", new[0].max, 1.0)):
-        pf = face_density(p, 1, a1, pos)
+        pf = face_density(p, 1, a1, pos, rw)
         out[face] = 0.0 if pf is None else dt * wz @ (pf @ (w["x2"] * np.maximum(
             sign * x2, 0.0)))
     for face, pos, sign in (("x2_lo", new[1].min, -1.0), ("x2_hi", new[1].max, 1.0)):
-        pf = face_density(p, 2, a2, pos)
+        pf = face_density(p, 2, a2, pos, rw)
         if pf is None:
             out[face] = 0.0
             continue

@@ -34,8 +34,10 @@ def snapshot(eng, mass: float | None = None) -> tuple:
         ``"box"`` (4,) ``(x1 min, x1 max, x2 min, x2 max)``, and ``"x1"``, ``"x2"``: the
         marginals at the box's nodes (point values).
     """
-    marg, joint = eng.red.all(eng.p)
-    mass = eng.red.mass(eng.p) if mass is None else mass
+    # [first_passage]: the survivors, not the ghosts next to the level (pi.absorb)
+    p = eng.p if eng.fp is None else eng.fp.surviving(eng.p, eng.box[0])
+    marg, joint = eng.red.all(p)
+    mass = eng.red.mass(p) if mass is None else mass
     native = {"box": np.array([eng.box[0].min, eng.box[0].max, eng.box[1].min,
                                eng.box[1].max]),
               "x1": marg["x1"], "x2": marg["x2"]}

@@ -573,6 +573,8 @@ class PIEngine:
                      self.order)
         self.p, self.q = self.q, self.p
         self.set_box(new)
+        if self.fp is not None:  # the previous step end's cut, at the departure points
+            self.fp.after_pullback(self, t, dt, (Lb, kb, Lf, kf), new)
         self.timing["x"] += time.perf_counter() - t0
         return losses
 
@@ -600,9 +602,17 @@ class PIEngine:
             (n2,) on the box's x2 nodes.
         """
         if self.active:
-            return self.active.marginals(self)
+            m1, m2 = self.active.marginals(self)
+            if self.fp is None:
+                return m1, m2
+            # [first_passage]: the survivors', not the ghosts' (pi.absorb)
+            j = self.red.joint(self.fp.surviving(self.p, self.box[0]))
+            return j @ self.red.w["x2"], self.red.w["x1"] @ j
         j = self.red.joint(self.p)
-        return j @ self.red.w["x2"], self.red.w["x1"] @ j
+        if self.fp is None:
+            return j @ self.red.w["x2"], self.red.w["x1"] @ j
+        w = self.fp.weights(self.box[0])  # the survivors: the cut row by row (pi.absorb)
+        return (j @ self.red.w["x2"]) * w, (self.red.w["x1"] * w) @ j
 
     def _next_box(self, t: float, dt: float, Lf: np.ndarray, kf: np.ndarray):
         """:func:`gearpi.pi.box.next_box` for the step from ``t``: the drift bound from this
@@ -642,15 +652,18 @@ class PIEngine:
         # dense engine, no clipping: the cut density's spline rings at the level, and clipping
         # the negative lobes gained mass that the renormalisation then took from the survivors
         # (measured: 5 % of the survival at 6 t_p, docs/first-passage.md)
-        absorbed = 0.0 if self.fp is None else self.fp(self.p, self.box[0], self.red.w["x1"],
-                                                       self.red.w["x2"], self.red.wz)
+        absorbed, ghosts = 0.0, 0.0
+        if self.fp is not None:  # this step's first passages, the stored ghosts' mass
+            absorbed = self.fp.take()
+            ghosts = self.fp.ghost_mass(self.p, self.box[0], self.red.w["x1"],
+                                        self.red.w["x2"], self.red.wz)
         if self.active:
             # the tiles below the threshold are dropped: a loss with its name (pi.active)
             m_raw, clipped, n_neg, dropped, _ = self.active.finish(self)
             losses["dropped"] = dropped
-            m_raw += absorbed - dropped
+            m_raw += absorbed - ghosts - dropped
         elif self.fp is not None:
-            m_raw, clipped, n_neg = self.red.mass(self.p) + absorbed, 0.0, 0
+            m_raw, clipped, n_neg = self.red.mass(self.p) - ghosts + absorbed, 0.0, 0
         else:
             m_raw, clipped, n_neg = clip_and_mass(self.p, self.red.w["x1"],
                                                   self.red.w["x2"], self.red.wz)
@@ -713,9 +726,12 @@ class PIEngine:
 
         save = np.asarray(self.problem.save_times)
         saved_t, saved = [], []
+        mass = self.red.mass(self.p)
+        if self.fp is not None:  # the survivors: the initial mass less the region's
+            mass = 1.0 - self.fp.initial
         if np.any(np.isclose(save, 0.0, atol=1e-15)):
             saved_t.append(0.0)
-            saved.append(snapshot(self))
+            saved.append(snapshot(self, mass))
         t_end = sched.t_end
         wall0 = time.perf_counter()
         bar = _progress_bar(self.problem, t_end, progress)
@@ -725,7 +741,6 @@ class PIEngine:
             return assemble(self, saved_t, saved, 0, time.perf_counter() - wall0)
         pdf_x1 = eq21_marginal()
         t1 = sched.next_time(t, pdf_x1, x1_now())
-        mass = self.red.mass(self.p)
         losses = self.z_step(t, 0.5 * (t1 - t))
         n_steps = 0
         if checkpoint is not None and (state := checkpoint.load()) is not None:
