@@ -3,11 +3,11 @@ against MCS counting.
 
     .venv/bin/python benchmarks/bench_first_passage.py tails [--start paper|stationary]
     .venv/bin/python benchmarks/bench_first_passage.py survival
-        --case A|B|C|D|A-contact|linear05 [--end 10] [--samples 1000000] [--seeds 1 2 ...]
+        --case A|B|C|D|A-contact|B-contact|linear05 [--end 10] [--samples 1000000] [--seeds 1 2 ...]
         [--set grid.x1.n=481 ...]
     .venv/bin/python benchmarks/bench_first_passage.py rare [--level 0.93] [--grids 161 321]
-    .venv/bin/python benchmarks/bench_first_passage.py stationary [--samples 200000]
-        [--seed 9] [--long 40] [--long-samples 100000] [--long-seed 5]
+    .venv/bin/python benchmarks/bench_first_passage.py stationary [--case linear05|A|...]
+        [--samples 200000] [--seed 9] [--long 40] [--long-samples 100000] [--long-seed 5]
 
 ``tails``: the linear model (backlash off, constant stiffness, F_ah = 0, F2 filter), PI with
 its defaults (quintic, dt = t_p / 100) at 1, 5, 10 t_p on a grid that holds 1e-8 tails;
@@ -21,18 +21,19 @@ PDF (x1 std 0.5, x2 std 0.25) on 361 x 373 x 41 over x1 [-3.75, 4.35], x2 [-4.2,
 ``survival``: PI (default grid, or ``--set`` overrides) against MCS-rkm (same chain)
 counting first passages, pooled over ``--seeds``; prints S at every period with the pooled
 paths' 95 % Wilson band. ``A``-``D``: the paper's cases, first back-side impact;
-``A-contact``: case A's first loss of contact from an initial PDF in contact;
+``A-contact``, ``B-contact``: case A's, B's first loss of contact from an initial PDF in
+contact;
 ``linear05``: the linear model from near its stationary law, x1 > 0.5.
 
 ``rare``: a first passage of probability ~1e-6 (the linear model, x1 above 5.7 std):
 PI's estimate on two grids, Rice's rate as a check, and the MCS paths and time the same
 relative error would need.
 
-``stationary``: the mean time to the event of ``linear05`` with ``time.end = "stationary"``
-(``time.tol = 1e-3``): PI, MCS-rkm (its events carried from period to period), and an
-independent MCS run followed to ``--long`` periods; prints each E[T] with its standard
-errors (MCS: the paths' sampling error, ``fp_mean_time_sampling_stderr``, and the tail
-rate's spread, ``fp_mean_time_stderr``).
+``stationary``: the mean time to the event of ``--case`` (default ``linear05``) with
+``time.end = "stationary"`` (``time.tol = 1e-3``): PI, MCS-rkm (its events carried from
+period to period), and an independent MCS run followed to ``--long`` periods; prints each
+E[T] with its standard errors (MCS: the paths' sampling error,
+``fp_mean_time_sampling_stderr``, and the tail rate's spread, ``fp_mean_time_stderr``).
 """
 
 from __future__ import annotations
@@ -97,6 +98,8 @@ SURVIVAL_CASES = {
     "D": ("model.case='D'", "first_passage.event='back_impact'"),
     "A-contact": ("first_passage.event='contact_loss'", "initial.mean=[1.4,0.0]",
                   "initial.std=[0.06,0.06]"),
+    "B-contact": ("model.case='B'", "first_passage.event='contact_loss'",
+                  "initial.mean=[1.4,0.0]", "initial.std=[0.06,0.06]"),
     "linear05": (*LINEAR, *STARTS["stationary"], "first_passage.event='above'",
                  "first_passage.level=0.5"),
 }
@@ -140,12 +143,12 @@ def survival(case: str, end: float, samples: int, seeds: list, pi_sets: list) ->
           f"(+- {pi.attrs['fp_mean_time_stderr'] / t_p:.2g})")
 
 
-def stationary(samples: int, seed: int, long: float, long_samples: int, long_seed: int) -> None:
+def stationary(samples: int, seed: int, long: float, long_samples: int, long_seed: int,
+               case: str = "linear05") -> None:
     from gearpi.api import solve
     from gearpi.config import load_config
 
-    ov = (*LINEAR, *STARTS["stationary"], "first_passage.event='above'",
-          "first_passage.level=0.5", 'mcs.scheme="rkm"')
+    ov = (*SURVIVAL_CASES[case], 'mcs.scheme="rkm"')
     st = ("time.end='stationary'", "time.tol=1e-3", "time.max_periods=40")
     runs = (("PI stationary", "pi", (*st,)),
             (f"MCS stationary, {samples} paths, seed {seed}", "mcs",
@@ -236,6 +239,7 @@ def main(argv=None) -> None:
     c.add_argument("--long", type=float, default=40.0)
     c.add_argument("--long-samples", type=int, default=100_000)
     c.add_argument("--long-seed", type=int, default=5)
+    c.add_argument("--case", choices=tuple(SURVIVAL_CASES), default="linear05")
     r = sub.add_parser("rare")
     r.add_argument("--level", type=float, default=0.93)
     r.add_argument("--end", type=float, default=10.0)
@@ -248,7 +252,8 @@ def main(argv=None) -> None:
     if args.cmd == "tails":
         tails(args.start)
     elif args.cmd == "stationary":
-        stationary(args.samples, args.seed, args.long, args.long_samples, args.long_seed)
+        stationary(args.samples, args.seed, args.long, args.long_samples, args.long_seed,
+                   args.case)
     else:
         survival(args.case, args.end, args.samples, args.seeds, args.pi_sets)
 

@@ -344,7 +344,8 @@ def test_checkpoint_resume_keeps_the_first_passages(tmp_path, method):
 def test_mean_time_exponential_closed_form():
     """A geometric first-passage time on the steps (S_k = S0 q^k, 50 steps per period, 5
     periods): E[T] = S0 dt / (1 - q) to rounding (1e-12), the rate -ln(q) / dt, stderr 0;
-    a survival that does not decay, or a run shorter than the rate's periods, is refused."""
+    a settled survival (flat, or decaying by 1e-8 a period) has no mean time (inf); a rising
+    one, or a run shorter than the rate's periods, is refused."""
     from gearpi.first_passage import mean_time_to_event
 
     t_p, lam, s0 = 2.0, 0.3, 0.9
@@ -353,8 +354,11 @@ def test_mean_time_exponential_closed_form():
     r = mean_time_to_event(t, s0 * np.exp(-lam * t), t_p)
     assert abs(r["mean"] / (s0 * dt / -np.expm1(-lam * dt)) - 1.0) < 1e-12
     assert abs(r["rate"] / lam - 1.0) < 1e-12 and r["stderr"] < 1e-15
-    with pytest.raises(ValueError, match="does not decay"):
-        mean_time_to_event(t, np.full(t.size, 0.5), t_p)
+    flat = mean_time_to_event(t, np.full(t.size, 0.5), t_p)  # a settled survival
+    assert flat["mean"] == np.inf and np.isnan(flat["stderr"]) and flat["rate"] == 0.0
+    assert mean_time_to_event(t, 0.5 * np.exp(-1e-8 * t), t_p)["mean"] == np.inf
+    with pytest.raises(ValueError, match="non-increasing"):
+        mean_time_to_event(t, 0.5 + 1e-3 * t, t_p)
     with pytest.raises(ValueError, match="shorter"):
         mean_time_to_event(t[:100], s0 * np.exp(-lam * t[:100]), t_p)
 

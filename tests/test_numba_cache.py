@@ -23,7 +23,7 @@ SCRIPT = r"""
 import sys
 import numpy as np
 from gearpi.config import load_config
-from gearpi.pi.pullback import MODES, pullback, step_constants
+from gearpi.pi.pullback import MODES, _pullback_one, pullback, step_constants
 from gearpi.pi.spline import PAD, clip_and_mass
 
 gp = load_config(sys.argv[2]).gear().params()
@@ -45,7 +45,7 @@ p = rng.standard_normal((S, m1, m2))
 mx1 = np.empty(m1)
 out["clip"] = np.array(clip_and_mass(p, rng.random(m1), rng.random(m2), rng.random(S), mx1))
 out["p"], out["mx1"] = p, mx1
-hits = pullback.stats.cache_hits.total()
+hits = _pullback_one.stats.cache_hits.total()  # the one-step kernel pullback dispatches to
 np.savez(sys.argv[1], hits=hits, **out)
 """
 

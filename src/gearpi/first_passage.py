@@ -289,6 +289,10 @@ def add_to_result(ds, problem, data_vars: dict, coords: dict, initial: float):
 
 #: mesh periods over which the tail's decay rate is averaged by :func:`mean_time_to_event`
 RATE_PERIODS = 3
+#: a survival decaying by less than this a period (relative) has no mean time (inf): below
+#: what 1e6 MCS paths resolve in a period (one event in a million), and what PI's round-off
+#: and face leaks give a settled survival (case C: 1e-9 a period)
+RATE_FLOOR = 1e-6
 
 
 def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS) -> dict:
@@ -322,6 +326,12 @@ def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS)
     periods : int
         Periods over which the rate is taken (the run must cover ``periods`` of them).
 
+    A survival that decays by less than :data:`RATE_FLOOR` of itself per period over the
+    last ``periods`` (none at all, as an MCS run whose paths had no event there, or a
+    plateau: the paper's case C stops having back-side impacts once the response has
+    settled on an attractor) has no mean time: ``mean`` and ``tail`` are ``inf``, the
+    ``stderr`` NaN.
+
     Returns
     -------
     dict
@@ -331,7 +341,8 @@ def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS)
     Raises
     ------
     ValueError
-        The run is shorter than ``periods`` periods, or ``S`` does not decay over them.
+        The run is shorter than ``periods`` periods, or ``S`` is not positive and
+        non-increasing over them.
     """
     t = np.asarray(times, dtype=float)
     s = np.asarray(survival, dtype=float)
@@ -341,13 +352,16 @@ def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS)
                          f"the {periods} periods of the rate")
     marks = end - t_p * np.arange(periods + 1)
     s_at = np.interp(marks, t, s)
-    if np.any(s_at <= 0.0) or np.any(s_at[:-1] >= s_at[1:]):
-        raise ValueError("mean_time_to_event: the survival does not decay over the last "
-                         f"{periods} periods")
+    if np.any(s_at <= 0.0) or np.any(s_at[:-1] > s_at[1:]):
+        raise ValueError("mean_time_to_event: the survival is not positive and "
+                         f"non-increasing over the last {periods} periods")
     rates = -np.log(s_at[:-1] / s_at[1:]) / t_p
     lam = float(rates.mean())
     spread = float(rates.std(ddof=1) / math.sqrt(periods)) if periods > 1 else 0.0
     integral = float(np.sum(s[:-1] * np.diff(t)))
+    if lam * t_p < RATE_FLOOR:  # the survival has settled: the event may never come
+        return {"mean": math.inf, "stderr": math.nan, "rate": lam, "rate_spread": spread,
+                "integral": integral, "tail": math.inf}
     dt = float(t[-1] - t[-2])
     tail = float(s[-1] * dt / -math.expm1(-lam * dt))
     # d tail / d lambda = -tail^2 e^{-lam dt} / S_n, i.e. S_n / lambda^2 as dt -> 0
@@ -392,6 +406,8 @@ def mean_time_sampling_stderr(times, counts, n: int, t_p: float,
     try:
         m = mean_time_to_event(t, s, t_p, periods)
     except ValueError:
+        return math.nan
+    if not math.isfinite(m["mean"]):  # a settled survival: no mean time, no error of it
         return math.nan
     alive = n - c.sum()
     y_alive = t[-1] + m["tail"] / s[-1]

@@ -444,6 +444,30 @@ def departures(y1, y2min, k2, j0, n, t, dt, lb, kb, lf, kf, f_s, gp, zeta2, bl, 
     u1, u2 : numpy.ndarray
         Shape (>= n,), receive the points.
     """
+    if sub:
+        departures_sub(y1, y2min, k2, j0, n, dt, lb, kb, lf, kf, zeta2, bl, mode, x1min, ih1,
+                       x2min, ih2, u1, u2)
+    else:
+        departures_one(y1, y2min, k2, j0, n, t, dt, lb, kb, lf, kf, f_s, gp, zeta2, bl, mode,
+                       x1min, ih1, x2min, ih2, u1, u2)
+
+
+@nb.njit(cache=True, inline="always")
+def departures_one(y1, y2min, k2, j0, n, t, dt, lb, kb, lf, kf, f_s, gp, zeta2, bl, mode,
+                   x1min, ih1, x2min, ih2, u1, u2):
+    """:func:`departures` of one RK4 step per gear step (backward, Newton or the event
+    split). Kept apart from the sub-steps' :func:`departures_sub` so that the default
+    :func:`pullback` does not compile those (the first run's compile, BENCHMARKS.md).
+
+    Parameters
+    ----------
+    y1, y2min, k2, j0, n, t, dt, lb, kb, lf, kf, f_s, gp, zeta2, bl, mode : object
+        As :func:`departures` (``lb`` (4,)).
+    x1min, ih1, x2min, ih2 : float
+        As :func:`departures`.
+    u1, u2 : numpy.ndarray
+        Receive the points, as :func:`departures`.
+    """
     if mode == MODE_EVENT:
         r0 = backlash_region(y1)
         for k in range(n):
@@ -451,17 +475,6 @@ def departures(y1, y2min, k2, j0, n, t, dt, lb, kb, lf, kf, f_s, gp, zeta2, bl, 
             x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
             if bl and backlash_region(x1) != r0:  # crossed a kink: split the step there
                 x1, x2 = event_inverse(t + dt, dt, y1, y2, f_s, gp)
-            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
-    elif sub and mode == MODE_NEWTON:
-        for k in range(n):
-            y2 = y2min + (j0 + k) * k2
-            x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
-            x1, x2 = _newton_inverse_sub(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
-            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
-    elif sub:
-        for k in range(n):
-            y2 = y2min + (j0 + k) * k2
-            x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
             u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
     elif mode == MODE_NEWTON:
         for k in range(n):
@@ -473,6 +486,34 @@ def departures(y1, y2min, k2, j0, n, t, dt, lb, kb, lf, kf, f_s, gp, zeta2, bl, 
         for k in range(n):
             y2 = y2min + (j0 + k) * k2
             x1, x2 = rk4_frozen(y1, y2, -dt, lb, kb, zeta2, bl)
+            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+
+
+@nb.njit(cache=True, inline="always")
+def departures_sub(y1, y2min, k2, j0, n, dt, lb, kb, lf, kf, zeta2, bl, mode, x1min, ih1,
+                   x2min, ih2, u1, u2):
+    """:func:`departures` of ``m`` RK4 sub-steps per gear step (backward or Newton; the
+    event split has no sub-steps).
+
+    Parameters
+    ----------
+    y1, y2min, k2, j0, n, dt, lb, kb, lf, kf, zeta2, bl, mode : object
+        As :func:`departures` (``lb`` (4 m,)).
+    x1min, ih1, x2min, ih2 : float
+        As :func:`departures`.
+    u1, u2 : numpy.ndarray
+        Receive the points, as :func:`departures`.
+    """
+    if mode == MODE_NEWTON:
+        for k in range(n):
+            y2 = y2min + (j0 + k) * k2
+            x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
+            x1, x2 = _newton_inverse_sub(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
+            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+    else:
+        for k in range(n):
+            y2 = y2min + (j0 + k) * k2
+            x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
             u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
 
 
@@ -516,13 +557,74 @@ def departure_x1(dep, lo, dst, t, dt, fs, Lb, kb, Lf, kf, gp, mode):
 
 #: bumped with every change to :func:`~gearpi.pi.spline.spline_cells` / ``spline_gather``: an
 #: edit of this file is what invalidates numba's cache of :func:`pullback` (module docstring)
-SPLINE_KERNELS_REVISION = 3
+SPLINE_KERNELS_REVISION = 4
 #: x1 rows of the destination grid per parallel task (each task allocates its row buffers
 #: once; rows are independent, so the result does not depend on the thread count)
 ROWS_PER_TASK = 16
 
 
 @nb.njit(cache=True, parallel=True)
+def _pullback_one(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order):
+    """:func:`pullback` of one RK4 step per gear step (``Lb`` (S, 4)).
+
+    Parameters
+    ----------
+    coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order : object
+        As :func:`pullback`.
+    """
+    S, m1, m2 = q.shape
+    n1, n2 = coef.shape[1] - PAD, coef.shape[2] - PAD  # the source grid's node counts
+    w = coef.shape[2]
+    bl = gp.backlash
+    x1min, h1, x2min, h2 = src[0], src[1], src[2], src[3]
+    y1min, k1, y2min, k2 = dst[0], dst[1], dst[2], dst[3]
+    ih1, ih2 = 1.0 / h1, 1.0 / h2
+    zeta2 = 2.0 * gp.zeta
+    rows = S * m1
+    for task in nb.prange((rows + ROWS_PER_TASK - 1) // ROWS_PER_TASK):
+        u1, u2 = np.empty(m2), np.empty(m2)
+        off = np.empty(m2, np.uint64)
+        wa, wb = np.empty((6, m2)), np.empty((6, m2))
+        for r in range(task * ROWS_PER_TASK, min(rows, (task + 1) * ROWS_PER_TASK)):
+            s = r // m1
+            i1 = r % m1
+            departures_one(y1min + i1 * k1, y2min, k2, 0, m2, t, dt, Lb[s], kb, Lf[s], kf,
+                           fs[s], gp, zeta2, bl, mode, x1min, ih1, x2min, ih2, u1, u2)
+            spline_cells(u1, u2, n1, n2, w, order, jac, off, wa, wb)
+            spline_gather(coef[s].reshape(-1), w, order, off, wa, wb, q[s, i1])
+
+
+@nb.njit(cache=True, parallel=True)
+def _pullback_sub(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order):
+    """:func:`pullback` of ``m`` RK4 sub-steps per gear step (``Lb`` (S, 4 m), issue 17).
+
+    Parameters
+    ----------
+    coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order : object
+        As :func:`pullback`.
+    """
+    S, m1, m2 = q.shape
+    n1, n2 = coef.shape[1] - PAD, coef.shape[2] - PAD  # the source grid's node counts
+    w = coef.shape[2]
+    bl = gp.backlash
+    x1min, h1, x2min, h2 = src[0], src[1], src[2], src[3]
+    y1min, k1, y2min, k2 = dst[0], dst[1], dst[2], dst[3]
+    ih1, ih2 = 1.0 / h1, 1.0 / h2
+    zeta2 = 2.0 * gp.zeta
+    rows = S * m1
+    for task in nb.prange((rows + ROWS_PER_TASK - 1) // ROWS_PER_TASK):
+        u1, u2 = np.empty(m2), np.empty(m2)
+        off = np.empty(m2, np.uint64)
+        wa, wb = np.empty((6, m2)), np.empty((6, m2))
+        for r in range(task * ROWS_PER_TASK, min(rows, (task + 1) * ROWS_PER_TASK)):
+            s = r // m1
+            i1 = r % m1
+            departures_sub(y1min + i1 * k1, y2min, k2, 0, m2, dt, Lb[s], kb, Lf[s], kf, zeta2,
+                           bl, mode, x1min, ih1, x2min, ih2, u1, u2)
+            spline_cells(u1, u2, n1, n2, w, order, jac, off, wa, wb)
+            spline_gather(coef[s].reshape(-1), w, order, off, wa, wb, q[s, i1])
+
+
 def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order):
     """``q[s] = p[s](R_s^{-1}(x')) * jac`` at every node ``x'`` of every slice.
 
@@ -572,27 +674,8 @@ def pullback(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order)
     order : int
         The spline's degree, 3 or 5.
     """
-    S, m1, m2 = q.shape
-    n1, n2 = coef.shape[1] - PAD, coef.shape[2] - PAD  # the source grid's node counts
-    w = coef.shape[2]
-    bl = gp.backlash
-    x1min, h1, x2min, h2 = src[0], src[1], src[2], src[3]
-    y1min, k1, y2min, k2 = dst[0], dst[1], dst[2], dst[3]
-    ih1, ih2 = 1.0 / h1, 1.0 / h2
-    zeta2 = 2.0 * gp.zeta
-    rows = S * m1
-    sub = Lb.shape[1] > 4  # X(dt) in sub-steps (issue 17): constants of stage_constants_chain
-    for task in nb.prange((rows + ROWS_PER_TASK - 1) // ROWS_PER_TASK):
-        u1, u2 = np.empty(m2), np.empty(m2)
-        off = np.empty(m2, np.uint64)
-        wa, wb = np.empty((6, m2)), np.empty((6, m2))
-        for r in range(task * ROWS_PER_TASK, min(rows, (task + 1) * ROWS_PER_TASK)):
-            s = r // m1
-            i1 = r % m1
-            departures(y1min + i1 * k1, y2min, k2, 0, m2, t, dt, Lb[s], kb, Lf[s], kf, fs[s],
-                       gp, zeta2, bl, mode, sub, x1min, ih1, x2min, ih2, u1, u2)
-            spline_cells(u1, u2, n1, n2, w, order, jac, off, wa, wb)
-            spline_gather(coef[s].reshape(-1), w, order, off, wa, wb, q[s, i1])
+    kernel = _pullback_sub if Lb.shape[1] > 4 else _pullback_one
+    kernel(coef, q, src, dst, t, dt, fs, Lb, kb, Lf, kf, gp, jac, mode, order)
 
 
 def step_constants(t: float, dt: float, fs: np.ndarray, gp, substeps: int = 1,
