@@ -3,8 +3,8 @@ against MCS counting.
 
     .venv/bin/python benchmarks/bench_first_passage.py tails [--start paper|stationary]
     .venv/bin/python benchmarks/bench_first_passage.py survival
-        --case A|B|C|D|A-contact|B-contact|linear05 [--end 10] [--samples 1000000] [--seeds 1 2 ...]
-        [--set grid.x1.n=481 ...]
+        --case A|B|C|D|A-contact|...|D-contact|linear05 [--end 10] [--samples 1000000]
+        [--seeds 1 2 ...] [--set grid.x1.n=481 ...]
     .venv/bin/python benchmarks/bench_first_passage.py rare [--level 0.93] [--grids 161 321]
     .venv/bin/python benchmarks/bench_first_passage.py stationary [--case linear05|A|...]
         [--samples 200000] [--seed 9] [--long 40] [--long-samples 100000] [--long-seed 5]
@@ -21,7 +21,7 @@ PDF (x1 std 0.5, x2 std 0.25) on 361 x 373 x 41 over x1 [-3.75, 4.35], x2 [-4.2,
 ``survival``: PI (default grid, or ``--set`` overrides) against MCS-rkm (same chain)
 counting first passages, pooled over ``--seeds``; prints S at every period with the pooled
 paths' 95 % Wilson band. ``A``-``D``: the paper's cases, first back-side impact;
-``A-contact``, ``B-contact``: case A's, B's first loss of contact from an initial PDF in
+``A-contact`` .. ``D-contact``: the cases' first loss of contact from an initial PDF in
 contact;
 ``linear05``: the linear model from near its stationary law, x1 > 0.5.
 
@@ -99,6 +99,10 @@ SURVIVAL_CASES = {
     "A-contact": ("first_passage.event='contact_loss'", "initial.mean=[1.4,0.0]",
                   "initial.std=[0.06,0.06]"),
     "B-contact": ("model.case='B'", "first_passage.event='contact_loss'",
+                  "initial.mean=[1.4,0.0]", "initial.std=[0.06,0.06]"),
+    "C-contact": ("model.case='C'", "first_passage.event='contact_loss'",
+                  "initial.mean=[1.4,0.0]", "initial.std=[0.06,0.06]"),
+    "D-contact": ("model.case='D'", "first_passage.event='contact_loss'",
                   "initial.mean=[1.4,0.0]", "initial.std=[0.06,0.06]"),
     "linear05": (*LINEAR, *STARTS["stationary"], "first_passage.event='above'",
                  "first_passage.level=0.5"),

@@ -3,7 +3,7 @@ back-side impact probability P(x1 < -1) and the 0.01 % / 99.99 % quantiles of x1
 defaults against gearpi's reference MCS with enough paths to resolve them.
 
     .venv/bin/python benchmarks/bench_tails_paper.py [--case A] [--filter F2]
-        [--samples 10000000] [--seed 1]
+        [--samples 10000000] [--seed 1] [--scheme rkm|reference]
 
 MCS: ``P(x1 < -1)`` counted along the paths (``p_backside_impact_counted``) with its 95 %
 binomial interval; the quantiles from the histogram's piecewise-linear CDF on the configured
@@ -34,9 +34,13 @@ def main(argv=None) -> None:
     ap.add_argument("--filter", default="F2")
     ap.add_argument("--samples", type=int, default=10_000_000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--scheme", default="rkm", choices=("rkm", "reference"),
+                    help="MCS scheme: rkm, PI's own chain (PI's discretization error alone), "
+                         "or the reference (finer steps: the chain's error too)")
     args = ap.parse_args(argv)
     ov = [f"model.case='{args.case}'", f"noise.preset='{args.filter}'", "time.end=10",
-          "time.save=[10]", f"mcs.n_samples={args.samples}", f"mcs.seed={args.seed}"]
+          "time.save=[10]", f"mcs.n_samples={args.samples}", f"mcs.seed={args.seed}",
+          f"mcs.scheme='{args.scheme}'"]
     cfg = load_config(PAPER, ov)
     t0 = time.perf_counter()
     pi = solve(cfg, "pi", progress=False)
@@ -46,7 +50,7 @@ def main(argv=None) -> None:
     t_mc = time.perf_counter() - t0
     n = args.samples
     print(f"case {args.case}-{args.filter} at 10 t_p: PI {pi.attrs['grid_shape']} "
-          f"{t_pi:.1f} s; MCS ({mc.attrs.get('mcs_scheme', 'reference')}) {n} paths "
+          f"{t_pi:.1f} s; MCS ({args.scheme}) {n} paths "
           f"{t_mc:.1f} s")
     p_pi = float(R.p_backside_impact(pi)[-1])
     p_mc = float(mc.p_backside_impact_counted.values[-1])

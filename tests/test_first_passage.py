@@ -583,3 +583,20 @@ def test_stationary_first_passage_mcs_against_pi():
     mc = solve(_mcs_stationary_fp_cfg(200000, "mcs.seed=9"), "mcs", progress=False)
     diff = pi.attrs["fp_mean_time"] - mc.attrs["fp_mean_time"]
     assert abs(diff) < 3.0 * _se(mc), (diff / cfg.gear().t_p, _se(mc) / cfg.gear().t_p)
+
+
+def test_stationary_first_passage_stops_when_the_survival_settles():
+    """A level the stationary law almost never reaches (x1 < -0.4, 6.4 std below its mean)
+    from near that law: the first passages come from the initial PDF's tail in the first
+    periods only, then the survival decays by less than RATE_FLOOR a period. PI and MCS
+    stop there, converged, with an infinite mean time (before: PI ran on while the relative
+    change of a ~1e-12 rate stayed noisy; MCS, whose paths then have no event, never
+    compared two rates)."""
+    cfg = _stationary_fp_cfg("time.end='stationary'", "time.tol=1e-3", "time.max_periods=12",
+                             "first_passage.event='below'", "first_passage.level=-0.4",
+                             'mcs.scheme="rkm"', "mcs.n_samples=20000", "mcs.seed=3")
+    for method in ("pi", "mcs"):
+        ds = solve(cfg, method, progress=False)
+        assert ds.attrs["stationary_converged"] == 1, (method, ds.attrs["stationary_message"])
+        assert ds.attrs["stationary_periods"] < 12, method
+        assert ds.attrs["fp_mean_time"] == np.inf, (method, ds.attrs["fp_mean_time"])

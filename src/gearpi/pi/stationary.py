@@ -8,6 +8,7 @@ import math
 import xarray as xr
 
 from ..analysis import l1_distance
+from ..first_passage import RATE_FLOOR
 from ..problem import Problem, as_problem
 from ..stationary import Convergence, final_period, phase_index, refuse_checkpoint
 from .solver import PIEngine
@@ -58,13 +59,18 @@ def solve_pi_stationary(problem: Problem, *, progress: bool = True,
     def change_of(saved: list) -> float:
         """The period's change: the joint PDF's L1 change, or with ``[first_passage]`` the
         relative change of the survival's decay rate ``-ln(S_n / S_{n-1}) / t_p`` (the
-        surviving density's shape has settled when its decay rate has)."""
+        surviving density's shape has settled when its decay rate has); 0 when two periods
+        in a row decayed by less than :data:`~gearpi.first_passage.RATE_FLOOR` (the
+        survival has settled, as in the paper's cases C and D once the response is on its
+        attractor: the mean time is infinite)."""
         if eng.fp is None:
             return l1_distance(saved[-1][1], saved[-1 - k][1], x1, x2)
         survival.append(1.0 - eng.fp.initial - sum(eng.history["first_passage"]))
         if len(survival) >= 2:
             rates.append(-math.log(survival[-1] / survival[-2]) / t_p
                          if survival[-1] > 0.0 and survival[-2] > 0.0 else math.nan)
+        if len(rates) >= 2 and max(rates[-2:]) * t_p < RATE_FLOOR:
+            return 0.0  # the survival has settled: the event may never come (E[T] = inf)
         if len(rates) < 2 or not rates[-1] > 0.0:
             return math.inf
         return abs(rates[-1] - rates[-2]) / rates[-1]
@@ -73,7 +79,10 @@ def solve_pi_stationary(problem: Problem, *, progress: bool = True,
         stop = False
         j = phase_index(saved_t[-1], t_p, k)
         if j > 0 and j % k == 0:  # a period sample; the previous one is k saves back
-            stop = conv.check(change_of(saved), saved[-1][2])
+            mass = saved[-1][2]
+            if eng.fp is not None:  # the faces' losses only, not the first passages
+                mass += eng.fp.initial + sum(eng.history["first_passage"])
+            stop = conv.check(change_of(saved), mass)
         del saved_t[: -(k + 1)], saved[: -(k + 1)]
         return stop
 
