@@ -315,6 +315,12 @@ def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS)
     lambda^2``, delta method). It is the extrapolation's uncertainty only: it says whether
     the decay has settled, not the sampling error of an MCS survival.
 
+    A survival that decays by less than :data:`RATE_FLOOR` of itself per period over the
+    last ``periods`` (none at all, as an MCS run whose paths had no event there, or a
+    plateau: the paper's case C stops having back-side impacts once the response has
+    settled on an attractor) has no mean time: ``mean`` and ``tail`` are ``inf``, the
+    ``stderr`` NaN.
+
     Parameters
     ----------
     times : array (n,)
@@ -325,12 +331,6 @@ def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS)
         The mesh period (model time).
     periods : int
         Periods over which the rate is taken (the run must cover ``periods`` of them).
-
-    A survival that decays by less than :data:`RATE_FLOOR` of itself per period over the
-    last ``periods`` (none at all, as an MCS run whose paths had no event there, or a
-    plateau: the paper's case C stops having back-side impacts once the response has
-    settled on an attractor) has no mean time: ``mean`` and ``tail`` are ``inf``, the
-    ``stderr`` NaN.
 
     Returns
     -------
