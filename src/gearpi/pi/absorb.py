@@ -50,6 +50,14 @@ import numpy as np
 from ..first_passage import FP_ABOVE, FP_BELOW, FP_CONTACT
 
 
+def _cells(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cells ``[x_i - h/2, x_i + h/2]`` of uniform nodes, clipped to the box (PI's
+    trapezoid cells): ``(lo, hi)``, (n,) each."""
+    x = np.asarray(nodes, dtype=float)
+    h = x[1] - x[0]
+    return np.maximum(x - 0.5 * h, x[0]), np.minimum(x + 0.5 * h, x[-1])
+
+
 def survival_weights(nodes: np.ndarray, code: int, level: float) -> np.ndarray:
     """Fraction ``w_i`` of node i's cell outside the event region (1: safe, 0: in the region).
 
@@ -75,10 +83,7 @@ def survival_weights(nodes: np.ndarray, code: int, level: float) -> np.ndarray:
     ValueError
         ``code`` is not an event (FP_NONE).
     """
-    x = np.asarray(nodes, dtype=float)
-    h = x[1] - x[0]
-    lo = np.maximum(x - 0.5 * h, x[0])
-    hi = np.minimum(x + 0.5 * h, x[-1])
+    lo, hi = _cells(nodes)
     length = hi - lo
     if code in (FP_BELOW, FP_CONTACT):
         safe = np.clip(hi - np.maximum(lo, level), 0.0, None)
@@ -98,12 +103,22 @@ GHOST_ROWS = 12
 REACH_MARGIN = 2
 
 
-def _cells(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The cells ``[x_i - h/2, x_i + h/2]`` of uniform nodes, clipped to the box (PI's
-    trapezoid cells): ``(lo, hi)``, (n,) each."""
-    x = np.asarray(nodes, dtype=float)
-    h = x[1] - x[0]
-    return np.maximum(x - 0.5 * h, x[0]), np.minimum(x + 0.5 * h, x[-1])
+def beyond_region(side: float, lo: int, hi: int) -> slice:
+    """The x1 rows outside the band ``lo .. hi - 1`` on the region's side (all fully in it).
+
+    Parameters
+    ----------
+    side : float
+        +1: the region lies below the level, -1: above it.
+    lo, hi : int
+        The band (:meth:`Absorber.band`).
+
+    Returns
+    -------
+    slice
+        The rows.
+    """
+    return slice(0, lo) if side > 0 else slice(hi, None)
 
 
 def _cubic_antiderivatives(tau: np.ndarray) -> tuple:
@@ -342,9 +357,9 @@ class Absorber:
         g = np.where(fully_in, np.where(ghost, v, 0.0),
                      v * np.divide(surv, w, out=np.zeros_like(surv), where=w > 0.0))
         p[:, lo:hi, :] = g
-        # rows beyond the band: safe rows keep their values (w = 1), region rows are 0
-        p[:, :lo, :] *= w_all[:lo][None, :, None]
-        p[:, hi:, :] *= w_all[hi:][None, :, None]
+        # rows beyond the band: safe rows keep their values (w = 1, untouched), region rows
+        # (w = 0: the band holds every cut cell) are 0
+        p[:, beyond_region(self.side, lo, hi), :] = 0.0
 
     def _frame(self, x: np.ndarray, *rows: np.ndarray):
         """The band's nodes ``x`` (nr,) and arrays (S, nr, n2) in the frame where the region
@@ -437,7 +452,7 @@ class Absorber:
         # h at the cut cell, and the cells' midpoint sum has an h^2 v' / 24 end error at it)
         xs, a, vs = self._frame(a1.nodes[lo:hi], p[:, lo:hi, :])
         S, nr, n2 = vs.shape
-        beyond = slice(0, lo) if self.side > 0 else slice(hi, a1.n)
+        beyond = beyond_region(self.side, lo, hi)
         removed = float(np.einsum("s,sin,n,i->", wz, p[:, beyond, :], w2, w1[beyond]))
         rows_v = np.moveaxis(vs, 1, 2).reshape(-1, nr)
         if nr >= 4 and xs[0] < a:
