@@ -8,6 +8,9 @@ against MCS counting.
     .venv/bin/python benchmarks/bench_first_passage.py rare [--level 0.93] [--grids 161 321]
     .venv/bin/python benchmarks/bench_first_passage.py stationary [--case linear05|A|...]
         [--samples 200000] [--seed 9] [--long 40] [--long-samples 100000] [--long-seed 5]
+    .venv/bin/python benchmarks/bench_first_passage.py meantime [--case A] [--end 300]
+        [--samples 1000000] [--seeds 1 2] [--window 100] [--tol 1e-3]
+        [--pi "grid.x1.n=481 ..." ...] [--reference MEAN SE]
 
 ``tails``: the linear model (backlash off, constant stiffness, F_ah = 0, F2 filter), PI with
 its defaults (quintic, dt = t_p / 100) at 1, 5, 10 t_p on a grid that holds 1e-8 tails;
@@ -34,6 +37,16 @@ relative error would need.
 period to period), and an independent MCS run followed to ``--long`` periods; prints each
 E[T] with its standard errors (MCS: the paths' sampling error,
 ``fp_mean_time_sampling_stderr``, and the tail rate's spread, ``fp_mean_time_stderr``).
+
+``meantime``: a reference for a mean time whose survival settles slowly (case A's first
+back-side impact: S = 0.10 at 200 t_p, decaying 0.23 % a period): MCS-rkm followed to
+``--end`` periods, pooled over ``--seeds``, E[T] with the tail's rate over the last
+``--window`` periods (where its hazard is flat) and over the library's 3, each with its
+sampling error (:func:`gearpi.first_passage.mean_time_sampling_stderr`); the pooled
+survival's rate per decade of periods shows where it is flat. Then PI with
+``time.end = "stationary"`` (``time.tol = --tol``, 200 periods at most) once per ``--pi``
+group of overrides ("" is the default grid), its E[T] against the reference in the
+reference's standard errors. ``--reference MEAN SE`` (in t_p) skips the MCS runs.
 """
 
 from __future__ import annotations
@@ -174,6 +187,68 @@ def stationary(samples: int, seed: int, long: float, long_samples: int, long_see
               f"{wall:.1f} s")
 
 
+def _mcs_mean_time(ov: tuple, end: float, samples: int, seeds: list,
+                   window: int) -> tuple[float, float]:
+    """``meantime``'s MCS reference: (E[T], its sampling se), model time, tail rate over the
+    last ``window`` periods."""
+    from gearpi.api import solve
+    from gearpi.config import load_config
+    from gearpi.first_passage import RATE_PERIODS, mean_time_sampling_stderr, mean_time_to_event
+
+    counts, t_mc, times = None, 0.0, None
+    for seed in seeds:
+        cfg = load_config(PAPER, [*ov, f"time.end={end}", f"mcs.n_samples={samples}",
+                                  f"mcs.seed={seed}"])
+        t0 = time.perf_counter()
+        mc = solve(cfg, "mcs", progress=False)
+        t_mc += time.perf_counter() - t0
+        c = mc.first_passage_count.values.astype(np.int64)
+        counts = c if counts is None else counts + c
+        times = mc.fp_time.values
+    t_p, n = cfg.gear().t_p, samples * len(seeds)
+    s = 1.0 - np.cumsum(counts) / n
+    marks = [int(np.argmin(np.abs(times - k * t_p))) for k in range(0, int(end) + 1, 10)]
+    rates = -np.log(s[marks[1:]] / s[marks[:-1]]) / 10
+    print(f"MCS-rkm {len(seeds)} x {samples} paths to {end:g} t_p: {t_mc:.0f} s; "
+          f"S(end) {s[-1]:.5f}")
+    print("rate per period over each 10 periods: " + " ".join(f"{r:.5f}" for r in rates))
+    for w in (RATE_PERIODS, window):
+        m = mean_time_to_event(times, s, t_p, w)
+        se = mean_time_sampling_stderr(times, counts, n, t_p, w)
+        print(f"MCS E[T], tail rate over the last {w} periods: {m['mean'] / t_p:.3f} t_p "
+              f"(sampling se {se / t_p:.3f}; integral {m['integral'] / t_p:.3f}, tail "
+              f"{m['tail'] / t_p:.3f}, rate {m['rate'] * t_p:.5f} a period)")
+        ref = (m["mean"], se)
+    return ref
+
+
+def meantime(case: str, end: float, samples: int, seeds: list, window: int,
+             pi_groups: list, tol: float = 1e-3, reference: list | None = None) -> None:
+    from gearpi.api import solve
+    from gearpi.config import load_config
+
+    ov = (*SURVIVAL_CASES[case], 'mcs.scheme="rkm"')
+    if reference:
+        t_p = load_config(PAPER, list(ov)).gear().t_p
+        ref = (reference[0] * t_p, reference[1] * t_p)
+    else:
+        ref = _mcs_mean_time(ov, end, samples, seeds, window)
+    for group in pi_groups:
+        extra = group.split()
+        cfg = load_config(PAPER, [*ov, "time.end='stationary'", f"time.tol={tol}",
+                                  "time.max_periods=200", *extra])
+        t_p = cfg.gear().t_p
+        t0 = time.perf_counter()
+        ds = solve(cfg, "pi", progress=False)
+        wall = time.perf_counter() - t0
+        a = ds.attrs
+        print(f"PI {a['grid_shape']} {' '.join(extra) or '(defaults)'}: E[T] "
+              f"{a['fp_mean_time'] / t_p:.3f} t_p (tail se {a['fp_mean_time_stderr'] / t_p:.2g}),"
+              f" {a['stationary_periods']} periods, {wall:.0f} s; against MCS "
+              f"{(a['fp_mean_time'] / ref[0] - 1):+.2%}, "
+              f"{(a['fp_mean_time'] - ref[0]) / ref[1]:+.1f} se")
+
+
 def rare(level: float, end: float, grids: list, mcs_paths: int) -> None:
     """A rare first passage: the linear model from near its stationary law (F2), x1 above
     ``level`` within ``end`` periods. PI's event probability ``P = 1 - S`` on each x1 node
@@ -244,6 +319,17 @@ def main(argv=None) -> None:
     c.add_argument("--long-samples", type=int, default=100_000)
     c.add_argument("--long-seed", type=int, default=5)
     c.add_argument("--case", choices=tuple(SURVIVAL_CASES), default="linear05")
+    m = sub.add_parser("meantime")
+    m.add_argument("--case", choices=tuple(SURVIVAL_CASES), default="A")
+    m.add_argument("--end", type=float, default=300.0)
+    m.add_argument("--samples", type=int, default=1_000_000)
+    m.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
+    m.add_argument("--window", type=int, default=100)
+    m.add_argument("--tol", type=float, default=1e-3)
+    m.add_argument("--reference", type=float, nargs=2, default=None,
+                   help="the MCS reference E[T] and its se (t_p): no MCS runs")
+    m.add_argument("--pi", dest="pi_groups", action="append", default=[],
+                   help='PI overrides, space separated, one run per --pi ("" = defaults)')
     r = sub.add_parser("rare")
     r.add_argument("--level", type=float, default=0.93)
     r.add_argument("--end", type=float, default=10.0)
@@ -255,6 +341,9 @@ def main(argv=None) -> None:
         return
     if args.cmd == "tails":
         tails(args.start)
+    elif args.cmd == "meantime":
+        meantime(args.case, args.end, args.samples, args.seeds, args.window, args.pi_groups,
+                 args.tol, args.reference)
     elif args.cmd == "stationary":
         stationary(args.samples, args.seed, args.long, args.long_samples, args.long_seed,
                    args.case)

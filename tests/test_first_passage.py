@@ -363,6 +363,34 @@ def test_mean_time_exponential_closed_form():
         mean_time_to_event(t[:100], s0 * np.exp(-lam * t[:100]), t_p)
 
 
+def test_mean_time_sampling_stderr_covers_the_spread_of_runs():
+    """The MCS standard error of the mean time against the spread of 400 independent runs of
+    a known law: T geometric on steps of 0.1 (hazard 0.05 per unit time, E[T] = 20.05), 2e4
+    paths followed to 20 periods of t_p = 1 (S = 0.37 left: the tail, ~7.4, is a third of
+    the mean, and its rate comes from 3 periods). The z-scores (estimate - truth) / stderr
+    must have std 1: with 400 runs the std of z is within 0.15 of 1 at 4 of its standard
+    errors (1 / sqrt(800) = 0.035), the mean of z within 0.2 (4 of 0.05). Measured: z mean
+    -0.06, std 0.98. Leaving the tail rate's sampling error out (``sqrt(var(Y) / n)`` alone,
+    as before) gave a std of 2.34, and adding it in quadrature (ignoring that a path's event
+    moves both parts the same way) 1.09."""
+    from gearpi.first_passage import mean_time_sampling_stderr, mean_time_to_event
+
+    rng = np.random.default_rng(2026)
+    dt, t_p, lam, n, steps = 0.1, 1.0, 0.05, 20000, 200
+    h = -np.expm1(-lam * dt)  # per-step hazard
+    truth = dt / h  # E[T] = sum_k S_k dt, S_k = (1 - h)^k
+    t = dt * np.arange(steps + 1)
+    z = []
+    for _ in range(400):
+        k = rng.geometric(h, size=n)  # the step index of each path's event (>= 1)
+        counts = np.bincount(k[k <= steps], minlength=steps + 1)
+        s = 1.0 - np.cumsum(counts) / n
+        est = mean_time_to_event(t, s, t_p)["mean"]
+        z.append((est - truth) / mean_time_sampling_stderr(t, counts, n, t_p))
+    z = np.asarray(z)
+    assert abs(z.std() - 1.0) < 0.15 and abs(z.mean()) < 0.2, (z.mean(), z.std())
+
+
 def test_mean_time_tail_fit_against_mcs_paths():
     """The exponential tail fitted over 4-6 t_p of an MCS survival (linear model from near its
     stationary law, x1 > 0.5, 1.75 std above the mean) against the same paths' mean of
@@ -538,8 +566,9 @@ def test_stationary_first_passage_mcs_threads_and_carried_events():
 
 
 def _se(ds):
-    """The standard error of an MCS run's fp_mean_time: the paths' sampling error and the
-    tail rate's (its spread over the last periods) in quadrature."""
+    """The standard error of an MCS run's fp_mean_time: the sampling error (the paths' and
+    the tail rate's) and the spread of the last periods' rates (the extrapolation check) in
+    quadrature: conservative, as for MCS the spread is mostly the same sampling noise."""
     return float(np.hypot(ds.attrs["fp_mean_time_sampling_stderr"],
                           ds.attrs["fp_mean_time_stderr"]))
 

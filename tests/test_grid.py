@@ -116,6 +116,38 @@ def test_default_node_counts_resolve_the_noise_driven_std():
     assert given["x1"].n == 61 and given["x2"].n > DEFAULT_N["x2"]
 
 
+def test_stationary_first_passage_refines_x1_and_widens_the_filter_axis():
+    """A stationary first-passage run: x1 2 n - 1 nodes on the same bounds (case A: 481, the
+    grid whose mean time was measured against MCS), capped at FP_STATIONARY_MAX_N1 (B-F3's
+    327 -> 653; F3 on x1 in [-4, 4]: 361 -> 721, the cap), the
+    filter axis over +-7 std at the default's spacing (43 nodes), x2 unchanged; a numeric end
+    keeps the plain defaults, keys given in [grid] are kept, and the Problem's grid is
+    resolve_grid's. Without [first_passage] a stationary run keeps the plain defaults."""
+    from gearpi.grid import FP_STATIONARY_MAX_N1
+
+    fp = ("first_passage.event='back_impact'",)
+    plain = resolve_grid(load_config(PAPER_TOML, [*fp, "time.end=10"]))
+    cfg = load_config(PAPER_TOML, [*fp, "time.end='stationary'"])
+    st = resolve_grid(cfg)
+    assert (plain["x1"].n, st["x1"].n) == (241, 481)
+    assert (st["x1"].min, st["x1"].max) == (plain["x1"].min, plain["x1"].max)
+    assert st["x2"] == plain["x2"]
+    assert (plain["x3"].n, st["x3"].n) == (31, 43) and st["x3"].max == 7.0
+    assert st["x3"].h == pytest.approx(plain["x3"].h, rel=1e-12)
+    assert Problem.from_config(cfg).grid == st
+    wide = ("grid.x1.min=-4.0", "grid.x1.max=4.0")  # F3 asks for more than MAX_DEFAULT_N there
+    for extra, refined in (("model.case='B'",), 653), (wide, FP_STATIONARY_MAX_N1):
+        ov = ("time.end='stationary'", "noise.preset='F3'", *extra)
+        n1 = resolve_grid(load_config(PAPER_TOML, list(ov)))["x1"].n
+        assert resolve_grid(load_config(PAPER_TOML, [*fp, *ov]))["x1"].n == refined
+        assert refined == min(2 * n1 - 1, 721)
+    kept = resolve_grid(load_config(PAPER_TOML, [*fp, "time.end='stationary'", "grid.x1.n=301",
+                                                 "grid.x3.n=21"]))
+    assert kept["x1"].n == 301 and kept["x3"].n == 21 and kept["x3"].max == 7.0
+    assert resolve_grid(load_config(PAPER_TOML, ["time.end='stationary'"])) == resolve_grid(
+        load_config(PAPER_TOML))
+
+
 def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
     """Case D (adaptive box by default): x3 the fewest odd count, >= MIN_N3_CASE_D, whose
     neighbouring slices' responses differ by <= CASE_D_SHIFT_PER_NODE conditional std and

@@ -17,6 +17,9 @@ __all__ = [
     "NOISE_MARGIN_STD",
     "INITIAL_HALF_WIDTH_STD",
     "FILTER_HALF_WIDTH_STD",
+    "FP_STATIONARY_X1_REFINE",
+    "FP_STATIONARY_MAX_N1",
+    "FP_STATIONARY_FILTER_HALF_WIDTH_STD",
     "BOX_NODES_PER_NOISE_STD",
     "MAX_DEFAULT_N_BOX",
     "MAX_DEFAULT_NODES_BOX",
@@ -65,6 +68,24 @@ NOISE_MARGIN_STD = 5.0
 INITIAL_HALF_WIDTH_STD = 5.0
 #: half-width of a default filter axis, in stationary standard deviations
 FILTER_HALF_WIDTH_STD = 5.0
+
+# -- All cases: a stationary first-passage run ----------------------------------------------------
+# Measured in BENCHMARKS.md, "Case A's mean time to the first back-side impact (session 9)".
+# A run with [first_passage] and time.end = "stationary" follows the survival for up to
+# max_periods (case A: 113-200 periods), and what one step misses adds up. Case A, first
+# back-side impact, against 1e6 MCS paths (S(60 t_p) 0.14234 +- 0.00035): the default 241 x 161
+# x 31 grid has S(60 t_p) 0.14522 (+2.0 %, growing from +0.1 % at 10 t_p) and E[T] +4 % (MCS
+# 2e6 paths to 300 t_p: 80.40 +- 0.26 t_p); the filter axis over +-7 std (43 nodes, the same
+# spacing) 0.14478 (its faces leak 1.5e-3 over 200 periods at +-5 std, counted as surviving;
+# 4e-9 at +-7); 481 x1 nodes 0.14254.
+#: x1 node count of a stationary first-passage run: the default's spacing divided by this
+#: (241 -> 481), up to FP_STATIONARY_MAX_N1 (a default already above it is kept)
+FP_STATIONARY_X1_REFINE = 2
+#: the most x1 nodes that rule gives (case B: 361 -> 721)
+FP_STATIONARY_MAX_N1 = 721
+#: filter axes' half-width of a stationary first-passage run, in stationary std (node counts
+#: scaled to keep the default's spacing: 31 -> 43)
+FP_STATIONARY_FILTER_HALF_WIDTH_STD = 7.0
 
 # -- Cases C and D: the adaptive box's grid -------------------------------------------------------
 # Measured in BENCHMARKS.md, "Session 5: case D's defaults (adaptive box, a finer grid, x3 by the

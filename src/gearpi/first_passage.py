@@ -375,11 +375,23 @@ def mean_time_sampling_stderr(times, counts, n: int, t_p: float,
     """MCS: the sampling standard error of :func:`mean_time_to_event`'s ``mean`` from the
     paths' first-passage counts ``counts`` (per step index of ``times``, of ``n`` paths).
 
-    The estimate is the paths' mean of ``Y = min(T, t_n) + 1{T > t_n} tau``, ``tau =
-    tail / S_n`` the geometric tail's residual mean time of a survivor, so with ``tau``
-    held fixed its standard error is ``sqrt(var(Y) / n)``. The sampling error of the tail's
-    rate is not in it: ``fp_mean_time_stderr`` (the spread of the last periods' rates, which
-    for MCS is mostly their sampling noise) covers it, and the two add in quadrature.
+    The estimate is a smooth function of the fractions of paths with their event at each
+    step and of the survivors, so its variance is that of its influence function over the
+    paths (the delta method, exact to first order in ``1 / n``): a path whose event came at
+    ``t_j`` moves the estimate by ``g_j = sum_{k < j} G_k`` per unit fraction, a survivor by
+    ``sum_k G_k``, with ``G_k = d E[T] / d S_k``: ``t_{k+1} - t_k`` from the sum, plus at
+    ``S_n`` the tail's ``tau = tail / S_n`` (the residual mean time of a survivor), plus the
+    tail rate's terms. That rate, the mean of the last ``periods`` rates, is ``lambda =
+    -ln(S_n / S_w) / (periods t_p)`` (``S_w`` at ``t_n - periods t_p``, interpolated), so
+    ``S_n`` and ``S_w`` move it, and the tail by ``d tail / d lambda = -tail^2 e^{-lambda
+    dt} / S_n`` per unit rate. Then ``var = (sum_c p_c g_c^2 - (sum_c p_c g_c)^2) / (n - 1)``.
+
+    With ``tau`` held fixed (the tail's rate taken as known) this is ``sqrt(var(Y) / n)`` of
+    ``Y = min(T, t_n) + 1{T > t_n} tau``; the rate's part is what a short window costs: 1e6
+    paths of case A at 158 t_p (``S_n`` = 0.11, rate 0.0022 a period, 3 periods, ~730
+    events) have a tail of ~50 t_p known to 3.7 %. The spread of the last rates
+    (``fp_mean_time_stderr``, three of them) estimates that noise too loosely to stand for
+    it (a chi-square of two degrees of freedom: half or double the noise one time in five).
     NaN where the mean time is (a run too short, a survival that does not decay).
 
     Parameters
@@ -409,8 +421,19 @@ def mean_time_sampling_stderr(times, counts, n: int, t_p: float,
         return math.nan
     if not math.isfinite(m["mean"]):  # a settled survival: no mean time, no error of it
         return math.nan
-    alive = n - c.sum()
-    y_alive = t[-1] + m["tail"] / s[-1]
-    mean = ((c * t).sum() + alive * y_alive) / n
-    var = ((c * t * t).sum() + alive * y_alive**2) / n - mean**2
-    return float(math.sqrt(max(var, 0.0) * n / max(n - 1, 1) / n))
+    grad = np.zeros(t.size)  # G_k = d E[T] / d S_k
+    grad[:-1] = np.diff(t)
+    window = periods * t_p
+    d_tail = -m["tail"] ** 2 * math.exp(-m["rate"] * (t[-1] - t[-2])) / s[-1]
+    grad[-1] += m["tail"] / s[-1] - d_tail / (s[-1] * window)
+    t_w = t[-1] - window
+    i = int(np.clip(np.searchsorted(t, t_w, side="right") - 1, 0, t.size - 2))
+    a = (t_w - t[i]) / (t[i + 1] - t[i])
+    s_w = (1.0 - a) * s[i] + a * s[i + 1]
+    grad[i] += (1.0 - a) * d_tail / (s_w * window)
+    grad[i + 1] += a * d_tail / (s_w * window)
+    g = np.concatenate([[0.0], np.cumsum(grad)])  # g[j] = sum_{k < j} G_k
+    p, p_alive = c / n, 1.0 - c.sum() / n
+    first = float((p * g[:-1]).sum() + p_alive * g[-1])
+    var = float((p * g[:-1] ** 2).sum() + p_alive * g[-1] ** 2) - first**2
+    return float(math.sqrt(max(var, 0.0) / max(n - 1, 1)))

@@ -15,6 +15,9 @@ from .defaults import (  # the measured rules (the section of each: gearpi.defau
     CASE_D_SHIFT_PER_NODE,
     DEFAULT_N,
     FILTER_HALF_WIDTH_STD,
+    FP_STATIONARY_FILTER_HALF_WIDTH_STD,
+    FP_STATIONARY_MAX_N1,
+    FP_STATIONARY_X1_REFINE,
     INITIAL_HALF_WIDTH_STD,
     MAX_DEFAULT_N,
     MAX_DEFAULT_N3,
@@ -401,16 +404,25 @@ def resolve_grid(cfg: Config) -> Grid:
         An axis whose ``min`` is not below its ``max`` (:func:`build_grid`).
     """
     return build_grid(cfg.grid, cfg.gear(), cfg.noise_filter(), tuple(cfg.initial.mean),
-                      tuple(cfg.initial.std), max(cfg.save_times()), pi_options(cfg))
+                      tuple(cfg.initial.std), max(cfg.save_times()), pi_options(cfg),
+                      stationary_first_passage=(cfg.first_passage is not None
+                                                and cfg.time.stationary))
 
 
 def build_grid(g: GridConfig, gear: GearModel, flt: NoiseFilter,
                initial_mean: tuple[float, float], initial_std: tuple[float, float],
-               t_end: float, pi: PIOptions) -> Grid:
+               t_end: float, pi: PIOptions, stationary_first_passage: bool = False) -> Grid:
     """The grid: keys given in ``[grid]`` as they are, the others by default: the (x1, x2)
     bounds of :func:`default_xbox`, filter axes +- :data:`FILTER_HALF_WIDTH_STD` stationary
     std, node counts :data:`DEFAULT_N` (x1, x2: :func:`default_xnodes`; x3 of a first-order
     filter: :func:`default_x3_nodes`).
+
+    A stationary first-passage run (``stationary_first_passage``) follows its survival for up
+    to ``max_periods`` periods, and the defaults are refined for it (measured on case A:
+    :mod:`gearpi.defaults`): the filter axes span +-
+    :data:`FP_STATIONARY_FILTER_HALF_WIDTH_STD` std at the default's spacing (31 -> 43
+    nodes), and x1 has :data:`FP_STATIONARY_X1_REFINE` times the default's nodes per unit
+    (``2 n - 1``), at most :data:`FP_STATIONARY_MAX_N1` (a default above that is kept).
 
     Parameters
     ----------
@@ -426,6 +438,8 @@ def build_grid(g: GridConfig, gear: GearModel, flt: NoiseFilter,
         The end of the run (model time).
     pi : PIOptions
         The PI settings (its time step and adaptive box).
+    stationary_first_passage : bool
+        ``[first_passage]`` with ``time.end = "stationary"``.
 
     Returns
     -------
@@ -441,17 +455,27 @@ def build_grid(g: GridConfig, gear: GearModel, flt: NoiseFilter,
     lo1, hi1, lo2, hi2 = (default_xbox(gear, flt, initial_mean, initial_std, t_end) if need
                           else (0.0, 1.0, 0.0, 1.0))
     x1, x2 = _axis("x1", g.x1, lo1, hi1, 1), _axis("x2", g.x2, lo2, hi2, 1)  # bounds only
+    widen = FP_STATIONARY_FILTER_HALF_WIDTH_STD / FILTER_HALF_WIDTH_STD
+    widen = widen if stationary_first_passage else 1.0
+
+    def wider(n: int) -> int:  # the node count over the widened span, at the same spacing
+        return 2 * round((n - 1) * widen / 2) + 1
+
     filt = []
     if flt.n_states:
         std = np.sqrt(np.diag(flt.stationary_covariance())) * FILTER_HALF_WIDTH_STD
         if flt.n_states == 1:
             n3 = default_x3_nodes(gear, flt, t_end, pi, 2 * std[0])
-            filt.append(_axis("x3", g.x3, -std[0], std[0], n3))
+            filt.append(_axis("x3", g.x3, -std[0] * widen, std[0] * widen, wider(n3)))
         else:
-            filt.append(_axis("x3", g.x3, -std[0], std[0], DEFAULT_N["x3_second"]))
-            filt.append(_axis("x4", g.x4, -std[1], std[1], DEFAULT_N["x4"]))
+            filt.append(_axis("x3", g.x3, -std[0] * widen, std[0] * widen,
+                              wider(DEFAULT_N["x3_second"])))
+            filt.append(_axis("x4", g.x4, -std[1] * widen, std[1] * widen,
+                              wider(DEFAULT_N["x4"])))
     given = all(a is not None and a.n is not None for a in (g.x1, g.x2))
     n_filter = math.prod(a.n for a in filt)
     n1, n2 = ((1, 1) if given else
               default_xnodes(gear, flt, t_end, pi, (x1.min, x1.max, x2.min, x2.max), n_filter))
+    if stationary_first_passage and n1 < FP_STATIONARY_MAX_N1:
+        n1 = min(FP_STATIONARY_X1_REFINE * (n1 - 1) + 1, FP_STATIONARY_MAX_N1)
     return Grid((_axis("x1", g.x1, lo1, hi1, n1), _axis("x2", g.x2, lo2, hi2, n2), *filt))

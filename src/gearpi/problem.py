@@ -159,7 +159,9 @@ class Problem:
         return cls(
             gear=gear, noise=flt, initial_mean=mean, initial_std=std, save_times=times,
             time_scale=scale, case=cfg.model.case,
-            grid=build_grid(cfg.grid, gear, flt, mean, std, max(times), pi), steady=steady,
+            grid=build_grid(cfg.grid, gear, flt, mean, std, max(times), pi,
+                            stationary_first_passage=fp is not None and t.stationary),
+            steady=steady,
             first_passage=None if fp is None else FirstPassageEvent(fp.event, fp.level),
             pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p),
             noise_label=noise.preset if noise.preset not in (None, "none") else noise.kind,
