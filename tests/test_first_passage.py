@@ -281,6 +281,42 @@ def test_sweep_stacks_survival_at_the_end(tmp_path):
     assert float(ds.survival_end.sel(Omega_h=0.9)) == float(one.survival[-1])
 
 
+def test_sweep_stacks_the_mean_time_and_draws_it(tmp_path):
+    """`run_sweep` over Omega_h (MCS, 3 periods: the tail rate's) stacks each point's
+    fp_mean_time as mean_time_to_event, its error the sampling error and the tail rate's
+    spread in quadrature, and fig_first_passage_sweep draws E[T] / t_p of the stack (the
+    plotted values are the stacked ones) beside survival_end; a sweep without
+    [first_passage] is refused by the figure in one line."""
+    import tomllib
+
+    from gearpi.plot_first_passage import fig_first_passage_sweep
+    from gearpi.sweep import Param, run_sweep
+
+    base = tomllib.loads(PAPER_TOML.read_text())
+    base["model"]["backlash"] = {"enabled": False}
+    base["model"]["stiffness"] = {"kind": "constant"}
+    base["time"] = {"end": 3.0}
+    base["grid"] = {"x1": {"n": 41}, "x2": {"n": 31}, "x3": {"n": 11}}
+    base["mcs"] = {"scheme": "rkm", "n_samples": 2000, "seed": 2}
+    base["first_passage"] = {"event": "above", "level": 0.5}
+    rep = run_sweep(base, [Param("model.Omega_h", (0.6, 0.9))], tmp_path / "sw.nc",
+                    method="mcs", workers=0, progress=False)
+    ds = rep.dataset
+    assert ds["mean_time_to_event"].dims == ("Omega_h",) and bool(ds.point_ok.all())
+    one = solve(_cfg_from(base, 0.9), "mcs", progress=False)
+    a = one.attrs
+    assert float(ds.mean_time_to_event.sel(Omega_h=0.9)) == a["fp_mean_time"]
+    assert float(ds.mean_time_to_event_stderr.sel(Omega_h=0.9)) == pytest.approx(
+        np.hypot(a["fp_mean_time_stderr"], a["fp_mean_time_sampling_stderr"]), rel=1e-12)
+    assert np.all(np.isfinite(ds.mean_time_to_event)) and np.all(ds.mean_time_to_event > 0)
+    fig, axes = fig_first_passage_sweep(ds)
+    drawn = axes[1].lines[0].get_ydata()
+    np.testing.assert_allclose(drawn, ds.mean_time_to_event.values / ds.t_p.values)
+    np.testing.assert_array_equal(axes[0].lines[0].get_ydata(), ds.survival_end.values)
+    with pytest.raises(ValueError, match="not a sweep of \\[first_passage\\] runs"):
+        fig_first_passage_sweep(ds.drop_vars("mean_time_to_event"))
+
+
 def _cfg_from(base, omega):
     from gearpi.config import config_from_dict
 

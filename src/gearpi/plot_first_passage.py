@@ -1,7 +1,9 @@
-"""Figures of the first-passage results (issue 18): survival and hazard over time.
+"""Figures of the first-passage results (issue 18): survival and hazard over time, and the
+survival and mean time to the event along a swept parameter.
 
-Each function takes a result with ``survival(fp_time)`` (:mod:`gearpi.first_passage`) and
-``ax=None`` (a new Agg figure when None) and returns ``(fig, ax)``; time in mesh periods.
+Each panel function takes a result with ``survival(fp_time)`` (:mod:`gearpi.first_passage`)
+and ``ax=None`` (a new Agg figure when None) and returns ``(fig, ax)``; time in mesh periods.
+:func:`fig_first_passage_sweep` takes a :func:`gearpi.sweep.run_sweep` result.
 """
 
 from __future__ import annotations
@@ -116,4 +118,74 @@ def fig_first_passage(ds):
     axes = fig.subplots(1, 2)
     survival_panel(ds, ax=axes[0])
     hazard_panel(ds, ax=axes[1])
+    return fig, axes
+
+
+def fig_first_passage_sweep(ds, dim: str = "Omega_h"):
+    """The survival at the end time (left; MCS with its 95 % band) and the mean time to the
+    event ``E[T] / t_p`` with one standard error (right, logarithmic) against the swept
+    ``dim`` of a sweep of first-passage runs; a point whose survival settled (``E[T] =
+    inf``: the event may never come) is drawn as a triangle on the top edge.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A :func:`gearpi.sweep.run_sweep` result of runs with ``[first_passage]``
+        (``survival_end``, ``mean_time_to_event``, ``mean_time_to_event_stderr``, ``t_p``),
+        with the one swept dimension ``dim``.
+    dim : str
+        The swept dimension on the horizontal axis.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The new figure.
+    axes : numpy.ndarray of matplotlib.axes.Axes
+        The survival and mean-time panels, shape ``(2,)``.
+
+    Raises
+    ------
+    ValueError
+        ``ds`` is not a sweep of first-passage runs, or has swept dimensions besides ``dim``.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    if "mean_time_to_event" not in ds:
+        raise ValueError("fig_first_passage_sweep: not a sweep of [first_passage] runs (no "
+                         "mean_time_to_event)")
+    if ds["mean_time_to_event"].dims != (dim,):
+        raise ValueError(f"fig_first_passage_sweep: the sweep's dimensions are "
+                         f"{ds['mean_time_to_event'].dims}; select all but {dim!r} first")
+    x = ds[dim].values
+    style = _style(ds)
+    fig = Figure(figsize=(9.0, 3.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
+    ax = axes[0]
+    ax.plot(x, ds["survival_end"].values, marker=".", **style)
+    if "survival_end_lower" in ds:
+        ax.fill_between(x, ds["survival_end_lower"].values, ds["survival_end_upper"].values,
+                        color="0.6", alpha=0.3, lw=0, label="95 % band")
+    ax.set_ylabel("survival at the end time")
+    ax.set_title(ds.attrs.get("fp_event", ""), fontsize=9)
+    ax = axes[1]
+    t_p = ds["t_p"].values
+    mean = ds["mean_time_to_event"].values / t_p
+    se = ds["mean_time_to_event_stderr"].values / t_p
+    finite = np.isfinite(mean)
+    ax.errorbar(x[finite], mean[finite], yerr=np.nan_to_num(se[finite]), marker=".",
+                capsize=2, **style)
+    settled = np.isposinf(mean)
+    if settled.any():
+        ax.plot(x[settled], np.ones(settled.sum()), "^", color=style["color"],
+                transform=ax.get_xaxis_transform(), clip_on=False,
+                label="$E[T] = \\infty$ (settled)")
+    ax.set_yscale("log")
+    ax.set_ylabel("mean time to the event $E[T] / t_p$")
+    for a in axes:
+        a.set_xlabel(ds[dim].attrs.get("long_name", dim) if dim != "Omega_h"
+                     else "mesh frequency $\\Omega_h$")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
     return fig, axes

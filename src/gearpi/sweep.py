@@ -679,7 +679,11 @@ def _stack_vars(ds, points, results, oks, dims, shape):
 def _stack_survival(ds, points, results, oks, dims, shape):
     """[first_passage] results: the survival at each point's end time, ``survival_end``
     (and MCS's band, ``survival_end_lower/upper``): the step times differ between points,
-    so the end value is stacked, not the curve."""
+    so the end value is stacked, not the curve. And each point's mean time to the event
+    ``mean_time_to_event`` (its ``fp_mean_time``, model time: NaN for a run shorter than the
+    tail rate's periods, inf for a settled survival) with ``mean_time_to_event_stderr``: PI
+    the tail rate's spread (``fp_mean_time_stderr``), MCS that and the sampling error
+    (``fp_mean_time_sampling_stderr``) in quadrature."""
     for name in ("survival", "survival_lower", "survival_upper"):
         if not all(name in r for r in oks):
             continue
@@ -690,4 +694,22 @@ def _stack_survival(ds, points, results, oks, dims, shape):
         out = name.replace("survival", "survival_end")
         ds[out] = (tuple(dims), data)
         ds[out].attrs.update(long_name=f"{name} at the point's end time", units="1")
+    if not all("survival" in r for r in oks):
+        return ds
+    ds.attrs["fp_event"] = oks[0].attrs.get("fp_event", "")
+    mean, se = np.full(shape, np.nan), np.full(shape, np.nan)
+    for pt in points:
+        if pt.index in results:
+            a = results[pt.index].attrs
+            mean[pt.index] = a.get("fp_mean_time", np.nan)
+            se[pt.index] = np.hypot(a.get("fp_mean_time_stderr", np.nan),
+                                    a.get("fp_mean_time_sampling_stderr", 0.0))
+    ds["mean_time_to_event"] = (tuple(dims), mean)
+    ds["mean_time_to_event"].attrs.update(
+        long_name="mean time to the event E[T] (exponential tail past the end; inf: the "
+                  "survival settled)", units="1")
+    ds["mean_time_to_event_stderr"] = (tuple(dims), se)
+    ds["mean_time_to_event_stderr"].attrs.update(
+        long_name="standard error of mean_time_to_event (tail rate's spread; MCS: and the "
+                  "sampling error, in quadrature)", units="1")
     return ds
