@@ -122,26 +122,40 @@ SURVIVAL_CASES = {
 }
 
 
+def _timed(cfg, method: str):
+    """``solve(cfg, method)`` without a bar, and its wall time (s)."""
+    from gearpi.api import solve
+
+    t0 = time.perf_counter()
+    ds = solve(cfg, method, progress=False)
+    return ds, time.perf_counter() - t0
+
+
+def _pooled_mcs(overrides: list, seeds: list):
+    """MCS runs of the paper's config with ``overrides``, one per seed: (the last run, the
+    pooled first-passage counts per step, their wall time in all)."""
+    from gearpi.config import load_config
+
+    counts, t_mc, mc = None, 0.0, None
+    for seed in seeds:
+        mc, wall = _timed(load_config(PAPER, [*overrides, f"mcs.seed={seed}"]), "mcs")
+        t_mc += wall
+        c = mc.first_passage_count.values.astype(np.int64)
+        counts = c if counts is None else counts + c
+    return mc, counts, t_mc
+
+
 def survival(case: str, end: float, samples: int, seeds: list, pi_sets: list) -> None:
     """PI against MCS-rkm pooled over ``seeds`` (``samples`` paths each): S at every
     period with the pooled paths' 95 % Wilson band; ``pi_sets``: overrides for PI only."""
-    from gearpi.api import solve
     from gearpi.config import load_config
     from gearpi.first_passage import wilson_interval
 
     base = [*SURVIVAL_CASES[case], f"time.end={end}", 'mcs.scheme="rkm"',
             f"mcs.n_samples={samples}"]
     cfg = load_config(PAPER, [*base, *pi_sets])
-    t0 = time.perf_counter()
-    pi = solve(cfg, "pi", progress=False)
-    t_pi = time.perf_counter() - t0
-    counts, t_mc, mc = None, 0.0, None
-    for seed in seeds:
-        t0 = time.perf_counter()
-        mc = solve(load_config(PAPER, [*base, f"mcs.seed={seed}"]), "mcs", progress=False)
-        t_mc += time.perf_counter() - t0
-        c = mc.first_passage_count.values.astype(np.int64)
-        counts = c if counts is None else counts + c
+    pi, t_pi = _timed(cfg, "pi")
+    mc, counts, t_mc = _pooled_mcs(base, seeds)
     n = samples * len(seeds)
     alive = n - np.cumsum(counts)
     print(f"PI {pi.attrs['grid_shape']} {t_pi:.1f} s; MCS {len(seeds)} x {samples} paths "
@@ -191,21 +205,13 @@ def _mcs_mean_time(ov: tuple, end: float, samples: int, seeds: list,
                    window: int) -> tuple[float, float]:
     """``meantime``'s MCS reference: (E[T], its sampling se), model time, tail rate over the
     last ``window`` periods."""
-    from gearpi.api import solve
     from gearpi.config import load_config
     from gearpi.first_passage import RATE_PERIODS, mean_time_sampling_stderr, mean_time_to_event
 
-    counts, t_mc, times = None, 0.0, None
-    for seed in seeds:
-        cfg = load_config(PAPER, [*ov, f"time.end={end}", f"mcs.n_samples={samples}",
-                                  f"mcs.seed={seed}"])
-        t0 = time.perf_counter()
-        mc = solve(cfg, "mcs", progress=False)
-        t_mc += time.perf_counter() - t0
-        c = mc.first_passage_count.values.astype(np.int64)
-        counts = c if counts is None else counts + c
-        times = mc.fp_time.values
-    t_p, n = cfg.gear().t_p, samples * len(seeds)
+    base = [*ov, f"time.end={end}", f"mcs.n_samples={samples}"]
+    mc, counts, t_mc = _pooled_mcs(base, seeds)
+    times = mc.fp_time.values
+    t_p, n = load_config(PAPER, base).gear().t_p, samples * len(seeds)
     s = 1.0 - np.cumsum(counts) / n
     marks = [int(np.argmin(np.abs(times - k * t_p))) for k in range(0, int(end) + 1, 10)]
     rates = -np.log(s[marks[1:]] / s[marks[:-1]]) / 10
@@ -224,7 +230,6 @@ def _mcs_mean_time(ov: tuple, end: float, samples: int, seeds: list,
 
 def meantime(case: str, end: float, samples: int, seeds: list, window: int,
              pi_groups: list, tol: float = 1e-3, reference: list | None = None) -> None:
-    from gearpi.api import solve
     from gearpi.config import load_config
 
     ov = (*SURVIVAL_CASES[case], 'mcs.scheme="rkm"')
@@ -238,9 +243,7 @@ def meantime(case: str, end: float, samples: int, seeds: list, window: int,
         cfg = load_config(PAPER, [*ov, "time.end='stationary'", f"time.tol={tol}",
                                   "time.max_periods=200", *extra])
         t_p = cfg.gear().t_p
-        t0 = time.perf_counter()
-        ds = solve(cfg, "pi", progress=False)
-        wall = time.perf_counter() - t0
+        ds, wall = _timed(cfg, "pi")
         a = ds.attrs
         print(f"PI {a['grid_shape']} {' '.join(extra) or '(defaults)'}: E[T] "
               f"{a['fp_mean_time'] / t_p:.3f} t_p (tail se {a['fp_mean_time_stderr'] / t_p:.2g}),"

@@ -257,20 +257,27 @@ def test_plot_survival_and_hazard(tmp_path):
     assert out.is_file() and (tmp_path / "fig_survival.png").stat().st_size > 1000
 
 
-def test_sweep_stacks_survival_at_the_end(tmp_path):
-    """`run_sweep` over Omega_h stacks each point's survival at its end time (MCS with its
-    band), equal to the point's own result."""
+def _linear_sweep_base(end: float, level: float) -> dict:
+    """A sweep's base config: the linear model on a small grid, MCS-rkm 2000 paths, the
+    event x1 > ``level`` within ``end`` periods."""
     import tomllib
-
-    from gearpi.sweep import Param, run_sweep
 
     base = tomllib.loads(PAPER_TOML.read_text())
     base["model"]["backlash"] = {"enabled": False}
     base["model"]["stiffness"] = {"kind": "constant"}
-    base["time"] = {"end": 0.5}
+    base["time"] = {"end": end}
     base["grid"] = {"x1": {"n": 41}, "x2": {"n": 31}, "x3": {"n": 11}}
     base["mcs"] = {"scheme": "rkm", "n_samples": 2000, "seed": 2}
-    base["first_passage"] = {"event": "above", "level": 0.8}
+    base["first_passage"] = {"event": "above", "level": level}
+    return base
+
+
+def test_sweep_stacks_survival_at_the_end(tmp_path):
+    """`run_sweep` over Omega_h stacks each point's survival at its end time (MCS with its
+    band), equal to the point's own result."""
+    from gearpi.sweep import Param, run_sweep
+
+    base = _linear_sweep_base(0.5, 0.8)
     rep = run_sweep(base, [Param("model.Omega_h", (0.6, 0.9))], tmp_path / "sw.nc",
                     method="mcs", workers=0, progress=False)
     ds = rep.dataset
@@ -287,18 +294,10 @@ def test_sweep_stacks_the_mean_time_and_draws_it(tmp_path):
     spread in quadrature, and fig_first_passage_sweep draws E[T] / t_p of the stack (the
     plotted values are the stacked ones) beside survival_end; a sweep without
     [first_passage] is refused by the figure in one line."""
-    import tomllib
-
     from gearpi.plot_first_passage import fig_first_passage_sweep
     from gearpi.sweep import Param, run_sweep
 
-    base = tomllib.loads(PAPER_TOML.read_text())
-    base["model"]["backlash"] = {"enabled": False}
-    base["model"]["stiffness"] = {"kind": "constant"}
-    base["time"] = {"end": 3.0}
-    base["grid"] = {"x1": {"n": 41}, "x2": {"n": 31}, "x3": {"n": 11}}
-    base["mcs"] = {"scheme": "rkm", "n_samples": 2000, "seed": 2}
-    base["first_passage"] = {"event": "above", "level": 0.5}
+    base = _linear_sweep_base(3.0, 0.5)
     rep = run_sweep(base, [Param("model.Omega_h", (0.6, 0.9))], tmp_path / "sw.nc",
                     method="mcs", workers=0, progress=False)
     ds = rep.dataset
