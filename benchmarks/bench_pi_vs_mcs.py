@@ -11,6 +11,14 @@ sampling noise alone would give (``gearpi.analysis.sampling_l1``, plug-in binomi
 values are also converted to bin averages (``p_i + (p_{i+1} - 2 p_i + p_{i-1}) / 24``, exact to
 O(h^4)) before the second distance, since a histogram estimates bin averages, not point
 values. Prints a markdown table; one row per finished run, so a long study can be watched.
+
+The last columns put PI's time beside MCS's for the same accuracy: MCS's L1 against the truth
+is its sampling noise, which falls as ``1 / sqrt(n)``, so the paths whose noise equals PI's L1
+of x1 (bin averages, the like-for-like distance) are ``n = samples (noise_x1 / l1_bin_x1)^2``
+and their time ``MCS s * n / samples`` (the
+cached run's wall time, linear in the paths). PI's L1 here includes the reference's own noise,
+so the target is a little looser than PI's true error and ``n`` a little small: MCS's side
+is favoured.
 """
 
 from __future__ import annotations
@@ -128,8 +136,9 @@ def main() -> None:
     rows = []
     print(f"load average at start: {os.getloadavg()[0]:.1f}", flush=True)
     print("| case | filter | stepping | PI s | MCS s | L1 x1 | L1 x2 | L1 x1 (bin avg) | "
-          "L1 x2 (bin avg) | MCS noise x1 | MCS noise x2 |", flush=True)
-    print("|---|---|---|---|---|---|---|---|---|---|---|", flush=True)
+          "L1 x2 (bin avg) | MCS noise x1 | MCS noise x2 | MCS paths for PI's L1 x1 (bin avg) | "
+          "their MCS s | MCS s / PI s |", flush=True)
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|", flush=True)
     for case in args.cases:
         for preset in args.presets.split(","):
             base = [f"model.case={case!r}", f"noise.preset={preset!r}",
@@ -147,9 +156,12 @@ def main() -> None:
                 row = {"case": case, "filter": preset, "stepping": stepping, "pi_s": t_pi,
                        "mcs_s": t_mc, "samples": args.samples,
                        **distances(pi, mc, args.samples)}
+                n_same = args.samples * (row["noise_x1"] / row["l1_bin_x1"]) ** 2
+                row.update(mcs_paths_same_l1=n_same, mcs_s_same_l1=t_mc * n_same / args.samples)
                 rows.append(row)
                 print(f"| {case} | {preset} | {stepping} | {t_pi:.1f} | {t_mc:.1f} | "
-                      f"{distance_cells(row)} |", flush=True)
+                      f"{distance_cells(row)} | {n_same:.3g} | {row['mcs_s_same_l1']:.1f} | "
+                      f"{row['mcs_s_same_l1'] / t_pi:.2f} |", flush=True)
     print(f"load average at end: {os.getloadavg()[0]:.1f}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
