@@ -293,6 +293,29 @@ RATE_PERIODS = 3
 #: what 1e6 MCS paths resolve in a period (one event in a million), and what PI's round-off
 #: and face leaks give a settled survival (case C: 1e-9 a period)
 RATE_FLOOR = 1e-6
+#: periods in a row decaying by less than RATE_FLOOR that stop a stationary run (:func:`settled`)
+SETTLED_PERIODS = 2
+
+
+def settled(rates, t_p: float) -> bool:
+    """Whether a stationary run's survival has settled: its last :data:`SETTLED_PERIODS`
+    per-period decay rates all below :data:`RATE_FLOOR` a period (the event may never come:
+    ``E[T] = inf``). The PI and MCS stationary drivers stop on it.
+
+    Parameters
+    ----------
+    rates : sequence of float
+        The per-period decay rates ``-ln(S_j / S_{j-1}) / t_p`` so far (per unit model time).
+    t_p : float
+        The mesh period (model time).
+
+    Returns
+    -------
+    bool
+        True once the last rates are all under the floor (False with fewer rates).
+    """
+    return (len(rates) >= SETTLED_PERIODS
+            and max(rates[-SETTLED_PERIODS:]) * t_p < RATE_FLOOR)
 
 
 def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS) -> dict:

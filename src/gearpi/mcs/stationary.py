@@ -30,7 +30,7 @@ from tqdm.auto import tqdm
 
 from ..analysis import l1_distance, sampling_l1
 from ..cluster import dask_client
-from ..first_passage import RATE_FLOOR
+from ..first_passage import settled
 from ..problem import Problem, as_problem
 from ..stationary import Convergence, refuse_checkpoint
 from .engine import (
@@ -127,8 +127,8 @@ class _FirstPassage:
     def add_period(self, seg_counts: np.ndarray, first: bool) -> tuple[float, float, float]:
         """Book a period's counts; its ``(change, noise, drift)`` (class docstring;
         ``(inf, 0, inf)``, failing the test, before three periods or while the survival does
-        not decay; ``(0, 0, 0)`` once two periods in a row decayed by less than
-        :data:`~gearpi.first_passage.RATE_FLOOR`: the survival has settled)."""
+        not decay; ``(0, 0, 0)`` once the survival has settled,
+        :func:`~gearpi.first_passage.settled`)."""
         seg = np.asarray(seg_counts, np.int64)
         if not first and seg[0] != 0:
             raise RuntimeError("first passage counted at a segment's start")
@@ -143,7 +143,7 @@ class _FirstPassage:
             self.var.append(events / (at_risk * (at_risk - events)) / self.t_p**2
                             if 0 < events < at_risk else math.nan)
         inf = (math.inf, 0.0, math.inf)  # not comparable yet: fails the test
-        if len(self.rates) >= 2 and max(self.rates[-2:]) * self.t_p < RATE_FLOOR:
+        if settled(self.rates, self.t_p):
             return 0.0, 0.0, 0.0  # settled: no events in two periods (E[T] = inf)
         if len(self.rates) < 2 or not self.rates[-1] > 0.0 or not self.rates[-2] > 0.0:
             return inf

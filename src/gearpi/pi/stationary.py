@@ -8,7 +8,7 @@ import math
 import xarray as xr
 
 from ..analysis import l1_distance
-from ..first_passage import RATE_FLOOR
+from ..first_passage import settled
 from ..problem import Problem, as_problem
 from ..stationary import Convergence, final_period, phase_index, refuse_checkpoint
 from .solver import PIEngine
@@ -59,17 +59,16 @@ def solve_pi_stationary(problem: Problem, *, progress: bool = True,
     def change_of(saved: list) -> float:
         """The period's change: the joint PDF's L1 change, or with ``[first_passage]`` the
         relative change of the survival's decay rate ``-ln(S_n / S_{n-1}) / t_p`` (the
-        surviving density's shape has settled when its decay rate has); 0 when two periods
-        in a row decayed by less than :data:`~gearpi.first_passage.RATE_FLOOR` (the
-        survival has settled, as in the paper's cases C and D once the response is on its
-        attractor: the mean time is infinite)."""
+        surviving density's shape has settled when its decay rate has); 0 once the survival
+        has settled (:func:`~gearpi.first_passage.settled`; the paper's cases C and D once
+        the response is on its attractor: the mean time is infinite)."""
         if eng.fp is None:
             return l1_distance(saved[-1][1], saved[-1 - k][1], x1, x2)
         survival.append(1.0 - eng.fp.initial - sum(eng.history["first_passage"]))
         if len(survival) >= 2:
             rates.append(-math.log(survival[-1] / survival[-2]) / t_p
                          if survival[-1] > 0.0 and survival[-2] > 0.0 else math.nan)
-        if len(rates) >= 2 and max(rates[-2:]) * t_p < RATE_FLOOR:
+        if settled(rates, t_p):
             return 0.0  # the survival has settled: the event may never come (E[T] = inf)
         if len(rates) < 2 or not rates[-1] > 0.0:
             return math.inf
