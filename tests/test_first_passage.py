@@ -603,9 +603,11 @@ def test_stationary_first_passage_mcs_threads_and_carried_events():
 def _se(ds):
     """The standard error of an MCS run's fp_mean_time: the sampling error (the paths' and
     the tail rate's) and the spread of the last periods' rates (the extrapolation check) in
-    quadrature: conservative, as for MCS the spread is mostly the same sampling noise."""
-    return float(np.hypot(ds.attrs["fp_mean_time_sampling_stderr"],
-                          ds.attrs["fp_mean_time_stderr"]))
+    quadrature (gearpi.first_passage.mean_time_stderr)."""
+    from gearpi.first_passage import mean_time_stderr
+
+    assert "fp_mean_time_sampling_stderr" in ds.attrs  # an MCS result: both parts
+    return mean_time_stderr(ds.attrs)
 
 
 @pytest.mark.slow

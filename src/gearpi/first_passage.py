@@ -393,6 +393,26 @@ def mean_time_to_event(times, survival, t_p: float, periods: int = RATE_PERIODS)
             "rate_spread": spread, "integral": integral, "tail": tail}
 
 
+def mean_time_stderr(attrs) -> float:
+    """The standard error of a result's ``fp_mean_time``: the tail rate's spread
+    (``fp_mean_time_stderr``) and, for MCS, the sampling error
+    (``fp_mean_time_sampling_stderr``, :func:`mean_time_sampling_stderr`) in quadrature
+    (conservative: for MCS the spread is mostly the same sampling noise).
+
+    Parameters
+    ----------
+    attrs : mapping
+        A result's attributes (``ds.attrs``).
+
+    Returns
+    -------
+    float
+        The standard error (model time); NaN where the result has no mean time.
+    """
+    return float(np.hypot(attrs.get("fp_mean_time_stderr", math.nan),
+                          attrs.get("fp_mean_time_sampling_stderr", 0.0)))
+
+
 def mean_time_sampling_stderr(times, counts, n: int, t_p: float,
                               periods: int = RATE_PERIODS) -> float:
     """MCS: the sampling standard error of :func:`mean_time_to_event`'s ``mean`` from the

@@ -42,6 +42,7 @@ from .checkpoint import config_hash
 from .cluster import dask_client
 from .config import Config, apply_overrides, config_from_dict, load_config
 from .errors import ConfigError, SweepError
+from .first_passage import mean_time_stderr
 from .grid import resolve_grid
 from .io import read_cached, write_result
 from .reliability import add_reliability
@@ -702,8 +703,7 @@ def _stack_survival(ds, points, results, oks, dims, shape):
         if pt.index in results:
             a = results[pt.index].attrs
             mean[pt.index] = a.get("fp_mean_time", np.nan)
-            se[pt.index] = np.hypot(a.get("fp_mean_time_stderr", np.nan),
-                                    a.get("fp_mean_time_sampling_stderr", 0.0))
+            se[pt.index] = mean_time_stderr(a)
     ds["mean_time_to_event"] = (tuple(dims), mean)
     ds["mean_time_to_event"].attrs.update(
         long_name="mean time to the event E[T] (exponential tail past the end; inf: the "
