@@ -581,11 +581,14 @@ def test_save_times_closer_than_rounding_are_refused_or_run(tmp_path):
     assert res.exit_code == 0 or (res.exit_code == 2 and "time.save" in res.stderr), res.stderr
 
 
+# grid.x1's min lies above any default box: the box follows the noise-free envelope, which for a
+# near-undamped model is not bounded (zeta = 1e-13, square stiffness: max x1 = 395226, so a min
+# of 999 was a valid axis there and the run ended in the loss guard, exit 3)
 BAD = st.sampled_from([
     ("mcs.n_samples", "0"), ("mcs.n_samples", "-5"), ("mcs.n_samples", "'many'"),
     ("time.end", "-1"), ("time.end", "nan"), ("time.end", "inf"),
     ("grid.x1", "{min=1, max=0, n=5}"),
-    ("grid.x1", "{min=0, max=1, n=2}"), ("grid.x1", "{min=999}"), ("model.case", "'E'"),
+    ("grid.x1", "{min=0, max=1, n=2}"), ("grid.x1", "{min=1e300}"), ("model.case", "'E'"),
     ("noise.kind", "'pink'"), ("model.bogus", "1"), ("mcs.seed", "-1"), ("pi.dt", "0"),
     ("time.save", "[0.5, 0.1]"), ("model.Omega_h", "0"), ("mcs.chunk_size", "1.5"),
 ])
@@ -602,3 +605,13 @@ def test_invalid_configs_end_in_one_line_exit_2(tmp_path, sets, bad):
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("config error:"), res.stderr
     assert key.split(".")[-1] in lines[0] or key.split(".")[0] in lines[0], lines[0]
+
+
+def test_x1_min_above_the_box_is_refused_for_a_near_undamped_model(tmp_path):
+    """Found by the test above: a near-undamped model's default x1 box reaches x1 = 395226
+    (zeta = 1e-13, square stiffness), so the BAD list's min must lie above any box."""
+    res = runner.invoke(app, ["run", str(PAPER_TOML), "-o", str(tmp_path / "x.nc"), "--method",
+                              "mcs", "-q", "--set", "model.zeta=1e-13", "--set",
+                              "model.stiffness.kind='square'", "--set", "time.end=0.0",
+                              "--set", "time.save=[0.0]", "--set", "grid.x1={min=1e300}"])
+    assert res.exit_code == 2 and "grid.x1" in res.stderr, res.stderr
