@@ -176,6 +176,23 @@ def test_first_passage_with_the_active_set_matches_dense():
     assert np.abs(dense[name].values - act[name].values).max() <= 1.2 * drop + 1e-10
 
 
+
+def test_first_passage_with_the_active_set_books_only_the_dropped_survivors():
+    """[first_passage] with the active set: a dropped tile next to the level holds ghost
+    values (the density's extension into the event region, pi.absorb), which are not
+    probability. The loss ``dropped`` is the survivors' mass of the dropped tiles, so the
+    survivors' mass of the engine's field equals the survival it reports (to rounding: 1e-12
+    over ~100 steps of sums of ~1). Booking the dropped ghosts as well (the old rule) left
+    the field 1.9e-8 above the reported survival here."""
+    cfg = load_config(PAPER_TOML, ["time.end=1.0", *GRID_3D, "first_passage.event='below'",
+                                   "first_passage.level=-0.5", "pi.active_threshold=1e-5"])
+    eng = PIEngine(cfg)
+    eng.run(progress=False)
+    h = eng.history
+    assert sum(h["loss_dropped"]) > 1e-7  # something was dropped
+    survivors = eng.red.mass(eng.fp.surviving(eng.p, eng.box[0]))
+    assert abs(survivors - h["mass"][-1]) < 1e-12, survivors - h["mass"][-1]
+
 # -- the kernels ----------------------------------------------------------------------------
 def test_prefilter_on_rectangles_matches_the_full_prefilter_to_the_halo_decay():
     """Data on a block of tiles, zero elsewhere: the rectangle prefilter's coefficients

@@ -655,13 +655,20 @@ class PIEngine:
         absorbed, ghosts = 0.0, 0.0
         if self.fp is not None:  # this step's first passages, the stored ghosts' mass
             absorbed = self.fp.take()
-            ghosts = self.fp.ghost_mass(self.p, self.box[0], self.red.w["x1"],
-                                        self.red.w["x2"], self.red.wz)
+            ghosts = self._ghost_mass()
         if self.active:
             # the tiles below the threshold are dropped: a loss with its name (pi.active)
             m_raw, clipped, n_neg, dropped, _ = self.active.finish(self)
+            m_raw -= dropped  # the kept tiles' mass
+            if self.fp is not None:
+                # a dropped tile's ghosts (next to the level) are not probability: the loss
+                # is its survivors' mass, and the ghosts left are those of the kept tiles
+                self.active.scale(self, 1.0)  # the dropped tiles zeroed
+                kept = self._ghost_mass()
+                dropped -= ghosts - kept
+                ghosts = kept
             losses["dropped"] = dropped
-            m_raw += absorbed - ghosts - dropped
+            m_raw += absorbed - ghosts
         elif self.fp is not None:
             m_raw, clipped, n_neg = self.red.mass(self.p) - ghosts + absorbed, 0.0, 0
         else:
@@ -692,6 +699,11 @@ class PIEngine:
             h[f"box_{a.name}_min"].append(a.min)
             h[f"box_{a.name}_max"].append(a.max)
         self.timing["other"] += time.perf_counter() - t0
+
+    def _ghost_mass(self) -> float:
+        """The stored field's ghost mass (:meth:`gearpi.pi.absorb.Absorber.ghost_mass`)."""
+        return self.fp.ghost_mass(self.p, self.box[0], self.red.w["x1"], self.red.w["x2"],
+                                  self.red.wz)
 
     # -- the run -----------------------------------------------------------------------------
     @_single_threaded_blas
