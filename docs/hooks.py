@@ -65,7 +65,8 @@ MEANINGS = {
     "time.save_phases": '"stationary": phases of the final period in the result (default 1)',
     "grid.x1": "x1 axis {min, max, n}; left out: gearpi's default grid (docs: methods)",
     "pi.stepping": "fixed, adaptive (eq. 21) or event (pullback split at x1 = +-1)",
-    "pi.dt": "fixed step (case C: by the phase rule when left out)",
+    "pi.dt": "fixed step (left out: t_p/100; t_p/50 for slow first-order filters in cases A "
+             "and B; case C: by the phase rule; docs: methods)",
     "pi.pullback": "backward (one backward RK4 step) or newton (inverts the forward step)",
     "pi.spline_order": "B-spline degree in (x1, x2)",
     "pi.adapt_box": "the (x1, x2) grid follows the PDF's support (default on for cases C "
@@ -73,7 +74,8 @@ MEANINGS = {
     "pi.box_tail": "mass per side and axis a shrinking box may drop",
     "mcs.n_samples": "number of paths",
     "mcs.scheme": "rkm (PI's chain) or reference (a fine, independent scheme)",
-    "mcs.dt": "reference scheme's sub-step (default PI dt / 10, at least t_p / 4000)",
+    "mcs.dt": "reference scheme's sub-step (default PI dt / 10, within t_p / 1000 and "
+              "t_p / 4000)",
     "mcs.seed": "random seed (results are identical for any thread count)",
     "mcs.chunk_size": "paths per chunk (the unit of work and of checkpoints)",
     "physical.I_g1": "rotary inertia of the pinion",

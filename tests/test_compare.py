@@ -106,7 +106,8 @@ def test_sampling_l1_between_two_histograms():
 def _run_mcs(tmp_path, name, *sets):
     out = tmp_path / f"{name}.nc"
     args = ["run", str(PAPER_TOML), "--method", "mcs", "-o", str(out), "--quiet",
-            "--set", "mcs.n_samples=20000", "--set", "time.end=1", "--set", "time.save=[0.5, 1]"]
+            "--set", "mcs.n_samples=20000", "--set", "time.end=1", "--set", "time.save=[0.5, 1]",
+            "--set", "pi.dt=0.01"]  # rkm takes PI's step: t_p/100, as the test below says
     for s in sets:
         args += ["--set", s]
     res = CliRunner().invoke(app, args)

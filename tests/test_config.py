@@ -8,7 +8,14 @@ import tomllib
 import pytest
 
 from conftest import PAPER_TOML
-from gearpi.config import Config, ConfigError, config_from_dict, load_config, parse_override
+from gearpi.config import (
+    Config,
+    ConfigError,
+    PIConfig,
+    config_from_dict,
+    load_config,
+    parse_override,
+)
 from gearpi.grid import resolve_grid
 
 BAD = [
@@ -216,21 +223,57 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
     assert in_time.pi.dt == pytest.approx(2 * math.pi / 0.65 / 100)  # matched chain
     short = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'", "time.end=1"])
     assert short.pi.dt == 0.01 and short.pi.adapt_box is True
-    for other in (["model.case='A'", "noise.preset='F3'"], ["model.case='B'"],
+    for other in (["model.case='A'", "noise.preset='F3'"], ["model.case='B'", "pi.dt=0.01"],
                   ["model.case='C'", "time.end='stationary'"],
                   ["model.case='D'", "time.end='stationary'"]):
         cfg = load_config(PAPER_TOML, other)
-        assert cfg.pi.dt == Config().pi.dt and cfg.pi.adapt_box is False, other
+        assert cfg.pi.dt == PIConfig().dt and cfg.pi.adapt_box is False, other
         assert cfg.pi.box_tail == Config().pi.box_tail, other
+
+
+def test_slow_first_order_filter_gets_the_long_step_where_not_given():
+    """Cases A and B with backlash, a first-order filter with alpha dt <= 0.2 at t_p/50
+    (F1, F2), fixed stepping and a numeric end: ``[pi] dt`` not given is t_p/50 (stored in the
+    TOML, in the run's time unit); a given step, the linear model, F3, a
+    second-order filter, white noise, cases C and D, adaptive or event stepping, a stationary end
+    and ``[first_passage]`` keep their own rules (gearpi.defaults.long_step)."""
+    from gearpi.defaults import LONG_STEP_PER_PERIOD, long_step
+    from gearpi.model import filter_preset
+
+    t_p = 2 * math.pi / 0.65
+    assert LONG_STEP_PER_PERIOD == 50
+    for case in "AB":
+        for preset in ("F1", "F2"):
+            cfg = load_config(PAPER_TOML, [f"model.case='{case}'", f"noise.preset='{preset}'"])
+            assert cfg.pi.dt == pytest.approx(1 / 50), (case, preset)
+            assert config_from_dict(tomllib.loads(cfg.to_toml())) == cfg
+    in_time = load_config(PAPER_TOML, ["time.unit='time'", f"time.end={10 * t_p}"])
+    assert in_time.pi.dt == pytest.approx(t_p / 50)
+    fp = "first_passage={event='below', level=-1.0}"
+    for other in (["pi.dt=0.005"], ["model.backlash.enabled=false"], ["noise.preset='F3'"],
+                  ["noise.preset='F_alpha1'"], ["noise.preset='none'", "noise.kind='white'"],
+                  ["model.case='C'", "noise.preset='F1'", "time.end=1"],
+                  ["model.case='D'", "noise.preset='F1'"],
+                  ["pi.stepping='adaptive'"], ["pi.stepping='event'"],
+                  ["time.end='stationary'"], [fp]):
+        cfg = load_config(PAPER_TOML, other)
+        want = 0.005 if other == ["pi.dt=0.005"] else PIConfig().dt
+        assert cfg.pi.dt == want, other
+    # the rule's bound: F2's alpha dt at t_p/50 is 0.193, F3's 0.97
+    assert long_step("A", True, filter_preset("F2"), t_p) == pytest.approx(t_p / 50)
+    assert long_step("A", True, filter_preset("F3"), t_p) is None
+    assert long_step("C", True, filter_preset("F1"), t_p) is None
+    assert long_step("D", True, filter_preset("F2"), t_p) is None
 
 
 def test_case_d_gets_the_adaptive_box_where_not_given():
     """Case D with a filter and a numeric end: ``adapt_box = true`` and ``box_tail = 1e-6``
     where not given (its PDF runs along thin filaments the fixed grid smears: BENCHMARKS), the
-    general step; given values are kept."""
-    for preset in ("F1", "F2", "F3"):
+    general step (a longer one moves its filaments: gearpi.defaults.long_step); given values
+    are kept."""
+    for preset, dt in (("F1", PIConfig().dt), ("F2", PIConfig().dt), ("F3", PIConfig().dt)):
         d = load_config(PAPER_TOML, ["model.case='D'", f"noise.preset='{preset}'"])
-        assert d.pi.adapt_box is True and d.pi.box_tail == 1e-6 and d.pi.dt == Config().pi.dt
+        assert d.pi.adapt_box is True and d.pi.box_tail == 1e-6 and d.pi.dt == dt
         assert config_from_dict(tomllib.loads(d.to_toml())) == d
     kept = load_config(PAPER_TOML, ["model.case='D'", "pi.adapt_box=false", "pi.box_tail=1e-9"])
     assert kept.pi.adapt_box is False and kept.pi.box_tail == 1e-9

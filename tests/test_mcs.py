@@ -366,15 +366,18 @@ def test_memory_does_not_grow_with_n_samples():
     assert memory_estimate(make_plan(Problem.from_config(cfg))[0], 2) < 2**30
 
 
-def test_reference_sub_step_default_is_pi_dt_over_10_down_to_t_p_over_4000():
+def test_reference_sub_step_default_is_pi_dt_over_10_within_t_p_over_1000_and_4000():
     """The reference scheme's default sub-step: PI dt / 10, but no finer than t_p / 4000 (case
-    C's default PI step for F3 at 10 t_p is t_p/2000); ``[mcs] dt`` overrides both."""
+    C's default PI step for F3 at 10 t_p is t_p/2000) and no coarser than t_p / 1000 (PI's
+    default t_p/50 for F1, F2 or a coarse PI step leave the reference where it was measured
+    converged); ``[mcs] dt`` overrides them."""
     from gearpi.defaults import REFERENCE_MAX_STEPS
     from gearpi.mcs.engine import step_times_for
 
     t_p = 2 * math.pi / 0.65
-    for sets, want in (([], t_p / 1000), (["model.case='C'", "noise.preset='F3'"],
-                                          t_p / REFERENCE_MAX_STEPS),
+    for sets, want in (([], t_p / 1000), (["pi.dt=0.05"], t_p / 1000),
+                       (["noise.preset='F3'", "pi.dt=0.005"], t_p / 2000),
+                       (["model.case='C'", "noise.preset='F3'"], t_p / REFERENCE_MAX_STEPS),
                        (["model.case='C'", "noise.preset='F3'", "mcs.dt=0.0001"], t_p / 10000)):
         problem = Problem.from_config(load_config(PAPER_TOML, sets))
         _, dt = step_times_for(problem)

@@ -33,7 +33,8 @@ def test_a_run_is_bit_identical_on_any_thread_count():
     counts = sorted({1, min(2, nb.config.NUMBA_NUM_THREADS)})
     if len(counts) < 2:
         pytest.skip("numba has one thread here")
-    cfg = load_config(PAPER_TOML, ["time.end=0.1", "grid.x1={min=-2.5, max=3.0, n=61}",
+    cfg = load_config(PAPER_TOML, ["time.end=0.1", "pi.dt=0.01",  # 10 steps
+                                   "grid.x1={min=-2.5, max=3.0, n=61}",
                                    "grid.x2={min=-2.5, max=2.5, n=41}",
                                    "grid.x3={min=-5, max=5, n=15}"])
     threads = nb.get_num_threads()

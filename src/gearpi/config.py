@@ -32,6 +32,7 @@ from .defaults import (
     PHASE_CASE_PI_DEFAULTS,
     case_c_phase_max,
     case_c_steps_per_period,
+    long_step,
 )
 from .errors import ConfigError
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
@@ -289,6 +290,8 @@ class PIConfig(_Section):
     adapt_box: bool = False
     box_tail: Annotated[float, Field(gt=0.0, lt=1e-3)] = 1e-9
     active_threshold: Annotated[float, Field(ge=0.0, lt=1e-2)] | None = None
+    #: the fixed step; left out, t_p/50 where :func:`gearpi.defaults.long_step` applies (slow
+    #: first-order filters in cases A and B) and case C's phase rule in case C
     dt: Pos = 0.01
     dt_max: Pos = 0.02
     dt_min: Pos = 0.002
@@ -514,6 +517,34 @@ def _phase_case_defaults(data: dict) -> dict:
     return {**data, "pi": pi}
 
 
+def _long_step_default(data: dict) -> dict:
+    """A fixed-step run without ``[pi] dt`` and ``[first_passage]``, with a numeric end,
+    gets :func:`~gearpi.defaults.long_step`'s step where that rule applies (cases A and B with
+    backlash and a slow first-order filter: ``t_p / 50``); a new dict (invalid sections are
+    left to the field validation)."""
+    pi = _explicit(data.get("pi", {}))
+    if ("dt" in pi or pi.get("stepping", "fixed") != "fixed"
+            or data.get("first_passage") is not None):
+        return data
+    try:
+        model = ModelConfig.model_validate(_explicit(data.get("model", {})))
+        noise = NoiseConfig.model_validate(_explicit(data.get("noise", {})))
+        time = TimeConfig.model_validate(_explicit(data.get("time", {})))
+    except ValidationError:
+        return data  # reported with its key by the field validation
+    if time.stationary:
+        return data
+    try:
+        gear, flt = model.build(), noise.build()
+    except ValueError:
+        return data  # reported with its key by the field validation
+    dt = long_step(model.case, model.backlash.enabled, flt, gear.t_p)
+    if dt is None:
+        return data
+    pi["dt"] = dt / (gear.t_p if time.unit == "periods" else 1.0)
+    return {**data, "pi": pi}
+
+
 class Config(_Section):
     """The whole run configuration (every section optional; defaults are the paper's case A
     with preset-free first-order noise ``alpha = 1``)."""
@@ -532,7 +563,8 @@ class Config(_Section):
     @classmethod
     def _derived_defaults(cls, data):
         """``[physical]`` given: its derived values fill ``[model]`` and ``[noise]``; then
-        the PI defaults of cases C and D (:func:`_phase_case_defaults`)."""
+        the PI defaults of cases C and D (:func:`_phase_case_defaults`) and the fixed step
+        of a slow first-order filter (:func:`_long_step_default`)."""
         if not isinstance(data, dict):
             return data
         raw = data.get("physical")
@@ -543,7 +575,7 @@ class Config(_Section):
             except ValidationError:
                 return data  # reported with its key by the field validation
             data = _fill_from_physical(data, phys)
-        return _phase_case_defaults(data)
+        return _long_step_default(_phase_case_defaults(data))
 
     @model_validator(mode="after")
     def _compatible(self):

@@ -40,6 +40,10 @@ __all__ = [
     "case_c_steps_per_period",
     "PHASE_CASE_PI_DEFAULTS",
     "REFERENCE_REFINEMENT",
+    "REFERENCE_MIN_STEPS",
+    "LONG_STEP_PER_PERIOD",
+    "LONG_STEP_ALPHA_DT_MAX",
+    "long_step",
     "REFERENCE_MAX_STEPS",
     "EXACT_RTOL",
     "EXACT_ATOL",
@@ -251,12 +255,65 @@ CASE_D_SHIFT_PER_NODE = 0.23
 #: the fewest default x3 nodes in case D (the fewest measured: 11, +-5 std at 1 std spacing)
 MIN_N3_CASE_D = 11
 
+# -- Cases A and B with a slow first-order filter: the fixed step ----------------------------------
+# Measured in BENCHMARKS.md, "PI's step (issue 17, session 10)". PI at t_p/50 against PI at
+# t_p/100 on the same default grid at 10 t_p (no sampling noise; L1 of x1 / x2): A-F1 0.0004 /
+# 0.0003, A-F2 0.0012 / 0.0006, B-F1 0.0005 / 0.0003, B-F2 0.0010 / 0.0009 (8 % of the 0.015
+# target at most), at half the time; F3 (alpha dt = 0.97 at t_p/50) moved by 0.026 / 0.020, and
+# case D's thin filaments move with the step (D-F2: 0.011 / 0.023, x2 0.023 against the reference
+# MCS, over the target), so case D keeps t_p/100. The chain's own error on the linear model (its
+# exact moments, gearpi.exact.chain_moments) agrees: at t_p/50 F1 3e-4, F2 1.7e-3, F3 0.037.
+# Against the linear model's own target (0.002) F2's 1.7e-3 leaves nothing for the
+# interpolation, so the linear model (backlash off) keeps t_p/100; so do case C (its own step
+# rule), the second-order filters, adaptive and event stepping, stationary and first-passage
+# runs (measured at t_p/100: "First passage", "Case A's mean time").
+#: steps per mesh period of the default fixed step where :func:`long_step` applies (else the
+#: ``[pi] dt`` default, t_p/100)
+LONG_STEP_PER_PERIOD = 50
+#: the rule applies to a first-order filter whose ``alpha dt`` at that step is at most this
+#: (the paper's gear: F1 0.039, F2 0.193; F3 0.97)
+LONG_STEP_ALPHA_DT_MAX = 0.2
+
+
+def long_step(case: str, backlash: bool, flt, t_p: float) -> float | None:
+    """The default fixed PI step of a run with the gear's backlash in case A or B and a
+    first-order filter with ``alpha t_p / LONG_STEP_PER_PERIOD`` at most
+    :data:`LONG_STEP_ALPHA_DT_MAX`: ``t_p / LONG_STEP_PER_PERIOD``; None where the rule does
+    not apply (the ``[pi] dt`` default then holds; the caller checks the other conditions:
+    fixed stepping, no ``[first_passage]``, a numeric end).
+
+    Parameters
+    ----------
+    case : str
+        The loading case, ``"A"`` ... ``"D"``.
+    backlash : bool
+        Whether the gear has backlash (the linear model keeps t_p/100).
+    flt : gearpi.model.NoiseFilter
+        The noise filter.
+    t_p : float
+        The mesh period (model time).
+
+    Returns
+    -------
+    float or None
+        The step (model time), or None.
+    """
+    dt = t_p / LONG_STEP_PER_PERIOD
+    if (case not in ("A", "B") or not backlash or flt.kind != "first_order"
+            or flt.alpha * dt > LONG_STEP_ALPHA_DT_MAX):
+        return None
+    return dt
+
+
 # -- MCS: the reference scheme's default step ------------------------------------------------------
 # Measured in BENCHMARKS.md, "Session 3: the default node-count rule, case C at finer steps" (the
 # reference scheme's convergence in h, C-F3) and "Case C against an independent oracle".
 #: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
 REFERENCE_REFINEMENT = 10
-#: ... but no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
+#: ... but no coarser than t_p / REFERENCE_MIN_STEPS (the step at which the hardest case was
+#: measured converged, below; PI's own default step may be t_p/50, LONG_STEP_PER_PERIOD)
+REFERENCE_MIN_STEPS = 1000
+#: ... and no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
 #: otherwise make it t_p/20000): the hardest case measured, C-F3 at 10 t_p, is converged at
 #: t_p/1000 to within the sampling noise (L1 0.013 from t_p/2500, noise of the pair 0.011)
 REFERENCE_MAX_STEPS = 4000

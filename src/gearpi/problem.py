@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .config import Config
-from .defaults import REFERENCE_MAX_STEPS, REFERENCE_REFINEMENT
+from .defaults import REFERENCE_MAX_STEPS, REFERENCE_MIN_STEPS, REFERENCE_REFINEMENT
 from .grid import Grid, build_grid
 from .model import GearModel, NoiseFilter
 from .model.physical import derived_attrs
@@ -174,13 +174,15 @@ class Problem:
 def _mcs_options(cfg: Config, scale: float, t_p: float) -> MCSOptions:
     """``[mcs]`` with its step resolved: ``[mcs] dt`` if set; else ``rkm`` steps as PI's
     ``[pi] dt``, ``reference`` PI's dt / :data:`~gearpi.defaults.REFERENCE_REFINEMENT` but
-    no finer than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS` (``t_p``: the mesh
-    period, model time)."""
+    no coarser than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MIN_STEPS` and no finer than
+    ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS` (``t_p``: the mesh period, model
+    time)."""
     m = cfg.mcs
     if m.dt is not None:
         dt = m.dt * scale
     elif m.scheme == "reference":
-        dt = max(cfg.pi.dt * scale / REFERENCE_REFINEMENT, t_p / REFERENCE_MAX_STEPS)
+        dt = min(max(cfg.pi.dt * scale / REFERENCE_REFINEMENT, t_p / REFERENCE_MAX_STEPS),
+                 t_p / REFERENCE_MIN_STEPS)
     else:
         dt = cfg.pi.dt * scale
     return MCSOptions(int(m.n_samples), m.scheme, dt, int(m.seed), int(m.chunk_size))
