@@ -59,7 +59,7 @@ def main() -> None:
     print(f"# load at start: {os.getloadavg()}; {now}")
     warm = ["time.end=0.05", "grid.x1={min=-2.5, max=3.5, n=41}",
             "grid.x2={min=-2.5, max=2.5, n=41}", "grid.x3={min=-5, max=5, n=7}"]
-    run(warm)
+    run([*warm, "pi.active_threshold=0.0"])
     run([*warm, "pi.active_threshold=1e-8"])
     print("| case | nodes | active mean / final | dense s | active s | ratio | "
           "peak MiB dense / active | dropped | L1 x1 | L1 x2 |")
@@ -77,7 +77,7 @@ def main() -> None:
                   f"{an[-1] / n:.2f} | - | {ta:.0f} | - | - / {pa / 2**20:.0f} | {drop:.1e} "
                   "| - | - |", flush=True)
             continue
-        dense, td, pd = run(sets)
+        dense, td, pd = run([*sets, "pi.active_threshold=0.0"])  # case D's default: active
         print(f"| {case}-{preset} {end} t_p | {n:,} | {an.mean() / n:.2f} / {an[-1] / n:.2f} "
               f"| {td:.0f} | {ta:.0f} | {td / ta:.2f} | {pd / 2**20:.0f} / {pa / 2**20:.0f} "
               f"| {drop:.1e} | {l1(dense, act, 'x1'):.1e} | {l1(dense, act, 'x2'):.1e} |",

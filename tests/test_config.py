@@ -268,13 +268,20 @@ def test_slow_first_order_filter_gets_the_long_step_where_not_given():
 
 def test_case_d_gets_the_adaptive_box_where_not_given():
     """Case D with a filter and a numeric end: ``adapt_box = true`` and ``box_tail = 1e-6``
-    where not given (its PDF runs along thin filaments the fixed grid smears: BENCHMARKS), the
+    where not given (its PDF runs along thin filaments the fixed grid smears: BENCHMARKS), with
+    a first-order filter the active set at ``active_threshold = 1e-8`` (0: dense), the
     general step (a longer one moves its filaments: gearpi.defaults.long_step); given values
     are kept."""
     for preset, dt in (("F1", PIConfig().dt), ("F2", PIConfig().dt), ("F3", PIConfig().dt)):
         d = load_config(PAPER_TOML, ["model.case='D'", f"noise.preset='{preset}'"])
         assert d.pi.adapt_box is True and d.pi.box_tail == 1e-6 and d.pi.dt == dt
+        assert d.pi.active_threshold == 1e-8  # the active set (measured with F2: BENCHMARKS)
         assert config_from_dict(tomllib.loads(d.to_toml())) == d
+    dense = load_config(PAPER_TOML, ["model.case='D'", "pi.active_threshold=0.0"])
+    assert dense.pi.active_threshold == 0.0 and dense.pi.adapt_box is True
+    for other in (["model.case='D'", "noise.preset='F_alpha2'"], ["model.case='C'"],
+                  ["model.case='D'", "time.end='stationary'"]):
+        assert load_config(PAPER_TOML, other).pi.active_threshold is None, other
     kept = load_config(PAPER_TOML, ["model.case='D'", "pi.adapt_box=false", "pi.box_tail=1e-9"])
     assert kept.pi.adapt_box is False and kept.pi.box_tail == 1e-9
     one = load_config(PAPER_TOML, ["model.case='D'", "pi.box_tail=1e-8"])

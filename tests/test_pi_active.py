@@ -33,7 +33,9 @@ CASES = {"3D": GRID_3D, "3D-event": (*GRID_3D, "pi.stepping='event'"),
 
 
 def _pair(sets, thr):
-    dense = solve_pi(load_config(PAPER_TOML, list(sets)), progress=False)
+    # the dense engine by name (case D's default is the active set: gearpi.defaults)
+    dense = solve_pi(load_config(PAPER_TOML, [*sets, "pi.active_threshold=0.0"]),
+                     progress=False)
     act = solve_pi(load_config(PAPER_TOML, [*sets, f"pi.active_threshold={thr!r}"]),
                    progress=False)
     return dense, act

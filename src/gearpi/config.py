@@ -29,6 +29,7 @@ from pydantic import (
 
 from .defaults import (
     CASE_C_CHAIN,
+    CASE_D_ACTIVE_THRESHOLD,
     PHASE_CASE_PI_DEFAULTS,
     case_c_phase_max,
     case_c_steps_per_period,
@@ -486,12 +487,13 @@ def _phase_case_defaults(data: dict) -> dict:
     for them (a new dict; invalid sections are left to the field validation): case C's
     ``chain = "matched"`` (:data:`~gearpi.defaults.CASE_C_CHAIN`) and ``dt = t_p / n`` with
     ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period` under the chain's phase bound
-    (:func:`~gearpi.defaults.case_c_phase_max`), and
+    (:func:`~gearpi.defaults.case_c_phase_max`); case D with a first-order filter
+    ``active_threshold`` (:data:`~gearpi.defaults.CASE_D_ACTIVE_THRESHOLD`); and
     :data:`~gearpi.defaults.PHASE_CASE_PI_DEFAULTS` (the measurements: docs/methods.md,
     "Cases C and D: defaults of their own").
     """
     pi = _explicit(data.get("pi", {}))
-    if all(k in pi for k in ("dt", "chain", *PHASE_CASE_PI_DEFAULTS)):
+    if all(k in pi for k in ("dt", "chain", "active_threshold", *PHASE_CASE_PI_DEFAULTS)):
         return data
     try:
         model = ModelConfig.model_validate(_explicit(data.get("model", {})))
@@ -514,6 +516,8 @@ def _phase_case_defaults(data: dict) -> dict:
         pi.setdefault("dt", t_p / n / scale)
     for key, value in PHASE_CASE_PI_DEFAULTS.items():
         pi.setdefault(key, value)
+    if model.case == "D" and flt.n_states == 1:
+        pi.setdefault("active_threshold", CASE_D_ACTIVE_THRESHOLD)
     return {**data, "pi": pi}
 
 

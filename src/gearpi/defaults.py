@@ -27,6 +27,7 @@ __all__ = [
     "MAX_DEFAULT_N3",
     "CASE_D_SHIFT_PER_NODE",
     "MIN_N3_CASE_D",
+    "CASE_D_ACTIVE_THRESHOLD",
     "LOSS_WARN",
     "LOSS_HARD",
     "KERNEL_RATIO_MIN",
@@ -254,6 +255,12 @@ def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float,
 CASE_D_SHIFT_PER_NODE = 0.23
 #: the fewest default x3 nodes in case D (the fewest measured: 11, +-5 std at 1 std spacing)
 MIN_N3_CASE_D = 11
+#: case D with a first-order filter and a numeric end: the active set's default threshold
+#: (``[pi] active_threshold``, :mod:`gearpi.pi.active`). BENCHMARKS.md, "Case D's active set
+#: at 10 t_p (session 10)": D-F2 at its defaults to 10 t_p, 1.64x faster than the dense
+#: engine (297 -> 181 s; 0.32 of the nodes active on average, 0.22 at the end), 7.3e-7 of the
+#: mass dropped, marginals within L1 1.8e-6 of the dense run's
+CASE_D_ACTIVE_THRESHOLD = 1e-8
 
 # -- Cases A and B with a slow first-order filter: the fixed step ----------------------------------
 # Measured in BENCHMARKS.md, "PI's step (issue 17, session 10)". PI at t_p/50 against PI at
