@@ -481,6 +481,17 @@ def _fill_stiffness(raw, eps: float) -> dict:
     return st
 
 
+def _run_sections(data: dict):
+    """``(model, noise, time)`` sections of the raw config ``data``, validated; None where one
+    is invalid (the field validation then reports it with its key)."""
+    try:
+        return (ModelConfig.model_validate(_explicit(data.get("model", {}))),
+                NoiseConfig.model_validate(_explicit(data.get("noise", {}))),
+                TimeConfig.model_validate(_explicit(data.get("time", {}))))
+    except ValidationError:
+        return None
+
+
 def _phase_case_defaults(data: dict) -> dict:
     """Cases C and D with a filter and a numeric ``[time] end``: ``[pi] adapt_box`` and
     ``box_tail`` (and in case C ``chain`` and ``dt``), where not given, get the rules measured
@@ -495,12 +506,10 @@ def _phase_case_defaults(data: dict) -> dict:
     pi = _explicit(data.get("pi", {}))
     if all(k in pi for k in ("dt", "chain", "active_threshold", *PHASE_CASE_PI_DEFAULTS)):
         return data
-    try:
-        model = ModelConfig.model_validate(_explicit(data.get("model", {})))
-        noise = NoiseConfig.model_validate(_explicit(data.get("noise", {})))
-        time = TimeConfig.model_validate(_explicit(data.get("time", {})))
-    except ValidationError:
+    sections = _run_sections(data)
+    if sections is None:
         return data  # reported with its key by the field validation
+    model, noise, time = sections
     flt = noise.build()
     if model.case not in ("C", "D") or flt.n_states == 0 or time.stationary:
         return data
@@ -530,12 +539,10 @@ def _long_step_default(data: dict) -> dict:
     if ("dt" in pi or pi.get("stepping", "fixed") != "fixed"
             or data.get("first_passage") is not None):
         return data
-    try:
-        model = ModelConfig.model_validate(_explicit(data.get("model", {})))
-        noise = NoiseConfig.model_validate(_explicit(data.get("noise", {})))
-        time = TimeConfig.model_validate(_explicit(data.get("time", {})))
-    except ValidationError:
+    sections = _run_sections(data)
+    if sections is None:
         return data  # reported with its key by the field validation
+    model, noise, time = sections
     if time.stationary:
         return data
     try:
