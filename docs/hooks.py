@@ -65,8 +65,8 @@ MEANINGS = {
     "time.save_phases": '"stationary": phases of the final period in the result (default 1)',
     "grid.x1": "x1 axis {min, max, n}; left out: gearpi's default grid (docs: methods)",
     "pi.stepping": "fixed, adaptive (eq. 21) or event (pullback split at x1 = +-1)",
-    "pi.dt": "fixed step (left out: t_p/100; t_p/50 for slow first-order filters in cases A "
-             "and B; case C: by the phase rule; docs: methods)",
+    "pi.dt": "fixed step (left out: t_p/100; t_p/50 for slow filters in cases A and B (4D: "
+             "case A); case C: by the phase rule; docs: methods)",
     "pi.pullback": "backward (one backward RK4 step) or newton (inverts the forward step)",
     "pi.spline_order": "B-spline degree in (x1, x2)",
     "pi.adapt_box": "the (x1, x2) grid follows the PDF's support (default on for cases C "

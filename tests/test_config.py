@@ -232,11 +232,12 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
 
 
 def test_slow_first_order_filter_gets_the_long_step_where_not_given():
-    """Cases A and B with backlash, a first-order filter with alpha dt <= 0.2 at t_p/50
-    (F1, F2), fixed stepping and a numeric end: ``[pi] dt`` not given is t_p/50 (stored in the
-    TOML, in the run's time unit); a given step, the linear model, F3, a
-    second-order filter, white noise, cases C and D, adaptive or event stepping, a stationary end
-    and ``[first_passage]`` keep their own rules (gearpi.defaults.long_step)."""
+    """Cases A and B with backlash and a first-order filter with alpha dt <= 0.2 at t_p/50
+    (F1, F2), or case A with a second-order filter with alpha dt <= 0.44 (all six presets),
+    fixed stepping and a numeric end: ``[pi] dt`` not given is t_p/50 (stored in the TOML, in
+    the run's time unit); a given step, the linear model, F3, a second-order filter in case
+    B, white noise, cases C and D, adaptive or event stepping, a stationary end and
+    ``[first_passage]`` keep their own rules (gearpi.defaults.long_step)."""
     from gearpi.defaults import LONG_STEP_PER_PERIOD, long_step
     from gearpi.model import filter_preset
 
@@ -247,11 +248,15 @@ def test_slow_first_order_filter_gets_the_long_step_where_not_given():
             cfg = load_config(PAPER_TOML, [f"model.case='{case}'", f"noise.preset='{preset}'"])
             assert cfg.pi.dt == pytest.approx(1 / 50), (case, preset)
             assert config_from_dict(tomllib.loads(cfg.to_toml())) == cfg
+    for preset in ("F_alpha1", "F_alpha2", "F_alpha3", "F_beta1", "F_beta2", "F_beta3"):
+        cfg = load_config(PAPER_TOML, [f"noise.preset={preset!r}"])
+        assert cfg.pi.dt == pytest.approx(1 / 50), preset
     in_time = load_config(PAPER_TOML, ["time.unit='time'", f"time.end={10 * t_p}"])
     assert in_time.pi.dt == pytest.approx(t_p / 50)
     fp = "first_passage={event='below', level=-1.0}"
     for other in (["pi.dt=0.005"], ["model.backlash.enabled=false"], ["noise.preset='F3'"],
-                  ["noise.preset='F_alpha1'"], ["noise.preset='none'", "noise.kind='white'"],
+                  ["model.case='B'", "noise.preset='F_alpha2'"],
+                  ["noise.preset='none'", "noise.kind='white'"],
                   ["model.case='C'", "noise.preset='F1'", "time.end=1"],
                   ["model.case='D'", "noise.preset='F1'"],
                   ["pi.stepping='adaptive'"], ["pi.stepping='event'"],
@@ -264,6 +269,7 @@ def test_slow_first_order_filter_gets_the_long_step_where_not_given():
     assert long_step("A", True, filter_preset("F3"), t_p) is None
     assert long_step("C", True, filter_preset("F1"), t_p) is None
     assert long_step("D", True, filter_preset("F2"), t_p) is None
+    assert long_step("A", True, filter_preset("F_alpha3"), t_p) == pytest.approx(t_p / 50)
 
 
 def test_case_d_gets_the_adaptive_box_where_not_given():

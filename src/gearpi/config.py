@@ -292,7 +292,7 @@ class PIConfig(_Section):
     box_tail: Annotated[float, Field(gt=0.0, lt=1e-3)] = 1e-9
     active_threshold: Annotated[float, Field(ge=0.0, lt=1e-2)] | None = None
     #: the fixed step; left out, t_p/50 where :func:`gearpi.defaults.long_step` applies (slow
-    #: first-order filters in cases A and B) and case C's phase rule in case C
+    #: filters in cases A and B; second-order ones in case A) and case C's phase rule in case C
     dt: Pos = 0.01
     dt_max: Pos = 0.02
     dt_min: Pos = 0.002
@@ -533,8 +533,8 @@ def _phase_case_defaults(data: dict) -> dict:
 def _long_step_default(data: dict) -> dict:
     """A fixed-step run without ``[pi] dt`` and ``[first_passage]``, with a numeric end,
     gets :func:`~gearpi.defaults.long_step`'s step where that rule applies (cases A and B with
-    backlash and a slow first-order filter: ``t_p / 50``); a new dict (invalid sections are
-    left to the field validation)."""
+    backlash and a slow first-order filter, case A with a second-order one: ``t_p / 50``); a
+    new dict (invalid sections are left to the field validation)."""
     pi = _explicit(data.get("pi", {}))
     if ("dt" in pi or pi.get("stepping", "fixed") != "fixed"
             or data.get("first_passage") is not None):

@@ -44,6 +44,7 @@ __all__ = [
     "REFERENCE_MIN_STEPS",
     "LONG_STEP_PER_PERIOD",
     "LONG_STEP_ALPHA_DT_MAX",
+    "LONG_STEP_ALPHA_DT_MAX_SECOND",
     "long_step",
     "REFERENCE_MAX_STEPS",
     "EXACT_RTOL",
@@ -262,7 +263,7 @@ MIN_N3_CASE_D = 11
 #: mass dropped, marginals within L1 1.8e-6 of the dense run's
 CASE_D_ACTIVE_THRESHOLD = 1e-8
 
-# -- Cases A and B with a slow first-order filter: the fixed step ----------------------------------
+# -- Cases A and B with a slow filter: the fixed step ----------------------------------------------
 # Measured in BENCHMARKS.md, "PI's step (issue 17, session 10)". PI at t_p/50 against PI at
 # t_p/100 on the same default grid at 10 t_p (no sampling noise; L1 of x1 / x2): A-F1 0.0004 /
 # 0.0003, A-F2 0.0012 / 0.0006, B-F1 0.0005 / 0.0003, B-F2 0.0010 / 0.0009 (8 % of the 0.015
@@ -272,22 +273,31 @@ CASE_D_ACTIVE_THRESHOLD = 1e-8
 # exact moments, gearpi.exact.chain_moments) agrees: at t_p/50 F1 3e-4, F2 1.7e-3, F3 0.037.
 # Against the linear model's own target (0.002) F2's 1.7e-3 leaves nothing for the
 # interpolation, so the linear model (backlash off) keeps t_p/100; so do case C (its own step
-# rule), the second-order filters, adaptive and event stepping, stationary and first-passage
-# runs (measured at t_p/100: "First passage", "Case A's mean time").
+# rule), the second-order filters outside case A (case A's: LONG_STEP_ALPHA_DT_MAX_SECOND),
+# adaptive and event stepping, stationary and first-passage runs (measured at t_p/100: "First
+# passage", "Case A's mean time").
 #: steps per mesh period of the default fixed step where :func:`long_step` applies (else the
 #: ``[pi] dt`` default, t_p/100)
 LONG_STEP_PER_PERIOD = 50
 #: the rule applies to a first-order filter whose ``alpha dt`` at that step is at most this
 #: (the paper's gear: F1 0.039, F2 0.193; F3 0.97)
 LONG_STEP_ALPHA_DT_MAX = 0.2
+#: ... and to a second-order filter in case A (the paper's 4D figures) whose ``alpha dt``
+#: (alpha: the centre frequency) at that step is at most this: F_alpha3 (alpha dt 0.435, the
+#: highest peak) moved by 0.0032 / 0.0028 on its default 4D grid, F_beta1 (the narrowest band,
+#: 0.290) by 0.0038 / 0.0025 (targets 0.02; at t_p/100 0.0152 / 0.0128 and 0.0075 / 0.0056), in
+#: 0.70x and 0.57x the time; the chain's linear error at t_p/50 is
+#: 1e-4 .. 1.5e-3 for all six presets
+LONG_STEP_ALPHA_DT_MAX_SECOND = 0.44
 
 
 def long_step(case: str, backlash: bool, flt, t_p: float) -> float | None:
-    """The default fixed PI step of a run with the gear's backlash in case A or B and a
-    first-order filter with ``alpha t_p / LONG_STEP_PER_PERIOD`` at most
-    :data:`LONG_STEP_ALPHA_DT_MAX`: ``t_p / LONG_STEP_PER_PERIOD``; None where the rule does
-    not apply (the ``[pi] dt`` default then holds; the caller checks the other conditions:
-    fixed stepping, no ``[first_passage]``, a numeric end).
+    """The default fixed PI step of a run with the gear's backlash, in case A or B with a
+    first-order filter whose ``alpha t_p / LONG_STEP_PER_PERIOD`` is at most
+    :data:`LONG_STEP_ALPHA_DT_MAX`, or in case A with a second-order filter whose ``alpha dt``
+    there is at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND`: ``t_p / LONG_STEP_PER_PERIOD``;
+    None where the rule does not apply (the ``[pi] dt`` default then holds; the caller checks
+    the other conditions: fixed stepping, no ``[first_passage]``, a numeric end).
 
     Parameters
     ----------
@@ -306,10 +316,13 @@ def long_step(case: str, backlash: bool, flt, t_p: float) -> float | None:
         The step (model time), or None.
     """
     dt = t_p / LONG_STEP_PER_PERIOD
-    if (case not in ("A", "B") or not backlash or flt.kind != "first_order"
-            or flt.alpha * dt > LONG_STEP_ALPHA_DT_MAX):
+    if not backlash:
         return None
-    return dt
+    if flt.kind == "first_order" and case in ("A", "B"):
+        return dt if flt.alpha * dt <= LONG_STEP_ALPHA_DT_MAX else None
+    if flt.kind == "second_order" and case == "A":
+        return dt if flt.alpha * dt <= LONG_STEP_ALPHA_DT_MAX_SECOND else None
+    return None
 
 
 # -- MCS: the reference scheme's default step ------------------------------------------------------
