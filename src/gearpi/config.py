@@ -575,7 +575,7 @@ class Config(_Section):
     def _derived_defaults(cls, data):
         """``[physical]`` given: its derived values fill ``[model]`` and ``[noise]``; then
         the PI defaults of cases C and D (:func:`_phase_case_defaults`) and the fixed step
-        of a slow first-order filter (:func:`_long_step_default`)."""
+        of a slow filter in cases A and B (:func:`_long_step_default`)."""
         if not isinstance(data, dict):
             return data
         raw = data.get("physical")
