@@ -193,9 +193,11 @@ def base_data(case: str, preset: str, level: Level, save: list[int]) -> dict:
         "noise": {"preset": preset},
         "initial": {k: list(v) for k, v in PAPER_INITIAL.items()},
         "time": {"end": float(save[-1]), "save": [float(s) for s in save], "unit": "periods"},
-        # every numerical setting fixed by the level (case C's own defaults, a finer dt and
-        # the adaptive box, are not used: the levels were timed and measured without them)
-        "pi": {"stepping": "fixed", "dt": level.pi_dt, "adapt_box": False},
+        # every numerical setting fixed by the level (case C's own defaults, a finer dt, the
+        # adaptive box and case D's active set are not used: the levels were timed and
+        # measured without them)
+        "pi": {"stepping": "fixed", "dt": level.pi_dt, "adapt_box": False,
+               "active_threshold": 0.0},
         "mcs": {"n_samples": level.mcs_n, "scheme": "reference", "dt": level.mcs_dt,
                 "seed": level.mcs_seed},
     }
