@@ -178,7 +178,6 @@ def test_first_passage_with_the_active_set_matches_dense():
     assert np.abs(dense[name].values - act[name].values).max() <= 1.2 * drop + 1e-10
 
 
-
 def test_first_passage_with_the_active_set_books_only_the_dropped_survivors():
     """[first_passage] with the active set: a dropped tile next to the level holds ghost
     values (the density's extension into the event region, pi.absorb), which are not
@@ -194,6 +193,7 @@ def test_first_passage_with_the_active_set_books_only_the_dropped_survivors():
     assert sum(h["loss_dropped"]) > 1e-7  # something was dropped
     survivors = eng.red.mass(eng.fp.surviving(eng.p, eng.box[0]))
     assert abs(survivors - h["mass"][-1]) < 1e-12, survivors - h["mass"][-1]
+
 
 # -- the kernels ----------------------------------------------------------------------------
 def test_prefilter_on_rectangles_matches_the_full_prefilter_to_the_halo_decay():

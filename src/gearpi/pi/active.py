@@ -914,6 +914,16 @@ class ActiveSet:
         """
         scale_tiles(eng.p, self.pm, self.drop, factor)
 
+    def zero_dropped(self, eng) -> None:
+        """``p = 0`` on the tiles :meth:`finish` dropped, the kept ones untouched.
+
+        Parameters
+        ----------
+        eng : PIEngine
+            The engine (:class:`gearpi.pi.solver.PIEngine`).
+        """
+        scale_tiles(eng.p, self.none, self.drop, 0.0)
+
     def marginals(self, eng) -> tuple[np.ndarray, np.ndarray]:
         """The (x1, x2) marginals of ``eng.p`` on its box's nodes, from the active tiles.
 

@@ -663,7 +663,7 @@ class PIEngine:
             if self.fp is not None:
                 # a dropped tile's ghosts (next to the level) are not probability: the loss
                 # is its survivors' mass, and the ghosts left are those of the kept tiles
-                self.active.scale(self, 1.0)  # the dropped tiles zeroed
+                self.active.zero_dropped(self)
                 kept = self._ghost_mass()
                 dropped -= ghosts - kept
                 ghosts = kept
