@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench_pi_vs_mcs import ROOT, cached_solve, distances
+from bench_pi_vs_mcs import ROOT, cached_solve, distances, read_cached_run
 from gearpi.analysis import l1_distance
 
 
@@ -70,8 +70,6 @@ def chain_table(presets: list[str], steps: list[int]) -> None:
 def main() -> None:
     from gearpi.config import load_config
     from gearpi.grid import resolve_grid
-    from gearpi.io import read_cached
-    from gearpi.sweep import point_hash
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", nargs="+", default=["A:F2"])
@@ -109,7 +107,7 @@ def main() -> None:
         second = base
         base = [*base, "pi.dt=0.01"]
         cfg = load_config(toml, base)
-        ref = read_cached(args.cache / f"{point_hash(cfg, 'mcs')}.nc", "mcs")
+        ref = read_cached_run(cfg, args.cache, "mcs")  # made by bench_pi_vs_mcs.py, if at all
         pi, wall, _ = cached_solve(cfg, args.cache, "pi")
         # the same grid (the default run's axes), the step longer
         grid = [f"grid.{a.name}={{min={float(a.min)!r}, max={float(a.max)!r}, n={a.n}}}"
@@ -126,7 +124,7 @@ def main() -> None:
             if pil[ax].size != x.size or not np.allclose(pil[ax].values, x):
                 q = np.interp(x, pil[ax].values, q, left=0.0, right=0.0)  # another grid
             row[f"pi_vs_pi_{ax}"] = l1_distance(p, q, x)
-        if ref is not None and ref.attrs.get("config") == cfg.to_toml():
+        if ref is not None:
             d0, d1 = distances(pi, ref, args.samples), distances(pil, ref, args.samples)
             row.update(ref_x1=d0["l1_bin_x1"], ref_long_x1=d1["l1_bin_x1"],
                        ref_noise_x1=d0["noise_x1"], ref_x2=d0["l1_bin_x2"],

@@ -41,6 +41,16 @@ def bin_average(p: np.ndarray) -> np.ndarray:
     return p + (q[2:] - 2.0 * p + q[:-2]) / 24.0
 
 
+def read_cached_run(cfg, folder: Path, method: str = "mcs"):
+    """The result of ``cfg`` solved by ``method`` stored in ``folder`` by
+    :func:`cached_solve` (the same config), or None."""
+    from gearpi.io import read_cached
+    from gearpi.sweep import point_hash
+
+    ds = read_cached(folder / f"{point_hash(cfg, method)}.nc", method)
+    return ds if ds is not None and ds.attrs.get("config") == cfg.to_toml() else None
+
+
 def cached_solve(cfg, folder: Path, method: str = "mcs"):
     """``(result, wall_s, cpu_s)`` of ``cfg`` solved by ``method`` ("mcs" or "pi"): from
     ``folder`` when a file with the same method and config is there
@@ -49,7 +59,7 @@ def cached_solve(cfg, folder: Path, method: str = "mcs"):
     process; NaN in files written before it was recorded)."""
     import resource
 
-    from gearpi.io import read_cached, write_result
+    from gearpi.io import write_result
     from gearpi.mcs import solve_mcs
     from gearpi.pi import solve_pi
     from gearpi.sweep import point_hash
@@ -58,9 +68,9 @@ def cached_solve(cfg, folder: Path, method: str = "mcs"):
         r = resource.getrusage(resource.RUSAGE_SELF)
         return r.ru_utime + r.ru_stime
 
-    path = folder / f"{point_hash(cfg, method)}.nc"
-    ds = read_cached(path, method)
-    if ds is None or ds.attrs.get("config") != cfg.to_toml():
+    ds = read_cached_run(cfg, folder, method)
+    if ds is None:
+        path = folder / f"{point_hash(cfg, method)}.nc"
         t0, c0 = time.perf_counter(), cpu()
         ds = (solve_mcs if method == "mcs" else solve_pi)(cfg, progress=False)
         ds.attrs["wall_time_s"] = time.perf_counter() - t0
