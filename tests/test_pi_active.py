@@ -11,8 +11,8 @@ import pytest
 from conftest import PAPER_TOML, linear_cfg
 from gearpi.config import load_config
 from gearpi.pi import PIEngine, solve_pi
-from gearpi.pi.active import TILE, dilate, geometry, prefilter_rects, rectangles
-from gearpi.pi.spline import band_factors, new_coefficients, prefilter_slices
+from gearpi.pi.active import TILE, dilate, geometry, prefilter_regions, prefilter_tiles
+from gearpi.pi.spline import PAD_LO, band_factors, new_coefficients, prefilter_slices
 from test_pi import LINEAR_GRID, l1_to_exact
 
 #: grids of several tiles per axis (16 x 16 nodes a tile) that stay fast
@@ -94,6 +94,15 @@ def test_mass_plus_all_losses_is_one_and_the_density_holds_that_mass():
     m = np.repeat(np.repeat(eng.active.pm, TILE, 1), TILE, 2)[:, :eng.p.shape[1],
                                                                  :eng.p.shape[2]]
     assert not np.any(eng.p[~m])
+    # the marginals the engine reuses (from the last clipping's tile sums, times the step's
+    # scaling) are those of a pass over its density, to rounding (sums of ~1e4 terms of ~1)
+    assert eng.active.marg is not None
+    m1, m2 = eng.active.marginals(eng)
+    eng.active.marg = None
+    d1, d2 = eng.active.marginals(eng)
+    j = eng.red.joint(eng.p)
+    for got, ref in ((m1, d1), (m2, d2), (d1, j @ eng.red.w["x2"]), (d2, eng.red.w["x1"] @ j)):
+        assert np.abs(got - ref).max() <= 1e-13 * np.abs(ref).max()
 
 
 def test_linear_model_with_the_active_set_matches_the_exact_gaussian():
@@ -196,31 +205,52 @@ def test_first_passage_with_the_active_set_books_only_the_dropped_survivors():
 
 
 # -- the kernels ----------------------------------------------------------------------------
-def test_prefilter_on_rectangles_matches_the_full_prefilter_to_the_halo_decay():
-    """Data on a block of tiles, zero elsewhere: the rectangle prefilter's coefficients
-    equal the full-slice ones to rho^halo relative (cubic 0.268^24, quintic 0.431^40:
-    1e-13 allows the 2D accumulation), and are exactly 0 outside the rectangle."""
+def test_prefilter_on_tile_regions_matches_the_full_prefilter_to_the_ring_decay():
+    """Data on scattered tiles (an L-shaped group, a lone tile, a slice without any), zero
+    elsewhere: the tile-region prefilter's coefficients equal the full-slice ones to
+    rho^16 relative (cubic 0.268^16 = 7e-10, quintic 0.431^16 = 1.4e-6; x4 for the two
+    passes' sum and the corner), are exactly 0 outside the x2 pass's tiles, and stale values
+    of the last call's tiles are cleared. The bound is not vacuous: the difference is above
+    rho^24 (a ring of 16 nodes, not 24 or more, cuts the decay)."""
     rng = np.random.default_rng(3)
     n1, n2 = 150, 120
-    p = np.zeros((2, n1, n2))
-    p[0, 48:80, 32:64] = rng.random((32, 32))
-    p[1, 96:112, 16:48] = rng.random((16, 32))
-    mask = np.zeros((2, -(-n1 // TILE), -(-n2 // TILE)), bool)
-    mask[0, 3:5, 2:4] = True
-    mask[1, 6:7, 1:3] = True
-    for order, halo in ((3, 24), (5, 40)):
+    S = 3
+    p = np.zeros((S, n1, n2))
+    mask = np.zeros((S, -(-n1 // TILE), -(-n2 // TILE)), bool)
+    for a, b in ((3, 2), (4, 2), (4, 3)):  # an L of three tiles in slice 0
+        mask[0, a, b] = True
+        p[0, a * TILE:(a + 1) * TILE, b * TILE:(b + 1) * TILE] = rng.random((TILE, TILE))
+    mask[1, 6, 1] = True
+    p[1, 96:112, 16:32] = rng.random((16, 16))
+    mask[1, 9, 7] = True  # the last, partial tile row and column
+    p[1, 144:, 112:] = rng.random((6, 8))
+    for order, rho in ((3, 0.268), (5, 0.431)):
         f1, f2 = band_factors(n1, order), band_factors(n2, order)
-        full = new_coefficients(2, n1, n2)
+        full = new_coefficients(S, n1, n2)
         prefilter_slices(p, full, f1, f2)
-        part = new_coefficients(2, n1, n2) + 7.0  # stale values must be cleared
-        rect = rectangles(mask, n1, n2, halo)
-        prefilter_rects(p, part, f1, f2, rect, np.array([[0, n1, 0, n2]] * 2))
+        part = new_coefficients(S, n1, n2)  # stale node values must be cleared (nothing
+        part[:, PAD_LO:PAD_LO + n1, PAD_LO:PAD_LO + n2] = 7.0  # writes the zero padding)
+        r1, r2 = prefilter_regions(mask, 1)
+        prefilter_tiles(p, part, f1, f2, r1, r2, np.ones_like(mask))
         scale = np.abs(full).max()
-        assert np.abs(part - full).max() <= 1e-13 * scale, order
-        r0, r1, c0, c1 = rect[0]
-        outside = np.ones(part.shape[1:], bool)
-        outside[r0:r1 + 5, c0:c1 + 5] = False
-        assert not np.any(part[0][outside])
+        diff = np.abs(part - full).max()
+        assert diff <= 4.0 * rho**TILE * scale, (order, diff / scale)
+        assert diff >= rho**24 * scale, (order, diff / scale)
+        node = np.repeat(np.repeat(r2, TILE, 1), TILE, 2)[:, :n1, :n2]
+        outside = np.ones(part.shape, bool)
+        outside[:, PAD_LO:PAD_LO + n1, PAD_LO:PAD_LO + n2] = ~node
+        assert not np.any(part[outside]), order
+        assert not np.any(part[2]), order
+        # a second call on other tiles: the first call's coefficients are cleared
+        moved = np.zeros_like(mask)
+        moved[0, 0, 0] = True
+        q = np.zeros_like(p)
+        q[0, :TILE, :TILE] = 1.0
+        m1, m2 = prefilter_regions(moved, 1)
+        prefilter_tiles(q, part, f1, f2, m1, m2, r2)
+        ref = new_coefficients(S, n1, n2)
+        prefilter_slices(q, ref, f1, f2)
+        assert np.abs(part - ref).max() <= 4.0 * rho**TILE * np.abs(ref).max(), order
 
 
 def test_dilate_reaches_exactly_the_tiles_within_the_distance():

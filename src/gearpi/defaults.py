@@ -260,7 +260,8 @@ MIN_N3_CASE_D = 11
 #: (``[pi] active_threshold``, :mod:`gearpi.pi.active`). BENCHMARKS.md, "Case D's active set
 #: at 10 t_p (session 10)": D-F2 at its defaults to 10 t_p, 1.64x faster than the dense
 #: engine (297 -> 181 s; 0.32 of the nodes active on average, 0.22 at the end), 7.3e-7 of the
-#: mass dropped, marginals within L1 1.8e-6 of the dense run's
+#: mass dropped, marginals within L1 1.8e-6 of the dense run's; 2.01x (332 -> 165 s) with
+#: the prefilter on tile runs ("The active set's prefilter on tile runs", session 11)
 CASE_D_ACTIVE_THRESHOLD = 1e-8
 
 # -- Cases A and B with a slow filter: the fixed step ----------------------------------------------

@@ -19,12 +19,15 @@ is exactly 0. Every operator then works on the masked tiles only:
   ``dt x2`` along x1 and ``dt dx2/dt`` plus the white-noise spread along x2 bounded over
   the tile, times :data:`REACH_SAFETY`, plus :data:`EVAL_HALO` nodes of the spline's
   support); the others are exactly 0;
-- the spline prefilter (:func:`prefilter_rects`) solves each slice's interpolation problem
-  on the bounding rectangle of its kept tiles widened by :data:`PREFILTER_HALO` nodes, with
-  the dense engine's zero padding at the rectangle's edges: the B-spline coefficients of
-  data that vanish beyond the tiles decay like 0.27^k (cubic) or 0.43^k (quintic) with the
-  distance k in nodes, so the halo bounds the difference to the full-slice prefilter at
-  ``rho^halo`` times the density at the edge tiles (which are below the threshold);
+- the spline prefilter (:func:`prefilter_tiles`) solves each slice's interpolation problem
+  along x1 on each tile column's runs of kept tiles widened by :data:`PREFILTER_RING` tile,
+  then along x2 on each tile row's runs of those widened again (:func:`prefilter_regions`),
+  with the dense engine's zero padding at each run's ends: the B-spline coefficients of data
+  that vanish beyond the tiles decay like 0.27^k (cubic) or 0.43^k (quintic) with the
+  distance k in nodes, so the ring bounds the difference to the full-slice prefilter at
+  ``rho^16`` times the data of the border tiles (which hold together at most the
+  threshold's mass). The bounding rectangles of the kept tiles (session 7) covered 0.8 of
+  the nodes of case D's box from 5 t_p on, these runs 0.24-0.28 (D-F2, BENCHMARKS.md);
 - ``Z`` (the filter kernel): first order, per (x1, x2) tile, the kernel's columns of the
   slices active on the tile and its rows they reach (entries above :data:`KERNEL_CUT` of
   the largest), one small product each (:func:`z_tiles`): the mask stays per slice;
@@ -53,7 +56,7 @@ import numpy as np
 
 from ..model.gear import backlash
 from .pullback import departures
-from .spline import PAD, PAD_LO, PREFILTER_ROWS, spline_cells, spline_gather
+from .spline import PAD, PAD_LO, spline_cells, spline_gather
 
 #: bumped with every change to the kernels :func:`pullback_active` inlines (module docstring)
 INLINED_KERNELS_REVISION = 2
@@ -68,9 +71,12 @@ REACH_SAFETY = 1.25
 #: nodes around the holding tiles that are kept: 1 keeps the ring of adjacent tiles (the
 #: neighbour halo of GBEES-like active-cell solvers)
 KEEP_RING = 1
-#: nodes of zero data around a slice's kept tiles in its prefilter rectangle: cubic
-#: 0.268^24 = 5e-14, quintic 0.431^40 = 2e-15 (decay rates of the B-spline prefilters)
-PREFILTER_HALO = {3: 24, 5: 40}
+#: tiles of zero data around a slice's kept tiles in its prefilter passes (along x1, then
+#: along x2): the coefficients of data that vanish beyond them decay like rho^k with the
+#: distance k in nodes (cubic rho = 0.268, quintic 0.431), so cutting the passes TILE = 16
+#: nodes beyond changes the coefficients by rho^16 (7e-10, 1.4e-6) times the data at the
+#: kept set's border, the ring tiles, which hold together at most the threshold's mass
+PREFILTER_RING = 1
 
 
 # -- masks ------------------------------------------------------------------------------------
@@ -274,38 +280,6 @@ def drop_cutoff(masses: np.ndarray, budget: float) -> float:
     return float(m[k - 1]) if k > 0 else -1.0
 
 
-def rectangles(mask: np.ndarray, n1: int, n2: int, halo: int) -> np.ndarray:
-    """Node rectangles ``[r0, r1) x [c0, c1)`` (S, 4) int64 of each slice's tiles in ``mask``
-    (S, B1, B2), widened by ``halo`` nodes and clamped to the slice; ``r1 = r0`` for a slice
-    without tiles.
-
-    Parameters
-    ----------
-    mask : numpy.ndarray
-        Shape (S, B1, B2), bool, the tiles.
-    n1, n2 : int
-        Nodes along x1 and x2.
-    halo : int
-        Nodes added on each side.
-
-    Returns
-    -------
-    numpy.ndarray
-        Shape (S, 4), int64, ``(r0, r1, c0, c1)`` per slice (node indices, ends excluded).
-    """
-    rows, cols = mask.any(axis=2), mask.any(axis=1)
-    has = rows.any(axis=1)
-    B1, B2 = mask.shape[1:]
-    r0 = np.where(has, rows.argmax(axis=1), 0) * TILE - halo
-    r1 = (B1 - np.where(has, rows[:, ::-1].argmax(axis=1), B1)) * TILE + halo
-    c0 = np.where(has, cols.argmax(axis=1), 0) * TILE - halo
-    c1 = (B2 - np.where(has, cols[:, ::-1].argmax(axis=1), B2)) * TILE + halo
-    out = np.stack([np.clip(r0, 0, n1), np.clip(r1, 0, n1), np.clip(c0, 0, n2),
-                    np.clip(c1, 0, n2)], axis=1).astype(np.int64)
-    out[~has] = 0
-    return out
-
-
 def tile_nodes(mask: np.ndarray, n1: int, n2: int) -> int:
     """Nodes in the tiles of ``mask`` (S, B1, B2) (edge tiles are partial).
 
@@ -326,77 +300,144 @@ def tile_nodes(mask: np.ndarray, n1: int, n2: int) -> int:
     return int(np.einsum("sab,a,b->", mask.astype(np.int64), t1, t2))
 
 
-# -- the prefilter on rectangles -------------------------------------------------------------
+# -- the prefilter on tile regions ----------------------------------------------------------
+def prefilter_regions(mask: np.ndarray, ring: int) -> tuple[np.ndarray, np.ndarray]:
+    """The tiles of each slice's two prefilter passes: ``r1``, the tiles of ``mask`` (S, B1,
+    B2) widened by ``ring`` tiles along x1 (the x1 pass's runs of tiles, per tile column);
+    ``r2``, ``r1`` widened by ``ring`` tiles along x2 (the x2 pass's, per tile row).
+
+    Parameters
+    ----------
+    mask : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles where the data may be nonzero.
+    ring : int
+        Tiles of zero data added on each side, along each axis.
+
+    Returns
+    -------
+    r1 : numpy.ndarray
+        Shape (S, B1, B2), bool, the x1 pass's tiles.
+    r2 : numpy.ndarray
+        Shape (S, B1, B2), bool, the x2 pass's tiles (a superset of ``r1``).
+    """
+    r1 = mask.copy()
+    for k in range(1, ring + 1):
+        r1[:, k:] |= mask[:, :-k]
+        r1[:, :-k] |= mask[:, k:]
+    r2 = r1.copy()
+    for k in range(1, ring + 1):
+        r2[:, :, k:] |= r1[:, :, :-k]
+        r2[:, :, :-k] |= r1[:, :, k:]
+    return r1, r2
+
+
 @nb.njit(cache=True)
-def _prefilter_rect(p, c, f1, f2, r1, r2, a0, a1, b0, b1):
-    """:func:`gearpi.pi.spline._prefilter_one` on the node rectangle ``[a0, a1) x [b0, b1)``
-    of the slice ``p`` (n1, n2) into its padded coefficients ``c``, zero data and zero
-    coefficients outside (the rectangle's interpolation problem with the engine's zero
-    padding; the LU factors of its size-m systems are the leading m columns of ``f1``,
-    ``f2``: no pivoting)."""
+def _prefilter_region(p, c, f1, f2, r1, r2, R1, R2, old):
+    """:func:`gearpi.pi.spline._prefilter_one` of the slice ``p`` (n1, n2) on its tiles:
+    along x1 on each tile column's runs of ``R1`` (B1, B2) tiles, then along x2 on each tile
+    row's runs of ``R2``, each run one interpolation problem with the engine's zero padding
+    at its ends (the LU factors of a size-m system are the leading m columns of ``f1``,
+    ``f2``: no pivoting). The coefficients ``c`` of the tiles of ``old`` or ``R2`` and not
+    ``R1`` are zeroed first, so both passes read zeros beyond their runs and ``c`` is zero
+    outside ``R2`` after."""
+    n1, n2 = p.shape
+    B1, B2 = R1.shape
+    T = TILE
     o = PAD_LO
-    c[a0:a1 + PAD, b0:b1 + PAD] = 0.0
-    m1, m2 = a1 - a0, b1 - b0
-    for i in range(m1):
-        l1, l2 = f1[0, i], f1[1, i]
-        R = o + a0 + i
+    for a in range(B1):
+        for b in range(B2):
+            if (old[a, b] or R2[a, b]) and not R1[a, b]:
+                c[o + a * T:o + min((a + 1) * T, n1), o + b * T:o + min((b + 1) * T, n2)] = 0.0
+    # the first node of the x1 run each R1 tile is in (-1: not in R1)
+    start = np.full((B1, B2), -1, np.int64)
+    for b in range(B2):
+        for a in range(B1):
+            if R1[a, b]:
+                start[a, b] = start[a - 1, b] if a > 0 and R1[a - 1, b] else a * T
+    # along x1, row by row, vectorised over each tile's columns (zeros before and after a run:
+    # the rows beyond it are not in R1, so zeroed above, or the padding)
+    for i in range(n1):
+        a = i // T
+        R = o + i
         ci, cm1, cm2 = c[R], c[R - 1], c[R - 2]
-        pi = p[a0 + i]
-        for j in range(b0, b1):
-            ci[o + j] = pi[j] - l1 * cm1[o + j] - l2 * cm2[o + j]
-    for i in range(m1 - 1, -1, -1):
-        u1, u2, ru = f1[3, i], f1[4, i], r1[i]
-        R = o + a0 + i
+        pi = p[i]
+        for b in range(B2):
+            st = start[a, b]
+            if st < 0:
+                continue
+            k = i - st
+            l1, l2 = f1[0, k], f1[1, k]
+            for j in range(b * T, min((b + 1) * T, n2)):
+                ci[o + j] = pi[j] - l1 * cm1[o + j] - l2 * cm2[o + j]
+    for i in range(n1 - 1, -1, -1):
+        a = i // T
+        R = o + i
         ci, cp1, cp2 = c[R], c[R + 1], c[R + 2]
-        for j in range(b0, b1):
-            ci[o + j] = (ci[o + j] - u1 * cp1[o + j] - u2 * cp2[o + j]) * ru
-    # along x2: rows side by side on flat unsigned indices, as the dense prefilter
+        for b in range(B2):
+            st = start[a, b]
+            if st < 0:
+                continue
+            k = i - st
+            u1, u2, ru = f1[3, k], f1[4, k], r1[k]
+            for j in range(b * T, min((b + 1) * T, n2)):
+                ci[o + j] = (ci[o + j] - u1 * cp1[o + j] - u2 * cp2[o + j]) * ru
+    # along x2: each tile row's rows side by side on flat unsigned indices (the dense
+    # prefilter's interleaving), over the runs of R2 tiles in the row
     cf = c.reshape(-1)
     w = c.shape[1]
     one, two = np.uint64(1), np.uint64(2)
-    for i0 in range(a0, a1, PREFILTER_ROWS):
-        i1 = min(i0 + PREFILTER_ROWS, a1)
-        for j in range(m2):
-            l1, l2 = f2[0, j], f2[1, j]
-            for i in range(i0, i1):
-                k = np.uint64((o + i) * w + o + b0 + j)
-                cf[k] = cf[k] - l1 * cf[k - one] - l2 * cf[k - two]
-        for j in range(m2 - 1, -1, -1):
-            u1, u2, ru = f2[3, j], f2[4, j], r2[j]
-            for i in range(i0, i1):
-                k = np.uint64((o + i) * w + o + b0 + j)
-                cf[k] = (cf[k] - u1 * cf[k + one] - u2 * cf[k + two]) * ru
+    for a in range(B1):
+        i0, i1 = a * T, min((a + 1) * T, n1)
+        b = 0
+        while b < B2:
+            if not R2[a, b]:
+                b += 1
+                continue
+            e = b
+            while e < B2 and R2[a, e]:
+                e += 1
+            j0 = b * T
+            m2 = min(e * T, n2) - j0
+            for j in range(m2):
+                l1, l2 = f2[0, j], f2[1, j]
+                for i in range(i0, i1):
+                    k = np.uint64((o + i) * w + o + j0 + j)
+                    cf[k] = cf[k] - l1 * cf[k - one] - l2 * cf[k - two]
+            for j in range(m2 - 1, -1, -1):
+                u1, u2, ru = f2[3, j], f2[4, j], r2[j]
+                for i in range(i0, i1):
+                    k = np.uint64((o + i) * w + o + j0 + j)
+                    cf[k] = (cf[k] - u1 * cf[k + one] - u2 * cf[k + two]) * ru
+            b = e
 
 
 @nb.njit(cache=True, parallel=True)
-def prefilter_rects(p, coef, f1, f2, rects, old):
-    """Spline coefficients of every slice on its rectangle ``rects[s] = (r0, r1, c0, c1)``
-    (:func:`rectangles`); the coefficients of the previous rectangles ``old`` (S, 4) are
-    zeroed first, so ``coef`` is zero outside the new ones. Parallel over slices.
+def prefilter_tiles(p, coef, f1, f2, R1, R2, old):
+    """Spline coefficients of every slice on its tile regions ``R1``, ``R2``
+    (:func:`prefilter_regions`); ``old`` (S, B1, B2) the tiles where ``coef`` may be nonzero
+    before (the last call's ``R2``), so ``coef`` is zero outside ``R2`` after. Parallel over
+    slices.
 
     Parameters
     ----------
     p : numpy.ndarray
-        Shape (S, n1, n2), the density's slices.
+        Shape (S, n1, n2), the density's slices, zero outside the tiles of ``R1``.
     coef : numpy.ndarray
         Shape (S, n1 + PAD, n2 + PAD), the padded coefficients; updated.
     f1 : numpy.ndarray
         Shape (5, n1), the x1 LU factors (:func:`gearpi.pi.spline.band_factors`).
     f2 : numpy.ndarray
         Shape (5, n2), the x2 LU factors.
-    rects : numpy.ndarray
-        Shape (S, 4), int64, the new rectangles (:func:`rectangles`).
+    R1 : numpy.ndarray
+        Shape (S, B1, B2), bool, the x1 pass's tiles.
+    R2 : numpy.ndarray
+        Shape (S, B1, B2), bool, the x2 pass's tiles (a superset of ``R1``).
     old : numpy.ndarray
-        Shape (S, 4), int64, the previous rectangles.
+        Shape (S, B1, B2), bool, the tiles where ``coef`` may be nonzero before.
     """
     r1, r2 = 1.0 / f1[2], 1.0 / f2[2]
     for s in nb.prange(p.shape[0]):
-        a0, a1, b0, b1 = old[s, 0], old[s, 1], old[s, 2], old[s, 3]
-        if a1 > a0 and b1 > b0:
-            coef[s, a0:a1 + PAD, b0:b1 + PAD] = 0.0
-        a0, a1, b0, b1 = rects[s, 0], rects[s, 1], rects[s, 2], rects[s, 3]
-        if a1 > a0 and b1 > b0:
-            _prefilter_rect(p[s], coef[s], f1, f2, r1, r2, a0, a1, b0, b1)
+        _prefilter_region(p[s], coef[s], f1, f2, r1, r2, R1[s], R2[s], old[s])
 
 
 # -- the pullback on tiles ---------------------------------------------------------------------
@@ -602,10 +643,13 @@ def z_tiles(K, olo, ohi, p, q, pm, qm, newm, w1, w2, tsm):
 
 # -- tile reductions ----------------------------------------------------------------------
 @nb.njit(cache=True, parallel=True)
-def clip_tiles(p, mask, w1, w2, wz, tm, tneg, tcnt):
+def clip_tiles(p, mask, w1, w2, wz, tm, tneg, tcnt, rs, cs):
     """Clip the negatives of ``p`` on the tiles of ``mask`` (S, B1, B2); per tile its mass
-    after clipping ``tm``, the clipped mass ``tneg`` (>= 0) and count ``tcnt`` (0 off the
-    mask). Strict IEEE, per tile: the same for any thread count.
+    after clipping ``tm``, the clipped mass ``tneg`` (>= 0) and count ``tcnt``, and its
+    partial marginals after clipping, ``rs`` (the x2 trapezoid sum of each of its rows) and
+    ``cs`` (the x1 sum of each of its columns) (``tm``, ``tneg``, ``tcnt`` 0 off the mask,
+    ``rs``, ``cs`` not written there). Strict IEEE, per tile: the same for any thread
+    count.
 
     Parameters
     ----------
@@ -625,6 +669,12 @@ def clip_tiles(p, mask, w1, w2, wz, tm, tneg, tcnt):
         Shape (S, B1, B2), receives the clipped masses (>= 0).
     tcnt : numpy.ndarray
         Shape (S, B1, B2), int64, receives the clipped node counts.
+    rs : numpy.ndarray
+        Shape (S, B1, B2, TILE), receives each masked tile's row sums ``sum_j w2_j p_ij``
+        (0 past the last node).
+    cs : numpy.ndarray
+        Shape (S, B1, B2, TILE), receives each masked tile's column sums
+        ``sum_i w1_i p_ij`` (0 past the last node).
     """
     S, n1, n2 = p.shape
     B1, B2 = mask.shape[1], mask.shape[2]
@@ -636,7 +686,10 @@ def clip_tiles(p, mask, w1, w2, wz, tm, tneg, tcnt):
             if not mask[s, a, b]:
                 tm[s, a, b], tneg[s, a, b], tcnt[s, a, b] = 0.0, 0.0, 0
                 continue
+            rs[s, a, b, :] = 0.0
+            cs[s, a, b, :] = 0.0
             m, g, k = 0.0, 0.0, 0
+            col = cs[s, a, b]
             for i in range(a * T, min((a + 1) * T, n1)):
                 row = p[s, i]
                 acc, nacc = 0.0, 0.0
@@ -648,9 +701,52 @@ def clip_tiles(p, mask, w1, w2, wz, tm, tneg, tcnt):
                         row[j] = 0.0
                     else:
                         acc += w2[j] * v
+                        col[j - b * T] += w1[i] * v
+                rs[s, a, b, i - a * T] = acc
                 m += w1[i] * acc
                 g += w1[i] * nacc
             tm[s, a, b], tneg[s, a, b], tcnt[s, a, b] = wz[s] * m, -wz[s] * g, k
+
+
+@nb.njit(cache=True, parallel=True)
+def marginals_from_sums(rs, cs, mask, wz, factor, m1, part2):
+    """The x1 marginal ``m1`` (n1,) and per tile row partial x2 marginals ``part2`` (B1, n2)
+    of the density ``factor`` times the one whose tile sums :func:`clip_tiles` gave
+    (``rs``, ``cs``), over the tiles of ``mask`` (``m2 = part2.sum(0)``, in a fixed order):
+    :func:`marginals_tiles` without a pass over the density.
+
+    Parameters
+    ----------
+    rs, cs : numpy.ndarray
+        Shape (S, B1, B2, TILE), the tiles' row and column sums (:func:`clip_tiles`).
+    mask : numpy.ndarray
+        Shape (S, B1, B2), bool, the tiles (within the mask of that clipping).
+    wz : numpy.ndarray
+        Shape (S,), the slices' filter-axis weights.
+    factor : float
+        The factor on the density since the sums.
+    m1 : numpy.ndarray
+        Shape (n1,), receives the x1 marginal.
+    part2 : numpy.ndarray
+        Shape (B1, n2), receives the partial x2 marginals.
+    """
+    S, B1, B2, T = rs.shape
+    n1, n2 = m1.shape[0], part2.shape[1]
+    for a in nb.prange(B1):
+        r = np.zeros(T)
+        part2[a, :] = 0.0
+        for s in range(S):
+            for b in range(B2):
+                if not mask[s, a, b]:
+                    continue
+                for k in range(T):
+                    r[k] += wz[s] * rs[s, a, b, k]
+                for k in range(min(T, n2 - b * T)):
+                    part2[a, b * T + k] += wz[s] * cs[s, a, b, k]
+        for k in range(min(T, n1 - a * T)):
+            m1[a * T + k] = factor * r[k]
+        for j in range(n2):
+            part2[a, j] *= factor
 
 
 @nb.njit(cache=True, parallel=True)
@@ -735,8 +831,8 @@ class ActiveSet:
     active_threshold``) and the active versions of its operators.
 
     ``pm`` (S, B1, B2): tiles where the density ``p`` may be nonzero (part of a checkpoint);
-    ``qm``: the same for the engine's second buffer ``q``; ``rect`` (S, 4): the prefilter's
-    rectangles of the last step (its coefficients are zero outside them); ``nodes``: nodes
+    ``qm``: the same for the engine's second buffer ``q``; ``creg`` (S, B1, B2): the
+    prefilter's tiles of the last step (its coefficients are zero outside them); ``nodes``: nodes
     the last gear step computed."""
 
     def __init__(self, eng, threshold: float):
@@ -747,8 +843,11 @@ class ActiveSet:
         self.pm = np.ones(shape, bool)
         self.qm = np.ones(shape, bool)
         self.none = np.zeros(shape, bool)
-        self.rect = np.zeros((S, 4), np.int64)  # the coefficients start zero
-        self.halo = PREFILTER_HALO[eng.order]
+        self.creg = np.zeros(shape, bool)  # the coefficients start zero
+        #: the tiles' row and column sums of the last clipping (clip_tiles), and the
+        #: marginals of p they give after the step's scaling (None once p changes)
+        self.rs, self.cs = np.empty((*shape, TILE)), np.empty((*shape, TILE))
+        self.marg = None
         self.nodes = tile_nodes(self.pm, n1, n2)
         self.white = eng.flt.n_states == 0
         self.band = None  # (kernel, lo, hi) of the last first-order Z
@@ -766,10 +865,11 @@ class ActiveSet:
         """
         self.pm = np.ascontiguousarray(mask, dtype=bool)
         self.qm = np.ones_like(self.pm)
-        self.rect[:] = (0, self.n1, 0, self.n2)
+        self.marg = None
+        self.creg = np.ones_like(self.pm)
 
     def x_step(self, eng, t, dt, Lb, kb, Lf, kf, old, new) -> None:
-        """Prefilter on the rectangles and pull back the destination tiles within one step's
+        """Prefilter on the tile regions and pull back the destination tiles within one step's
         reach of ``pm``, from ``eng.p`` into ``eng.q`` (the caller swaps them).
 
         Parameters
@@ -797,14 +897,15 @@ class ActiveSet:
 
             noise = NOISE_STDS * math.sqrt(max(white_noise_variance(t, dt, eng.gp), 0.0))
         t0 = time.perf_counter()
+        self.marg = None
         cm = np.empty(self.pm.shape, bool)
         forward_tiles(self.pm, geometry(*old), geometry(*new), TILE, dt, Lf.min(axis=1),
                       Lf.max(axis=1), float(kf.min()), float(kf.max()), 2.0 * eng.gp.zeta,
                       eng.gp.backlash, noise, EVAL_HALO, cm)
-        rect = rectangles(self.pm, self.n1, self.n2, self.halo)
+        r1, r2 = prefilter_regions(self.pm, PREFILTER_RING)
         t1 = time.perf_counter()
-        prefilter_rects(eng.p, eng.coef, eng.f1, eng.f2, rect, self.rect)
-        self.rect = rect
+        prefilter_tiles(eng.p, eng.coef, eng.f1, eng.f2, r1, r2, self.creg)
+        self.creg = r2
         t2 = time.perf_counter()
         pullback_active(eng.coef, eng.q, _spec(old), _spec(new), t, dt, eng.fs, Lb, kb,
                         Lf, kf, eng.gp, math.exp(2.0 * eng.gp.zeta * dt), eng.mode, eng.order,
@@ -836,6 +937,7 @@ class ActiveSet:
             filter), ``"x3x4"`` (second order), ``"x2_lo"``, ``"x2_hi"`` (white noise).
         """
         S = eng.p.shape[0]
+        self.marg = None
         if self.white:
             rows = self.pm.any(axis=2)  # (1, B1)
             losses = eng.zop.apply(t, h, eng.p, eng.q, None)
@@ -887,9 +989,11 @@ class ActiveSet:
         tcnt = np.empty(self.pm.shape, np.int64)
         w = eng.red.w
         if eng.fp is None:
-            clip_tiles(p, self.pm, w["x1"], w["x2"], eng.red.wz, tm, tneg, tcnt)
+            clip_tiles(p, self.pm, w["x1"], w["x2"], eng.red.wz, tm, tneg, tcnt, self.rs,
+                       self.cs)
         else:  # [first_passage]: no clipping, as the dense engine (PIEngine.finish_step)
-            clip_tiles(p.copy(), self.pm, w["x1"], w["x2"], eng.red.wz, tm, tneg, tcnt)
+            clip_tiles(p.copy(), self.pm, w["x1"], w["x2"], eng.red.wz, tm, tneg, tcnt,
+                       self.rs, self.cs)
             tm -= tneg
             tneg[...], tcnt[...] = 0.0, 0
         m_raw = float(tm.sum())
@@ -913,6 +1017,13 @@ class ActiveSet:
             The factor (the engine's renormalisation).
         """
         scale_tiles(eng.p, self.pm, self.drop, factor)
+        self.marg = None
+        if eng.fp is None:  # the marginals from the clipping's tile sums (with
+            # [first_passage] those are of a clipped copy, not of p)
+            m1 = np.empty(self.n1)
+            part = np.empty((self.pm.shape[1], self.n2))
+            marginals_from_sums(self.rs, self.cs, self.pm, eng.red.wz, factor, m1, part)
+            self.marg = (m1, part.sum(axis=0))
 
     def zero_dropped(self, eng) -> None:
         """``p = 0`` on the tiles :meth:`finish` dropped, the kept ones untouched.
@@ -923,6 +1034,7 @@ class ActiveSet:
             The engine (:class:`gearpi.pi.solver.PIEngine`).
         """
         scale_tiles(eng.p, self.none, self.drop, 0.0)
+        self.marg = None
 
     def marginals(self, eng) -> tuple[np.ndarray, np.ndarray]:
         """The (x1, x2) marginals of ``eng.p`` on its box's nodes, from the active tiles.
@@ -939,6 +1051,8 @@ class ActiveSet:
         m2 : numpy.ndarray
             Shape (n2,), the x2 marginal.
         """
+        if self.marg is not None:  # from the last clipping's tile sums (scale)
+            return self.marg[0].copy(), self.marg[1].copy()
         m1 = np.empty(self.n1)
         part = np.empty((self.pm.shape[1], self.n2))
         marginals_tiles(eng.p, self.pm, eng.red.wz, eng.red.w["x1"], eng.red.w["x2"], m1,
