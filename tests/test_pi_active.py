@@ -96,9 +96,9 @@ def test_mass_plus_all_losses_is_one_and_the_density_holds_that_mass():
     assert not np.any(eng.p[~m])
     # the marginals the engine reuses (from the last clipping's tile sums, times the step's
     # scaling) are those of a pass over its density, to rounding (sums of ~1e4 terms of ~1)
-    assert eng.active.marg is not None
+    assert eng.active.sums_factor is not None
     m1, m2 = eng.active.marginals(eng)
-    eng.active.marg = None
+    eng.active.sums_factor = None
     d1, d2 = eng.active.marginals(eng)
     j = eng.red.joint(eng.p)
     for got, ref in ((m1, d1), (m2, d2), (d1, j @ eng.red.w["x2"]), (d2, eng.red.w["x1"] @ j)):

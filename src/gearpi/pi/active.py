@@ -844,10 +844,11 @@ class ActiveSet:
         self.qm = np.ones(shape, bool)
         self.none = np.zeros(shape, bool)
         self.creg = np.zeros(shape, bool)  # the coefficients start zero
-        #: the tiles' row and column sums of the last clipping (clip_tiles), and the
-        #: marginals of p they give after the step's scaling (None once p changes)
+        #: the tiles' row and column sums of the last clipping (clip_tiles), and the factor
+        #: p was scaled by since (None once p changes otherwise): :meth:`marginals` reads
+        #: them, when a run needs marginals, instead of a pass over p
         self.rs, self.cs = np.empty((*shape, TILE)), np.empty((*shape, TILE))
-        self.marg = None
+        self.sums_factor = None
         self.nodes = tile_nodes(self.pm, n1, n2)
         self.white = eng.flt.n_states == 0
         self.band = None  # (kernel, lo, hi) of the last first-order Z
@@ -865,7 +866,7 @@ class ActiveSet:
         """
         self.pm = np.ascontiguousarray(mask, dtype=bool)
         self.qm = np.ones_like(self.pm)
-        self.marg = None
+        self.sums_factor = None
         self.creg = np.ones_like(self.pm)
 
     def x_step(self, eng, t, dt, Lb, kb, Lf, kf, old, new) -> None:
@@ -897,7 +898,7 @@ class ActiveSet:
 
             noise = NOISE_STDS * math.sqrt(max(white_noise_variance(t, dt, eng.gp), 0.0))
         t0 = time.perf_counter()
-        self.marg = None
+        self.sums_factor = None
         cm = np.empty(self.pm.shape, bool)
         forward_tiles(self.pm, geometry(*old), geometry(*new), TILE, dt, Lf.min(axis=1),
                       Lf.max(axis=1), float(kf.min()), float(kf.max()), 2.0 * eng.gp.zeta,
@@ -937,7 +938,7 @@ class ActiveSet:
             filter), ``"x3x4"`` (second order), ``"x2_lo"``, ``"x2_hi"`` (white noise).
         """
         S = eng.p.shape[0]
-        self.marg = None
+        self.sums_factor = None
         if self.white:
             rows = self.pm.any(axis=2)  # (1, B1)
             losses = eng.zop.apply(t, h, eng.p, eng.q, None)
@@ -1017,13 +1018,9 @@ class ActiveSet:
             The factor (the engine's renormalisation).
         """
         scale_tiles(eng.p, self.pm, self.drop, factor)
-        self.marg = None
-        if eng.fp is None:  # the marginals from the clipping's tile sums (with
-            # [first_passage] those are of a clipped copy, not of p)
-            m1 = np.empty(self.n1)
-            part = np.empty((self.pm.shape[1], self.n2))
-            marginals_from_sums(self.rs, self.cs, self.pm, eng.red.wz, factor, m1, part)
-            self.marg = (m1, part.sum(axis=0))
+        # the clipping's tile sums times factor are p's (with [first_passage] they are of a
+        # clipped copy, not of p)
+        self.sums_factor = factor if eng.fp is None else None
 
     def zero_dropped(self, eng) -> None:
         """``p = 0`` on the tiles :meth:`finish` dropped, the kept ones untouched.
@@ -1034,7 +1031,7 @@ class ActiveSet:
             The engine (:class:`gearpi.pi.solver.PIEngine`).
         """
         scale_tiles(eng.p, self.none, self.drop, 0.0)
-        self.marg = None
+        self.sums_factor = None
 
     def marginals(self, eng) -> tuple[np.ndarray, np.ndarray]:
         """The (x1, x2) marginals of ``eng.p`` on its box's nodes, from the active tiles.
@@ -1051,10 +1048,12 @@ class ActiveSet:
         m2 : numpy.ndarray
             Shape (n2,), the x2 marginal.
         """
-        if self.marg is not None:  # from the last clipping's tile sums (scale)
-            return self.marg[0].copy(), self.marg[1].copy()
         m1 = np.empty(self.n1)
         part = np.empty((self.pm.shape[1], self.n2))
-        marginals_tiles(eng.p, self.pm, eng.red.wz, eng.red.w["x1"], eng.red.w["x2"], m1,
-                        part)
+        if self.sums_factor is not None:  # from the last clipping's tile sums (scale)
+            marginals_from_sums(self.rs, self.cs, self.pm, eng.red.wz, self.sums_factor, m1,
+                                part)
+        else:
+            marginals_tiles(eng.p, self.pm, eng.red.wz, eng.red.w["x1"], eng.red.w["x2"],
+                            m1, part)
         return m1, part.sum(axis=0)
