@@ -1,10 +1,10 @@
 """PI's step: how far a longer fixed step moves PI's answer, and what it saves (issue 17).
 
     .venv/bin/python benchmarks/bench_pi_step.py [--runs A:F1 A:F2 ... D:F3] [--end 10]
-        [--factor 2 | --defaults] [--samples 1000000] [--set KEY=VALUE ...] [--cache DIR]
-        [--json FILE]
+        [--factor 2 | --defaults] [--samples 1000000] [--set KEY=VALUE ...]
+        [--long-set KEY=VALUE ...] [--cache DIR] [--json FILE]
     .venv/bin/python benchmarks/bench_pi_step.py --chain [--presets F1 F2 ...]
-        [--steps 100 50 33 25]
+        [--steps 100 50 33 25] [--chains frozen matched] [--case A]
 
 ``--chain``: the chain's own error on the linear model (backlash off, case A), no PI: its
 exact moments (:func:`gearpi.exact.chain_moments`) at ``t_p / n`` against the SDE's
@@ -13,7 +13,8 @@ marginals at 1, 5 and 10 t_p.
 
 For each ``CASE:PRESET`` of ``examples/paper.toml``: PI at t_p/100 (``pi.dt = 0.01``, the
 former default step) on its default grid, then PI on the same grid with the step ``--factor``
-times longer; with ``--defaults`` the second run is PI at gearpi's current defaults instead
+times longer (and ``--long-set``'s overrides, e.g. ``pi.substeps=2``: RK4 sub-steps per
+pullback); with ``--defaults`` the second run is PI at gearpi's current defaults instead
 (whose grid may differ: case D's x3 rule follows the step). Both are cached by config in
 ``--cache`` (:func:`bench_pi_vs_mcs.cached_solve`), so a run is computed once.
 
@@ -39,32 +40,37 @@ from bench_pi_vs_mcs import ROOT, cached_solve, distances, read_cached_run
 from gearpi.analysis import l1_distance
 
 
-def chain_table(presets: list[str], steps: list[int]) -> None:
-    """Print the chain's L1 error on the linear model per preset and step (``--chain``)."""
+def chain_table(presets: list[str], steps: list[int], chains: list[str] = ("frozen",),
+                case: str = "A") -> None:
+    """Print the chain's L1 error on the linear model per preset, step and ``[pi] chain``
+    (``--chain``)."""
     from gearpi.config import load_config
     from gearpi.exact import chain_moments, gaussian_marginal_pdf, gaussian_moments
     from gearpi.schedule import fixed_schedule
 
-    print("| preset | dt | L1 x1 at 1 / 5 / 10 t_p | L1 x2 at 1 / 5 / 10 t_p |", flush=True)
-    print("|---|---|---|---|", flush=True)
-    for preset in presets:
-        for n in steps:
-            cfg = load_config(ROOT / "examples" / "paper.toml", [
-                "model.backlash.enabled=false", f"noise.preset={preset!r}", "time.end=10",
-                "time.save=[1, 5, 10]", f"pi.dt={1 / n!r}"])
-            st = fixed_schedule(cfg)
-            mc, pc = chain_moments(cfg, st)
-            out = {0: [], 1: []}
-            for period in (1, 5, 10):
-                k = int(np.argmin(np.abs(st - st[-1] * period / 10)))
-                me, pe = gaussian_moments(cfg, [st[k]])
-                for a in (0, 1):
-                    x = me[0][a] + np.linspace(-8, 8, 4001) * np.sqrt(pe[0][a, a])
-                    p = gaussian_marginal_pdf(mc[k][a], pc[k][a, a], x)
-                    q = gaussian_marginal_pdf(me[0][a], pe[0][a, a], x)
-                    out[a].append(l1_distance(p, q, x))
-            print(f"| {preset} | t_p/{n} | " + " / ".join(f"{v:.1e}" for v in out[0]) + " | "
-                  + " / ".join(f"{v:.1e}" for v in out[1]) + " |", flush=True)
+    print(f"case {case}", flush=True)
+    print("| preset | dt | chain | L1 x1 at 1 / 5 / 10 t_p | L1 x2 at 1 / 5 / 10 t_p |",
+          flush=True)
+    print("|---|---|---|---|---|", flush=True)
+    for preset, n, chain in ((p, n, c) for p in presets for n in steps for c in chains):
+        cfg = load_config(ROOT / "examples" / "paper.toml", [
+            f"model.case={case!r}", "model.backlash.enabled=false",
+            f"noise.preset={preset!r}", "time.end=10", "time.save=[1, 5, 10]",
+            f"pi.dt={1 / n!r}", f"pi.chain={chain!r}"])
+        st = fixed_schedule(cfg)
+        mc, pc = chain_moments(cfg, st)
+        out = {0: [], 1: []}
+        for period in (1, 5, 10):
+            k = int(np.argmin(np.abs(st - st[-1] * period / 10)))
+            me, pe = gaussian_moments(cfg, [st[k]])
+            for a in (0, 1):
+                x = me[0][a] + np.linspace(-8, 8, 4001) * np.sqrt(pe[0][a, a])
+                p = gaussian_marginal_pdf(mc[k][a], pc[k][a, a], x)
+                q = gaussian_marginal_pdf(me[0][a], pe[0][a, a], x)
+                out[a].append(l1_distance(p, q, x))
+        print(f"| {preset} | t_p/{n} | {chain} | " + " / ".join(f"{v:.1e}" for v in out[0])
+              + " | "
+              + " / ".join(f"{v:.1e}" for v in out[1]) + " |", flush=True)
 
 
 def main() -> None:
@@ -79,6 +85,8 @@ def main() -> None:
                     help="the second run at gearpi's defaults, not the same grid")
     ap.add_argument("--samples", type=int, default=1_000_000, help="the cached reference's")
     ap.add_argument("--set", action="append", default=[], help="overrides for both runs")
+    ap.add_argument("--long-set", action="append", default=[],
+                    help="overrides for the longer-step run only (e.g. pi.substeps=2)")
     ap.add_argument("--cache", type=Path, default=ROOT / "out" / "bench-cache")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--chain", action="store_true", help="the chain's linear error table")
@@ -86,9 +94,12 @@ def main() -> None:
                                                      "F_alpha3", "F_beta1", "F_beta2",
                                                      "F_beta3"])
     ap.add_argument("--steps", nargs="+", type=int, default=[100, 50, 33, 25])
+    ap.add_argument("--chains", nargs="+", default=["frozen"],
+                    help="--chain: the [pi] chain values to tabulate (e.g. frozen matched)")
+    ap.add_argument("--case", default="A", help="--chain: the loading case (A or B)")
     args = ap.parse_args()
     if args.chain:
-        chain_table(args.presets, args.steps)
+        chain_table(args.presets, args.steps, args.chains, args.case)
         return
     toml = ROOT / "examples" / "paper.toml"
     print(f"# load average at start: {os.getloadavg()[0]:.1f}; "
@@ -114,10 +125,11 @@ def main() -> None:
                 for a in resolve_grid(cfg).axes]
         dt = cfg.pi.dt
         cfg_long = load_config(toml, second if args.defaults
-                               else [*base, *grid, f"pi.dt={dt * args.factor}"])
+                               else [*base, *grid, f"pi.dt={dt * args.factor}",
+                                     *args.long_set])
         pil, wall_l, _ = cached_solve(cfg_long, args.cache, "pi")
-        row = {"case": case, "filter": preset, "grid": list(pi.attrs["grid_shape"]),
-               "grid_long": list(pil.attrs["grid_shape"]),
+        row = {"case": case, "filter": preset, "grid": [int(v) for v in pi.attrs["grid_shape"]],
+               "grid_long": [int(v) for v in pil.attrs["grid_shape"]],
                "dt_tp": dt, "pi_s": wall, "dt_long_tp": cfg_long.pi.dt, "pi_long_s": wall_l}
         for ax in ("x1", "x2"):
             x, p, q = pi[ax].values, pi[f"pdf_{ax}"].values[-1], pil[f"pdf_{ax}"].values[-1]

@@ -1,6 +1,6 @@
 """The chain's options (issue 17): ``[pi] substeps`` (X(dt) as m RK4 steps of dt/m) and
-``[pi] chain`` (case C's load phase over a step), in PI, in MCS ``rkm`` and in
-:func:`gearpi.exact.chain_moments`.
+``[pi] chain`` (case C's load phase over a step; the held forcing's spectrum in cases A and
+B), in PI, in MCS ``rkm`` and in :func:`gearpi.exact.chain_moments`.
 
 Tolerances: kernel against kernel 1e-13 (rounding of O(1) numbers over ~200 affine steps,
 measured 1e-15); MCS against an exact law or the oracle: the z-score and L1 bounds of
@@ -20,7 +20,12 @@ from gearpi.exact import chain_moments, gaussian_moments, initial_moments
 from gearpi.mcs import kernels as K
 from gearpi.mcs import make_plan, solve_mcs
 from gearpi.model import NoiseFilter
-from gearpi.model.sde import chain_factors, gear_rk4_step, substep_stage_times
+from gearpi.model.sde import (
+    chain_factors,
+    forcing_match_factor,
+    gear_rk4_step,
+    substep_stage_times,
+)
 from gearpi.pi.pullback import pullback, step_constants
 from gearpi.pi.spline import new_coefficients
 from gearpi.problem import Problem
@@ -86,7 +91,7 @@ def test_rkm_one_substep_is_the_old_kernel():
 
 
 def test_chain_order_unchanged_by_substeps():
-    """The chain's covariance error at 10 t_p against the SDE (linear model, F2) falls at
+    """The frozen chain's covariance error at 10 t_p against the SDE (linear model, F2) falls at
     order 2 in dt (Strang) with m = 1 and with m = 4 sub-steps: sub-steps reduce the RK4
     part of the error, not the splitting's (slopes fitted over t_p/25 .. t_p/100; measured
     1.66 / 1.98 and 1.68 / 1.98 in x1 / x2 for m = 1 / 4: the slope of Var x1 approaches 2
@@ -96,7 +101,7 @@ def test_chain_order_unchanged_by_substeps():
         errs = []
         for n in ns:
             cfg = linear_cfg("time.end=10", "time.save=[10]", f"pi.dt={1 / n}",
-                             f"pi.substeps={m}")
+                             f"pi.substeps={m}", 'pi.chain="frozen"')
             st = fixed_schedule(cfg)
             _, Pc = chain_moments(cfg, st)
             _, Pe = gaussian_moments(cfg, [st[-1]])
@@ -216,12 +221,137 @@ def test_matched_amplitude_closed_form():
     assert a[0] == pytest.approx(math.sqrt(math.tanh(x) / x), rel=1e-12)
 
 
-def test_case_c_chain_refused_elsewhere():
+def test_chains_refused_where_undefined():
+    """The bridge follows case C's load phase only; the matched chain is defined in cases A,
+    B (first-order filter) and C; case D has the frozen chain only."""
     with pytest.raises(ValueError, match="case C"):
-        load_config(PAPER_TOML, ['model.case="A"', 'pi.chain="matched"'])
+        load_config(PAPER_TOML, ['model.case="A"', 'pi.chain="bridge"'])
+    with pytest.raises(ValueError, match="frozen' only"):
+        load_config(PAPER_TOML, ['model.case="D"', 'pi.chain="matched"'])
+    with pytest.raises(ValueError, match="first-order"):
+        load_config(PAPER_TOML, ['model.case="A"', 'pi.chain="matched"',
+                                 'noise.preset="F_alpha2"'])
     with pytest.raises(ValueError, match="first-order"):
         load_config(PAPER_TOML, ['model.case="C"', 'pi.chain="bridge"',
                                  'noise.preset="F_alpha2"'])
+    flt = NoiseFilter.first_order_equal_energy(1.0)
+    with pytest.raises(ValueError, match="case 'D'"):
+        chain_factors("matched", flt, 0.5, 1.0, 0.1, [1.0], "D")
+    with pytest.raises(ValueError, match="first-order"):
+        forcing_match_factor(NoiseFilter.second_order_equal_energy(1.0, 0.5), 0.1)
+
+
+# -- the matched chain of cases A and B --------------------------------------------------------
+def test_forcing_match_factor_closed_form():
+    """a^2 = tanh(x/2) / (x/2), x = alpha dt: the held AR(1) forcing's spectrum at low
+    frequency, sigma^2 dt (1 + rho) / (1 - rho), times a^2 is the OU's 2 sigma^2 / alpha;
+    a -> 1 as dt -> 0; the stage factors of cases A and B are (a, 1) at every stage."""
+    alpha, dt = 5.0, 0.2
+    flt = NoiseFilter.first_order_equal_energy(alpha)
+    a = forcing_match_factor(flt, dt)
+    rho = math.exp(-alpha * dt)
+    assert a**2 * dt * (1 + rho) / (1 - rho) == pytest.approx(2.0 / alpha, rel=1e-13)
+    assert forcing_match_factor(flt, -dt) == a  # the backward step's
+    assert forcing_match_factor(flt, 1e-9) == pytest.approx(1.0, abs=1e-12)
+    times = substep_stage_times(2.0, dt, 2).ravel()
+    for case in "AB":
+        c, f = chain_factors("matched", flt, 0.7, 2.1, dt, times, case)
+        np.testing.assert_array_equal(c, a)
+        np.testing.assert_array_equal(f, 1.0)
+
+
+@pytest.mark.parametrize("m", [1, 2])
+@pytest.mark.parametrize("case", ["A", "B"])
+def test_rkm_matched_chain_is_the_chain(case, m):
+    """MCS rkm with the matched chain (its factors folded into the L0, L1 columns) has the
+    exact moments of gearpi.exact.chain_moments with that chain: 1e-13, as the sub-steps;
+    and the factor is not ignored (the frozen chain's moments differ by > 1e-6)."""
+    extra = (f'model.case="{case}"', 'noise.preset="F3"', "time.end=2", "time.save=[1, 2]",
+             "pi.dt=0.02", f"pi.substeps={m}")
+    cfg = linear_cfg('mcs.scheme="rkm"', 'pi.chain="matched"', *extra)
+    km, kP, times = _kernel_moments(cfg)
+    mc, Pc = chain_moments(cfg, times)
+    idx = [int(np.argmin(np.abs(times - s))) for s in cfg.save_times()]
+    np.testing.assert_allclose(km, mc[idx], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(kP, Pc[idx], rtol=0, atol=1e-13)
+    _, P1 = chain_moments(linear_cfg(*extra, 'pi.chain="frozen"'), times)
+    assert np.abs(P1[idx] - Pc[idx]).max() > 1e-6
+
+
+def _chain_l1(cfg):
+    """L1 of the chain's exact Gaussian x1 and x2 marginals against the SDE's at the end."""
+    from gearpi.analysis import l1_distance
+    from gearpi.exact import gaussian_marginal_pdf
+
+    st = fixed_schedule(cfg)
+    mc, Pc = chain_moments(cfg, st)
+    me, Pe = gaussian_moments(cfg, [st[-1]])
+    out = []
+    for a in (0, 1):
+        x = me[0][a] + np.linspace(-8, 8, 4001) * math.sqrt(Pe[0][a, a])
+        out.append(l1_distance(gaussian_marginal_pdf(mc[-1][a], Pc[-1][a, a], x),
+                               gaussian_marginal_pdf(me[0][a], Pe[0][a, a], x), x))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("case", ["A", "B"])
+def test_matched_chain_removes_the_fast_filters_splitting_error(case):
+    """F3 (alpha dt = 0.97 at t_p/50), linear model, 10 t_p: the frozen chain's x1 and x2
+    marginals miss the SDE's by L1 0.035-0.037 at t_p/50 (measured), the matched chain's by
+    1.2e-4 .. 1.8e-3, so a bound of 3e-3 holds for the matched chain and fails for the frozen
+    one by 10x; at t_p/100 the matched chain's error is at least 2.5x smaller (second order:
+    measured 3.6-4x in x2, where it is largest)."""
+    base = (f'model.case="{case}"', 'noise.preset="F3"', "time.end=10", "time.save=[10]")
+    frozen = _chain_l1(linear_cfg(*base, "pi.dt=0.02", 'pi.chain="frozen"'))
+    matched = _chain_l1(linear_cfg(*base, "pi.dt=0.02", 'pi.chain="matched"'))
+    fine = _chain_l1(linear_cfg(*base, "pi.dt=0.01", 'pi.chain="matched"'))
+    assert np.all(frozen > 0.03), frozen
+    assert np.all(matched < 3e-3), matched
+    assert fine[1] < matched[1] / 2.5, (fine, matched)
+
+
+def test_pi_matched_chain_against_the_exact_gaussian():
+    """PI with the matched chain, F3 at t_p/50 on the linear model to 10 t_p, against the
+    SDE's exact Gaussian: L1 of x1 and x2 below 5e-3, and the frozen chain's PI above 0.03
+    (measured: matched 3.2e-3 / 3.3e-3, frozen 0.037 / 0.038 on this 121 x 81 x 31 grid,
+    whose interpolation error is 3.4e-3 at t_p/100 with the matched chain; on the default
+    307 x 241 x 31 grid, BENCHMARKS: matched 2.9e-4 / 1.1e-3, frozen 0.036 / 0.037)."""
+    from gearpi.analysis import l1_distance
+    from gearpi.exact import gaussian_marginal_pdf
+    from gearpi.pi import solve_pi
+
+    grid = ("grid.x1={min=-1.5,max=2.5,n=121}", "grid.x2={min=-1.5,max=1.5,n=81}",
+            "grid.x3={min=-5,max=5,n=31}")
+    out = {}
+    for chain in ("frozen", "matched"):
+        cfg = linear_cfg('noise.preset="F3"', "time.end=10", "time.save=[10]", "pi.dt=0.02",
+                         f'pi.chain="{chain}"', *grid)
+        ds = solve_pi(cfg, progress=False)
+        me, Pe = gaussian_moments(cfg, [fixed_schedule(cfg)[-1]])
+        out[chain] = [l1_distance(ds[f"pdf_{ax}"].values[-1], gaussian_marginal_pdf(
+            me[0][a], Pe[0][a, a], ds[ax].values), ds[ax].values)
+            for a, ax in enumerate(("x1", "x2"))]
+    assert max(out["matched"]) < 5e-3, out
+    assert min(out["frozen"]) > 0.03, out
+
+
+def test_pi_matched_chain_stage_constants():
+    """PI's stage constants with the matched chain in case A: the loading with F_s scaled by
+    the factor, L = F_m + lambda a F_s + F_ah c cos(Omega_h t)."""
+    from gearpi.model.gear import loading
+
+    cfg = load_config(PAPER_TOML, ['pi.chain="matched"', 'noise.preset="F3"'])
+    gp, flt = cfg.gear().params(), cfg.noise_filter()
+    fs = np.array([-1.0, 0.5])
+    t, dt = 40.0, 0.2
+    a = forcing_match_factor(flt, dt)
+    Lb, kb, Lf, kf = step_constants(t, dt, fs, gp, 1, "matched", flt)
+    tm = t + 0.5 * dt
+    for s, f in enumerate(fs):
+        want = [loading(u, a * f, gp) for u in (t, tm, tm, t + dt)]
+        np.testing.assert_allclose(Lf[s], want, rtol=1e-14, atol=1e-14)
+        # the factor is applied: lambda (1 - a) |F_s| = 0.05 x 0.039 x 0.5 = 9.7e-4 at least
+        assert abs(Lf[s][0] - loading(t, f, gp)) > 5e-4
 
 
 @pytest.mark.parametrize("chain", ["bridge", "matched"])

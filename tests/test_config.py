@@ -223,7 +223,8 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
     assert in_time.pi.dt == pytest.approx(2 * math.pi / 0.65 / 100)  # matched chain
     short = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'", "time.end=1"])
     assert short.pi.dt == 0.01 and short.pi.adapt_box is True
-    for other in (["model.case='A'", "noise.preset='F3'"], ["model.case='B'", "pi.dt=0.01"],
+    for other in (["model.case='A'", "model.backlash.enabled=false", "noise.preset='F3'"],
+                  ["model.case='B'", "pi.dt=0.01"],
                   ["model.case='C'", "time.end='stationary'"],
                   ["model.case='D'", "time.end='stationary'"]):
         cfg = load_config(PAPER_TOML, other)
@@ -233,13 +234,15 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
 
 def test_slow_first_order_filter_gets_the_long_step_where_not_given():
     """Cases A and B with backlash and a first-order filter with alpha dt <= 0.2 at t_p/50
-    (F1, F2), or case A with a second-order filter with alpha dt <= 0.44 (all six presets),
-    fixed stepping and a numeric end: ``[pi] dt`` not given is t_p/50 (stored in the TOML, in
-    the run's time unit); a given step, the linear model, F3, a second-order filter in case
-    B, white noise, cases C and D, adaptive or event stepping, a stationary end and
-    ``[first_passage]`` keep their own rules (gearpi.defaults.long_step)."""
+    (F1, F2; with the matched chain, their default, <= 1: F3 too), or case A with a
+    second-order filter with alpha dt <= 0.44 (all six presets), fixed stepping and a numeric
+    end: ``[pi] dt`` not given is t_p/50 (stored in the TOML, in the run's time unit), and so
+    is case B's with a second-order filter with alpha dt <= 0.2 (F_alpha1, F_alpha2); a given
+    step, the linear model, F3 with the frozen chain, the faster second-order filters in case
+    B and every one in cases C and D, white noise, adaptive or event stepping, a stationary
+    end and ``[first_passage]`` keep their own rules (gearpi.defaults.long_step)."""
     from gearpi.defaults import LONG_STEP_PER_PERIOD, long_step
-    from gearpi.model import filter_preset
+    from gearpi.model import NoiseFilter, filter_preset
 
     t_p = 2 * math.pi / 0.65
     assert LONG_STEP_PER_PERIOD == 50
@@ -251,38 +254,79 @@ def test_slow_first_order_filter_gets_the_long_step_where_not_given():
     for preset in ("F_alpha1", "F_alpha2", "F_alpha3", "F_beta1", "F_beta2", "F_beta3"):
         cfg = load_config(PAPER_TOML, [f"noise.preset={preset!r}"])
         assert cfg.pi.dt == pytest.approx(1 / 50), preset
+    for preset in ("F_alpha1", "F_alpha2"):  # case B: alpha dt <= 0.2 (measured: F_alpha2)
+        cfg = load_config(PAPER_TOML, ["model.case='B'", f"noise.preset={preset!r}"])
+        assert cfg.pi.dt == pytest.approx(1 / 50), preset
     in_time = load_config(PAPER_TOML, ["time.unit='time'", f"time.end={10 * t_p}"])
     assert in_time.pi.dt == pytest.approx(t_p / 50)
+    for case in "AB":  # F3 (alpha dt 0.97) with the matched chain, its default there
+        cfg = load_config(PAPER_TOML, [f"model.case='{case}'", "noise.preset='F3'"])
+        assert cfg.pi.chain == "matched" and cfg.pi.dt == pytest.approx(1 / 50), case
     fp = "first_passage={event='below', level=-1.0}"
-    for other in (["pi.dt=0.005"], ["model.backlash.enabled=false"], ["noise.preset='F3'"],
-                  ["model.case='B'", "noise.preset='F_alpha2'"],
+    for other in (["pi.dt=0.005"], ["model.backlash.enabled=false"],
+                  ["noise.preset='F3'", "pi.chain='frozen'"],
+                  ["model.case='B'", "noise.preset='F_alpha3'"],
+                  ["model.case='B'", "noise.preset='F_beta1'"],
+                  ["model.case='C'", "noise.preset='F_alpha2'", "time.end=1"],
+                  ["model.case='D'", "noise.preset='F_alpha2'"],
                   ["noise.preset='none'", "noise.kind='white'"],
                   ["model.case='C'", "noise.preset='F1'", "time.end=1"],
-                  ["model.case='D'", "noise.preset='F1'"],
+                  ["model.case='D'", "noise.preset='F3'"],
                   ["pi.stepping='adaptive'"], ["pi.stepping='event'"],
                   ["time.end='stationary'"], [fp]):
         cfg = load_config(PAPER_TOML, other)
         want = 0.005 if other == ["pi.dt=0.005"] else PIConfig().dt
         assert cfg.pi.dt == want, other
-    # the rule's bound: F2's alpha dt at t_p/50 is 0.193, F3's 0.97
+    # the rule's bound: F2's alpha dt at t_p/50 is 0.193, F3's 0.97 (1.0 with the matched chain)
     assert long_step("A", True, filter_preset("F2"), t_p) == pytest.approx(t_p / 50)
     assert long_step("A", True, filter_preset("F3"), t_p) is None
+    assert long_step("B", True, filter_preset("F3"), t_p, "matched") == pytest.approx(t_p / 50)
+    fast = NoiseFilter.first_order_equal_energy(1.1 * 50 / t_p)  # alpha dt 1.1
+    assert long_step("A", True, fast, t_p, "matched") is None
     assert long_step("C", True, filter_preset("F1"), t_p) is None
-    assert long_step("D", True, filter_preset("F2"), t_p) is None
+    assert long_step("D", True, filter_preset("F2"), t_p) == pytest.approx(t_p / 50)
+    assert long_step("D", True, filter_preset("F3"), t_p) is None
     assert long_step("A", True, filter_preset("F_alpha3"), t_p) == pytest.approx(t_p / 50)
+    assert long_step("B", True, filter_preset("F_alpha2"), t_p) == pytest.approx(t_p / 50)
+    assert long_step("B", True, filter_preset("F_alpha3"), t_p) is None
+
+
+def test_first_order_filter_gets_the_matched_chain_in_cases_a_and_b():
+    """Cases A and B with a first-order filter: ``[pi] chain`` not given is "matched"
+    (gearpi.defaults.FORCING_CHAIN; also in stationary and first-passage runs, so that one
+    problem has one chain), stored in the TOML; a given chain is kept; event stepping (no
+    chain option), second-order filters, white noise and case D keep "frozen"; case C has
+    its own matched chain."""
+    fp = "first_passage={event='below', level=-1.0}"
+    for case in "AB":
+        for extra in ([], ["noise.preset='F1'"], ["noise.preset='F3'"],
+                      ["model.backlash.enabled=false"], ["time.end='stationary'"], [fp],
+                      ["pi.stepping='adaptive'"]):
+            cfg = load_config(PAPER_TOML, [f"model.case='{case}'", *extra])
+            assert cfg.pi.chain == "matched", (case, extra)
+            assert config_from_dict(tomllib.loads(cfg.to_toml())) == cfg
+    for other in (["pi.chain='frozen'"], ["pi.stepping='event'"], ["noise.preset='F_alpha2'"],
+                  ["noise.preset='none'", "noise.kind='white'"], ["model.case='D'"]):
+        assert load_config(PAPER_TOML, other).pi.chain == "frozen", other
+    assert load_config(PAPER_TOML, ["model.case='C'"]).pi.chain == "matched"
 
 
 def test_case_d_gets_the_adaptive_box_where_not_given():
     """Case D with a filter and a numeric end: ``adapt_box = true`` and ``box_tail = 1e-6``
     where not given (its PDF runs along thin filaments the fixed grid smears: BENCHMARKS), with
-    a first-order filter the active set at ``active_threshold = 1e-8`` (0: dense), the
-    general step (a longer one moves its filaments: gearpi.defaults.long_step); given values
-    are kept."""
-    for preset, dt in (("F1", PIConfig().dt), ("F2", PIConfig().dt), ("F3", PIConfig().dt)):
+    a first-order filter the active set at ``active_threshold = 1e-8`` (0: dense), and with
+    F1 and F2 (alpha dt <= 0.2 at t_p/50) ``dt = t_p/50`` with two RK4 sub-steps, where
+    neither is given (with one its filaments moved with the step: gearpi.defaults.long_step,
+    LONG_STEP_SUBSTEPS_CASE_D); F3 keeps t_p/100; given values are kept."""
+    for preset, dt, m in (("F1", 1 / 50, 2), ("F2", 1 / 50, 2), ("F3", PIConfig().dt, 1)):
         d = load_config(PAPER_TOML, ["model.case='D'", f"noise.preset='{preset}'"])
-        assert d.pi.adapt_box is True and d.pi.box_tail == 1e-6 and d.pi.dt == dt
+        assert d.pi.adapt_box is True and d.pi.box_tail == 1e-6
+        assert d.pi.dt == pytest.approx(dt) and d.pi.substeps == m, preset
         assert d.pi.active_threshold == 1e-8  # the active set (measured with F2: BENCHMARKS)
         assert config_from_dict(tomllib.loads(d.to_toml())) == d
+    for given in (["pi.substeps=1"], ["pi.dt=0.01"]):  # the step and its sub-steps go together
+        d = load_config(PAPER_TOML, ["model.case='D'", *given])
+        assert d.pi.dt == PIConfig().dt and d.pi.substeps == 1, given
     dense = load_config(PAPER_TOML, ["model.case='D'", "pi.active_threshold=0.0"])
     assert dense.pi.active_threshold == 0.0 and dense.pi.adapt_box is True
     for other in (["model.case='D'", "noise.preset='F_alpha2'"], ["model.case='C'"],

@@ -460,6 +460,13 @@ def test_resolution_warnings_fire_with_suggested_values():
     for preset in ("F1", "F2", "F3"):  # each measured to meet the target at its defaults
         quiet_d = resolution_warnings(load_config(PAPER_TOML, [*d, f"noise.preset='{preset}'"]))
         assert quiet_d == [], quiet_d
+    # the CFL ratio is per RK4 sub-step: D-F2's default t_p/50 with two is quiet (measured
+    # accurate: 53 cells of x2 per sub-step), with one it is 105 cells a step (measured: the
+    # filaments move, L1 0.023 in x2)
+    (msg,) = resolution_warnings(load_config(PAPER_TOML, [*d, "pi.dt=0.02", "pi.substeps=1"]))
+    assert "cells of x2 per step" in msg and "suggested pi.dt <= " in msg
+    (msg,) = resolution_warnings(load_config(PAPER_TOML, [*d, "pi.dt=0.04", "pi.substeps=2"]))
+    assert "per RK4 sub-step (pi.substeps = 2)" in msg
     # case C to the steady state: x3's loading phases realign every 2 pi / (lambda dx3 t_p)
     # = 39 periods on 31 nodes (measured: never settled); quiet once that exceeds the cap
     c = ["model.case='C'", "time.end='stationary'", "time.max_periods=150"]

@@ -30,10 +30,12 @@ from pydantic import (
 from .defaults import (
     CASE_C_CHAIN,
     CASE_D_ACTIVE_THRESHOLD,
+    FORCING_CHAIN,
     PHASE_CASE_PI_DEFAULTS,
     case_c_phase_max,
     case_c_steps_per_period,
     long_step,
+    long_step_substeps,
 )
 from .errors import ConfigError
 from .model import GearModel, NoiseFilter, Stiffness, filter_preset
@@ -292,15 +294,17 @@ class PIConfig(_Section):
     box_tail: Annotated[float, Field(gt=0.0, lt=1e-3)] = 1e-9
     active_threshold: Annotated[float, Field(ge=0.0, lt=1e-2)] | None = None
     #: the fixed step; left out, t_p/50 where :func:`gearpi.defaults.long_step` applies (slow
-    #: filters in cases A and B; second-order ones in case A) and case C's phase rule in case C
+    #: filters in cases A and B; second-order ones in case A, slow ones in case B) and case C's
+    #: phase rule in case C
     dt: Pos = 0.01
     dt_max: Pos = 0.02
     dt_min: Pos = 0.002
     #: the chain's gear step X(dt) as this many RK4 steps of dt / substeps (F_s frozen over
     #: the step); 1: one RK4 step (issue 17, :mod:`gearpi.model.sde`)
     substeps: Annotated[int, Field(ge=1, le=64)] = 1
-    #: how X(dt) sees case C's filter output over the step: "frozen" (the chain of
-    #: :mod:`gearpi.model.sde`), "bridge" or "matched" (:func:`gearpi.model.sde.chain_factors`)
+    #: how X(dt) sees the filter output over the step: "frozen" (the chain of
+    #: :mod:`gearpi.model.sde`), "bridge" (case C) or "matched" (cases A-C)
+    #: (:func:`gearpi.model.sde.chain_factors`)
     chain: Literal["frozen", "bridge", "matched"] = "frozen"
 
     @model_validator(mode="after")
@@ -530,11 +534,38 @@ def _phase_case_defaults(data: dict) -> dict:
     return {**data, "pi": pi}
 
 
+def _forcing_chain_default(data: dict) -> dict:
+    """Cases A and B with a first-order filter, fixed or adaptive stepping: ``[pi] chain``,
+    where not given, is :data:`~gearpi.defaults.FORCING_CHAIN` (the matched chain,
+    :func:`gearpi.model.sde.forcing_match_factor`); a new dict (invalid sections are left
+    to the field validation)."""
+    pi = _explicit(data.get("pi", {}))
+    if "chain" in pi or pi.get("stepping", "fixed") == "event":
+        return data
+    sections = _run_sections(data)
+    if sections is None:
+        return data  # reported with its key by the field validation
+    model, noise, _ = sections
+    if model.case not in ("A", "B"):
+        return data
+    try:
+        flt = noise.build()
+    except ValueError:
+        return data  # reported with its key by the field validation
+    if flt.kind != "first_order":
+        return data
+    pi["chain"] = FORCING_CHAIN
+    return {**data, "pi": pi}
+
+
 def _long_step_default(data: dict) -> dict:
     """A fixed-step run without ``[pi] dt`` and ``[first_passage]``, with a numeric end,
     gets :func:`~gearpi.defaults.long_step`'s step where that rule applies (cases A and B with
-    backlash and a slow first-order filter, case A with a second-order one: ``t_p / 50``); a
-    new dict (invalid sections are left to the field validation)."""
+    backlash and a first-order filter, slow or with the matched chain; case A with a
+    second-order one, case B with a slow second-order one; case D with a slow first-order
+    one, with :func:`~gearpi.defaults.long_step_substeps` RK4 sub-steps where ``[pi]
+    substeps`` is not given either: ``t_p / 50``); a new dict (invalid sections are left to
+    the field validation)."""
     pi = _explicit(data.get("pi", {}))
     if ("dt" in pi or pi.get("stepping", "fixed") != "fixed"
             or data.get("first_passage") is not None):
@@ -549,10 +580,16 @@ def _long_step_default(data: dict) -> dict:
         gear, flt = model.build(), noise.build()
     except ValueError:
         return data  # reported with its key by the field validation
-    dt = long_step(model.case, model.backlash.enabled, flt, gear.t_p)
+    substeps = long_step_substeps(model.case)
+    if substeps > 1 and "substeps" in pi:
+        return data  # the step was measured with its sub-steps only
+    dt = long_step(model.case, model.backlash.enabled, flt, gear.t_p,
+                   pi.get("chain", "frozen"))
     if dt is None:
         return data
     pi["dt"] = dt / (gear.t_p if time.unit == "periods" else 1.0)
+    if substeps > 1:
+        pi["substeps"] = substeps
     return {**data, "pi": pi}
 
 
@@ -574,8 +611,9 @@ class Config(_Section):
     @classmethod
     def _derived_defaults(cls, data):
         """``[physical]`` given: its derived values fill ``[model]`` and ``[noise]``; then
-        the PI defaults of cases C and D (:func:`_phase_case_defaults`) and the fixed step
-        of a slow filter in cases A and B (:func:`_long_step_default`)."""
+        the PI defaults of cases C and D (:func:`_phase_case_defaults`), the matched chain of
+        a first-order filter in cases A and B (:func:`_forcing_chain_default`) and the longer
+        fixed step where it was measured (:func:`_long_step_default`)."""
         if not isinstance(data, dict):
             return data
         raw = data.get("physical")
@@ -586,7 +624,7 @@ class Config(_Section):
             except ValidationError:
                 return data  # reported with its key by the field validation
             data = _fill_from_physical(data, phys)
-        return _long_step_default(_phase_case_defaults(data))
+        return _long_step_default(_forcing_chain_default(_phase_case_defaults(data)))
 
     @model_validator(mode="after")
     def _compatible(self):
@@ -609,9 +647,20 @@ class Config(_Section):
     def _chain_options(self):
         """``[pi] chain`` and ``substeps`` (issue 17): only where they are defined."""
         chain = self.pi.chain
-        if chain != "frozen" and self.model.case != "C":
-            raise ValueError(f"pi.chain = {chain!r} follows case C's load phase; case "
-                             f"{self.model.case!r} has pi.chain = 'frozen' only")
+        case = self.model.case
+        if chain == "bridge" and case != "C":
+            others = "'frozen' or 'matched'" if case in "AB" else "'frozen' only"
+            raise ValueError(f"pi.chain = 'bridge' follows case C's load phase; case {case!r} "
+                             f"has pi.chain = {others}")
+        if chain == "matched" and case == "D":
+            raise ValueError("pi.chain = 'matched' is defined in cases A, B (the forcing's "
+                             "spectrum) and C (the load phase); case 'D' has pi.chain = "
+                             "'frozen' only")
+        if chain == "matched" and case in "AB" and self.noise_filter().kind != "first_order":
+            raise ValueError(f"pi.chain = 'matched' in case {case!r} needs a first-order filter "
+                             "(it matches the held forcing's low-frequency spectrum, which a "
+                             "band-pass second-order filter does not have); use pi.chain = "
+                             "'frozen'")
         if chain == "bridge" and self.noise_filter().kind != "first_order":
             raise ValueError("pi.chain = 'bridge' needs a first-order filter (its conditional "
                              "law given the slice is derived for that only); use "

@@ -44,7 +44,12 @@ __all__ = [
     "REFERENCE_MIN_STEPS",
     "LONG_STEP_PER_PERIOD",
     "LONG_STEP_ALPHA_DT_MAX",
+    "LONG_STEP_ALPHA_DT_MAX_MATCHED",
+    "FORCING_CHAIN",
     "LONG_STEP_ALPHA_DT_MAX_SECOND",
+    "LONG_STEP_ALPHA_DT_MAX_SECOND_B",
+    "LONG_STEP_SUBSTEPS_CASE_D",
+    "long_step_substeps",
     "long_step",
     "REFERENCE_MAX_STEPS",
     "EXACT_RTOL",
@@ -264,25 +269,45 @@ MIN_N3_CASE_D = 11
 #: the prefilter on tile runs ("The active set's prefilter on tile runs", session 11)
 CASE_D_ACTIVE_THRESHOLD = 1e-8
 
-# -- Cases A and B with a slow filter: the fixed step ----------------------------------------------
-# Measured in BENCHMARKS.md, "PI's step (issue 17, session 10)". PI at t_p/50 against PI at
+# -- Cases A and B: the chain and the fixed step ---------------------------------------------------
+# Measured in BENCHMARKS.md, "PI's step (issue 17, session 10)" and "The matched chain of cases A
+# and B (session 12)". With the frozen chain (session 10), PI at t_p/50 against PI at
 # t_p/100 on the same default grid at 10 t_p (no sampling noise; L1 of x1 / x2): A-F1 0.0004 /
 # 0.0003, A-F2 0.0012 / 0.0006, B-F1 0.0005 / 0.0003, B-F2 0.0010 / 0.0009 (8 % of the 0.015
-# target at most), at half the time; F3 (alpha dt = 0.97 at t_p/50) moved by 0.026 / 0.020, and
+# target at most), at half the time; F3 (alpha dt = 0.97 at t_p/50) moved by 0.026 / 0.020 (the
+# frozen chain's own error, which the matched chain removes: FORCING_CHAIN), and
 # case D's thin filaments move with the step (D-F2: 0.011 / 0.023, x2 0.023 against the reference
 # MCS, over the target), so case D keeps t_p/100. The chain's own error on the linear model (its
 # exact moments, gearpi.exact.chain_moments) agrees: at t_p/50 F1 3e-4, F2 1.7e-3, F3 0.037.
 # Against the linear model's own target (0.002) F2's 1.7e-3 leaves nothing for the
 # interpolation, so the linear model (backlash off) keeps t_p/100; so do case C (its own step
-# rule), the second-order filters outside case A (case A's: LONG_STEP_ALPHA_DT_MAX_SECOND),
+# rule), the second-order filters outside cases A and B (theirs: LONG_STEP_ALPHA_DT_MAX_SECOND and
+# LONG_STEP_ALPHA_DT_MAX_SECOND_B),
 # adaptive and event stepping, stationary and first-passage runs (measured at t_p/100: "First
 # passage", "Case A's mean time").
+#: cases A and B with a first-order filter (fixed or adaptive stepping; event stepping has
+#: the frozen chain only): the default ``[pi] chain``, whose held forcing has the model's spectrum
+#: at low frequency (:func:`gearpi.model.sde.forcing_match_factor`). On the linear model
+#: (the chain's exact moments against the SDE's, L1 of x1 / x2 at 10 t_p) F3 at t_p/100:
+#: frozen 9.2e-3 / 9.5e-3, matched 6.5e-6 / 2.6e-4; at t_p/50 3.5e-2 / 3.7e-2 against
+#: 1.2e-4 / 9.4e-4; F2 at t_p/50 1.5e-3 / 1.7e-3 against 4.5e-5 / 2.5e-4. PI on the gear at
+#: 10 t_p against the reference MCS (1e6 paths; its noise 0.0082 / 0.0054 in A, 0.0069 /
+#: 0.0048 in B): A-F3 at t_p/100 frozen 0.0103 / 0.0077, matched at t_p/50 0.0078 / 0.0061;
+#: B-F3 0.0101 / 0.0072 against 0.0079 / 0.0057 (BENCHMARKS.md, "The matched chain of cases
+#: A and B", session 12). Stationary and first-passage runs take it too (one chain for a
+#: problem, whatever is asked of it), though their defaults were measured with the frozen one.
+FORCING_CHAIN = "matched"
+
 #: steps per mesh period of the default fixed step where :func:`long_step` applies (else the
 #: ``[pi] dt`` default, t_p/100)
 LONG_STEP_PER_PERIOD = 50
 #: the rule applies to a first-order filter whose ``alpha dt`` at that step is at most this
 #: (the paper's gear: F1 0.039, F2 0.193; F3 0.97)
 LONG_STEP_ALPHA_DT_MAX = 0.2
+#: ... or with the matched chain (:data:`FORCING_CHAIN`) at most this: F3 (alpha dt 0.97) at
+#: t_p/50 with the matched chain is closer to the reference MCS than at t_p/100 with the
+#: frozen one (A-F3 0.0078 against 0.0103 in x1, B-F3 0.0079 against 0.0101: above)
+LONG_STEP_ALPHA_DT_MAX_MATCHED = 1.0
 #: ... and to a second-order filter in case A (the paper's 4D figures) whose ``alpha dt``
 #: (alpha: the centre frequency) at that step is at most this: F_alpha3 (alpha dt 0.435, the
 #: highest peak) moved by 0.0032 / 0.0028 on its default 4D grid, F_beta1 (the narrowest band,
@@ -290,13 +315,56 @@ LONG_STEP_ALPHA_DT_MAX = 0.2
 #: 0.70x and 0.57x the time; the chain's linear error at t_p/50 is
 #: 1e-4 .. 1.5e-3 for all six presets
 LONG_STEP_ALPHA_DT_MAX_SECOND = 0.44
+#: ... and to a second-order filter in case B whose ``alpha dt`` at that step is at most this:
+#: B-F_alpha2 (alpha dt 0.193) on its default 4D grid 241 x 161 x 25 x 25 moved by 0.0091 /
+#: 0.0074 (x1 / x2) from t_p/100, in 0.57x the time (390 -> 221 s); with its L1 to the
+#: reference MCS at t_p/100 (0.0084 / 0.0049, session 3) that is at most 0.0175 / 0.0123
+#: against the 4D target of 0.02 (BENCHMARKS.md, "Case B in 4D at t_p/50", session 11). Only
+#: F_alpha2 was run in case B; the bound admits F_alpha1 too (alpha dt 0.048, the chain's
+#: linear error at t_p/50 1e-4), not F_alpha3 or the F_beta presets (0.29-0.435, unmeasured
+#: in case B, where the step moves PI about 3x more than in case A)
+LONG_STEP_ALPHA_DT_MAX_SECOND_B = 0.2
+#: case D with a first-order filter whose alpha dt at t_p/50 is at most LONG_STEP_ALPHA_DT_MAX
+#: (F1, F2) runs t_p/50 with this many RK4 sub-steps per pullback (``[pi] substeps``): with one,
+#: its thin filaments moved with the step (D-F2 0.0108 / 0.0232 from t_p/100, session 10);
+#: with two, PI against PI at t_p/100 on the same grid, 10 t_p: D-F2 0.0005 / 0.0009, D-F1
+#: 0.0011 / 0.0016 (against the reference MCS, 1e6 paths: D-F1 0.0091 / 0.0053 at t_p/100,
+#: 0.0092 / 0.0057 at t_p/50; its noise 0.0081 / 0.0069), in 0.73x the time (D-F2 141 -> 103 s
+#: on the active set). The error was the backward RK4 step's, not the chain's (F2's chain at
+#: t_p/50: 1.7e-3). BENCHMARKS.md, "Case D at t_p/50 with two RK4 sub-steps (session 12)"
+LONG_STEP_SUBSTEPS_CASE_D = 2
 
 
-def long_step(case: str, backlash: bool, flt, t_p: float) -> float | None:
-    """The default fixed PI step of a run with the gear's backlash, in case A or B with a
-    first-order filter whose ``alpha t_p / LONG_STEP_PER_PERIOD`` is at most
-    :data:`LONG_STEP_ALPHA_DT_MAX`, or in case A with a second-order filter whose ``alpha dt``
-    there is at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND`: ``t_p / LONG_STEP_PER_PERIOD``;
+def long_step_substeps(case: str) -> int:
+    """The RK4 sub-steps (``[pi] substeps``) that go with :func:`long_step`'s step in
+    ``case``: :data:`LONG_STEP_SUBSTEPS_CASE_D` in case D, else 1.
+
+    Parameters
+    ----------
+    case : str
+        The loading case, ``"A"`` ... ``"D"``.
+
+    Returns
+    -------
+    int
+        The sub-steps.
+    """
+    return LONG_STEP_SUBSTEPS_CASE_D if case == "D" else 1
+
+
+def long_step(case: str, backlash: bool, flt, t_p: float,
+              chain: str = "frozen") -> float | None:
+    """The default fixed PI step of a run with the gear's backlash: ``t_p /
+    LONG_STEP_PER_PERIOD`` where, at that step,
+
+    - case A or B with a first-order filter has ``alpha dt`` at most
+      :data:`LONG_STEP_ALPHA_DT_MAX` (:data:`LONG_STEP_ALPHA_DT_MAX_MATCHED` with the matched
+      chain);
+    - case D with a first-order filter has it at most :data:`LONG_STEP_ALPHA_DT_MAX` (with
+      :func:`long_step_substeps` sub-steps);
+    - case A with a second-order filter has it at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND`,
+      case B at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND_B`;
+
     None where the rule does not apply (the ``[pi] dt`` default then holds; the caller checks
     the other conditions: fixed stepping, no ``[first_passage]``, a numeric end).
 
@@ -310,6 +378,8 @@ def long_step(case: str, backlash: bool, flt, t_p: float) -> float | None:
         The noise filter.
     t_p : float
         The mesh period (model time).
+    chain : str, optional
+        ``[pi] chain`` (:data:`gearpi.model.sde.CHAINS`).
 
     Returns
     -------
@@ -320,9 +390,13 @@ def long_step(case: str, backlash: bool, flt, t_p: float) -> float | None:
     if not backlash:
         return None
     if flt.kind == "first_order" and case in ("A", "B"):
+        bound = LONG_STEP_ALPHA_DT_MAX_MATCHED if chain == "matched" else LONG_STEP_ALPHA_DT_MAX
+        return dt if flt.alpha * dt <= bound else None
+    if flt.kind == "first_order" and case == "D":
         return dt if flt.alpha * dt <= LONG_STEP_ALPHA_DT_MAX else None
-    if flt.kind == "second_order" and case == "A":
-        return dt if flt.alpha * dt <= LONG_STEP_ALPHA_DT_MAX_SECOND else None
+    if flt.kind == "second_order" and case in ("A", "B"):
+        bound = LONG_STEP_ALPHA_DT_MAX_SECOND if case == "A" else LONG_STEP_ALPHA_DT_MAX_SECOND_B
+        return dt if flt.alpha * dt <= bound else None
     return None
 
 
@@ -367,6 +441,9 @@ KERNEL_RATIO_MIN = 1.0
 #: solution, B-F3 on 361 x 241 (x1 in [-2.5, 3.5], x2 in [-2, 2], dt = t_p/100) has 11.6
 #: (x1) and 18.8 (x2) with L1 0.0116 against MCS, and D-F3 on its default 1663 x 1001 x 15
 #: (adaptive box, dt = t_p/100) 50.4 (x1) and 72.24 (x2) with L1 0.0108 / 0.0146 (the target
-#: 0.015 met); beyond that the pullback's single backward RK4 step and the first-order
-#: face-loss estimate are outside what has been measured
+#: 0.015 met); beyond that the pullback's backward RK4 step and the first-order face-loss
+#: estimate are outside what has been measured. The ratio is per RK4 step of the pullback
+#: (``dt / [pi] substeps``): D-F1 and D-F2 at their t_p/50 defaults with two sub-steps cross
+#: 98.5 and 105 cells of x2 per step, 49 and 53 per sub-step, and stay within 0.0010 of PI at
+#: t_p/100 (BENCHMARKS.md, "The matched chain of cases A and B, and case D at t_p/50")
 CFL_MAX = 72.24

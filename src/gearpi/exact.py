@@ -166,7 +166,8 @@ def _store(times, t, y, d, out_m, out_P):
 def chain_moments(problem: Problem, step_times) -> tuple[np.ndarray, np.ndarray]:
     """Exact mean (n, d) and covariance (n, d, d) of THE discrete chain of
     :mod:`gearpi.model.sde` (Strang: ``Z(dt/2) X(dt) Z(dt/2)``) at ``step_times``, with
-    ``X(dt)`` as ``[pi] substeps`` RK4 steps of ``dt / substeps`` (issue 17).
+    ``X(dt)`` as ``[pi] substeps`` RK4 steps of ``dt / substeps`` and ``[pi] chain``'s factor
+    on ``F_s`` (issue 17).
 
     Parameters
     ----------
@@ -195,9 +196,11 @@ def chain_moments(problem: Problem, step_times) -> tuple[np.ndarray, np.ndarray]
     d = 2 + flt.n_states
     m, P = initial_moments(problem)
     out_m, out_P = [m], [P]
+    chain = problem.pi.chain
     for t, t1 in zip(step_times[:-1], step_times[1:], strict=True):
         dt = t1 - t
-        G, g = _affine_gear_step(t, dt, gp, flt.out, d, problem.pi.substeps)
+        G, g = _affine_gear_step(t, dt, gp, flt.out, d, problem.pi.substeps,
+                                 _forcing_factor(chain, flt, gp, t, dt, problem.case))
         m, P = _z_half_step(problem, t, 0.5 * dt, m, P)
         m, P = G @ m + g, G @ P @ G.T
         m, P = _z_half_step(problem, t + 0.5 * dt, 0.5 * dt, m, P)
@@ -218,15 +221,30 @@ def _z_half_step(problem, t, h, m, P):
     return G @ m, G @ P @ G.T + noise
 
 
-def _affine_gear_step(t, dt, gp, out, d, m=1):
+def _forcing_factor(chain, flt, gp, t, dt, case) -> float:
+    """The factor the chain puts on ``F_s`` in the gear step of cases A and B: 1 for the
+    frozen chain, :func:`gearpi.model.sde.forcing_match_factor` for the matched one (its
+    stage factors are ``c`` = that, ``a = 1``: :func:`gearpi.model.sde.chain_factors`)."""
+    if chain == "frozen":
+        return 1.0
+    from .model.sde import chain_factors
+
+    cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, np.array([t]), case)
+    if not (np.all(af == 1.0) and np.all(cf == cf.flat[0])):  # not a chain of cases A, B
+        raise ValueError(f"chain = {chain!r}: the exact chain moments take a factor on F_s")
+    return float(cf.flat[0])
+
+
+def _affine_gear_step(t, dt, gp, out, d, m=1, fs_factor=1.0):
     """``X(dt)`` of the linear model as ``x -> G x + g`` on the full state (z unchanged), in
     ``m`` RK4 steps of ``dt / m`` (each with the stiffness piece of the whole step: a step
     never straddles a switch; :func:`gearpi.model.gear.mesh_stiffness_piece` picks the piece by
-    the sub-step's own midpoint, inside the step's piece)."""
+    the sub-step's own midpoint, inside the step's piece), the gear driven by ``fs_factor``
+    times the filter output (the chain's, :func:`_forcing_factor`)."""
     h = dt / m
 
     def step(x):
-        fs = x[2 + out] if d > 2 else 0.0
+        fs = fs_factor * x[2 + out] if d > 2 else 0.0
         y = x.copy()
         for j in range(m):
             y[:2] = gear_rk4_step(t + j * h, h, y[0], y[1], fs, gp)

@@ -325,7 +325,8 @@ def _box_resolution(problem: Problem, grid: Grid) -> list[str]:
 
 def resolution_warnings(problem: Problem | Config) -> list[str]:
     """Warnings (one line each, with a suggested value) for a PI step whose noise kernel is
-    narrower than a cell of its axis, or whose flow crosses more than ``CFL_MAX`` cells, and for
+    narrower than a cell of its axis, or whose flow crosses more than ``CFL_MAX`` cells in one RK4
+    step of the pullback (``dt / [pi] substeps``), and for
     (x1, x2) spacings too coarse for the noise-driven spread.
 
     Parameters
@@ -354,11 +355,13 @@ def resolution_warnings(problem: Problem | Config) -> list[str]:
     out += _response_resolution(problem, grid) + _case_c_realignment(problem, grid)
     speeds = {"x1": max(abs(grid["x2"].min), abs(grid["x2"].max)),
               "x2": _max_accel(problem, grid)}
+    m = problem.pi.substeps  # the pullback's RK4 steps per step: the ratio is per RK4 step
+    per = "per step" if m == 1 else f"per RK4 sub-step (pi.substeps = {m})"
     for name, v in speeds.items():
         h = grid[name].h
-        if v * dt / h > CFL_MAX:
-            dt_ok = CFL_MAX * h / v / problem.time_scale
-            out.append(f"warning: flow crosses {v * dt / h:.3g} cells of {name} per step "
+        if v * dt / m / h > CFL_MAX:
+            dt_ok = CFL_MAX * h * m / v / problem.time_scale
+            out.append(f"warning: flow crosses {v * dt / m / h:.3g} cells of {name} {per} "
                        f"(> {CFL_MAX:g}, the largest ratio verified); suggested "
                        f"{dt_key} <= {dt_ok:.3g}")
     return out

@@ -33,7 +33,7 @@ class PIOptions:
         RK4 steps per gear step ``X(dt)`` of the chain (issue 17; MCS ``rkm`` and
         :func:`gearpi.exact.chain_moments` follow it too).
     chain : {"frozen", "bridge", "matched"}
-        How ``X(dt)`` sees case C's filter output (:func:`gearpi.model.sde.chain_factors`).
+        How ``X(dt)`` sees the filter output (:func:`gearpi.model.sde.chain_factors`).
     """
 
     stepping: str

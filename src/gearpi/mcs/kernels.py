@@ -58,7 +58,7 @@ C_G_PRE, C_G_POST = 14, 15  # white noise: std of the increment added to x2 (els
 # 3 x 3 row-major blocks. rkm: filter transition (z0, z1) before / after the gear step;
 # reference: the augmented transition of (z0, z1, I) (first order: z1 unused)
 C_PRE_PHI, C_PRE_S, C_POST_PHI, C_POST_S = 16, 25, 34, 43
-# the chain's options (issue 17; rkm only). C_FAC: a case C chain's per-stage factors (c, a) of
+# the chain's options (issue 17; rkm only). C_FAC: a chain's per-stage factors (c, a) of
 # :func:`gearpi.model.sde.chain_factors` at the stages t, t + dt/2, t + dt (6 columns);
 # C_SUB: the number m of RK4 sub-steps of X(dt); C_CHAIN: 1.0 where the factors apply
 C_FAC, C_SUB, C_CHAIN = 52, 58, 59
@@ -151,13 +151,25 @@ def _chain_columns(c, times, m, gp, flt, chain) -> None:
     for i in range(times.size - 1):
         t, dt = times[i], times[i + 1] - times[i]
         st = substep_stage_times(t, dt, m)[:, [0, 1, 3]]  # (m, 3): t, t + h/2, t + h
-        cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, st)
+        cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, st, "ABCD"[gp.case])
         if m == 1:
             c[i, C_FAC : C_FAC + 3], c[i, C_FAC + 3 : C_FAC + 6] = cf[0], af[0]
         else:
             for j in range(m):
                 b = N_CONST + SUB_BLOCK * j + 9
                 c[i, b : b + 3], c[i, b + 3 : b + 6] = cf[j], af[j]
+
+
+def _linear_chain_loads(c, m: int, F_m: float) -> None:
+    """Cases A and B, whose kernels read the loading as ``L0 + L1 F_s``: fold the chain's
+    stage factors into those columns, ``F_m + a (L(s, c F_s) - F_m) = F_m + a (L0 - F_m) +
+    a c L1 F_s`` (:func:`gearpi.model.sde.chain_factors`), in place."""
+    for j in range(m):
+        b = C_L0 if m == 1 else N_CONST + SUB_BLOCK * j
+        f = C_FAC if m == 1 else b + 9
+        cf, af = c[:, f : f + 3], c[:, f + 3 : f + 6]
+        c[:, b : b + 3] = F_m + af * (c[:, b : b + 3] - F_m)
+        c[:, b + 3 : b + 6] *= af * cf
 
 
 def _put(row: np.ndarray, col: int, mat: np.ndarray, idx, noise: bool = False) -> None:
@@ -179,7 +191,7 @@ def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
     piece by piece (:mod:`gearpi.mcs.stationary`, one mesh period at a time).
     ``substeps`` (m) and ``chain`` (rkm only; :func:`gearpi.model.sde.chain_factors`): the
     chain's ``X(dt)`` as m RK4 steps of ``dt / m`` (the table then has ``N_CONST + SUB_BLOCK
-    m`` columns) and a case C chain's stage factors. ``m = 1``, ``"frozen"``: the chain of
+    m`` columns) and a chain's stage factors. ``m = 1``, ``"frozen"``: the chain of
     :mod:`gearpi.model.sde`, the same table and kernels as before these options.
 
     Parameters
@@ -199,7 +211,8 @@ def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
     substeps : int, optional
         RK4 sub-steps ``m`` of ``X(dt)`` (rkm only).
     chain : str, optional
-        The chain (:data:`gearpi.model.sde.CHAINS`; rkm and case C only).
+        The chain (:data:`gearpi.model.sde.CHAINS`; rkm only; "bridge" in case C, "matched"
+        in cases A-C).
 
     Returns
     -------
@@ -209,8 +222,8 @@ def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
     Raises
     ------
     ValueError
-        ``substeps`` or ``chain`` with the reference scheme, or a chain other than
-        ``"frozen"`` outside case C.
+        ``substeps`` or ``chain`` with the reference scheme, or a chain the case does not
+        have (:func:`gearpi.model.sde.chain_factors`).
     """
     times = np.asarray(times, dtype=float)
     n = times.size - 1
@@ -224,16 +237,15 @@ def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
     if m > 1:
         _substage_constants(times, m, gp, c)
     if chain != "frozen":
-        if gp.case != 2:
-            raise ValueError(f"chain = {chain!r}: a chain of case C's load phase; case "
-                             f"{'ABCD'[gp.case]} has chain = 'frozen' only")
-        _chain_columns(c, times, m, gp, flt, chain)
+        _chain_columns(c, times, m, gp, flt, chain)  # refuses a chain the case lacks
     c[:, C_T] = times[:-1]
     c[:, C_DT] = np.diff(times)
     c[:, C_POST] = post
     if nf:
         c[:, C_OUT + flt.out] = 1.0
     _stage_constants(times, gp, c)
+    if chain != "frozen" and gp.case in (0, 1):
+        _linear_chain_loads(c, m, gp.F_m)
     idx = list(range(nf)) + ([2] if scheme == SCHEME_REFERENCE else [])
     cache = {} if cache is None else cache
 
@@ -387,7 +399,7 @@ def _chain_load(s, fs, c, f, k, gp, ch):
 @nb.njit(cache=True, inline="always")
 def gear_step_chain(c, x1, x2, fs, gp, lin):
     """The chain's gear step ``X(dt)`` with the options of issue 17: ``m = c[C_SUB]`` RK4
-    steps of ``dt / m`` with ``F_s = fs`` (and, where ``c[C_CHAIN]``, the case C stage factors
+    steps of ``dt / m`` with ``F_s = fs`` (and, where ``c[C_CHAIN]``, the chain's stage factors
     of :func:`gearpi.model.sde.chain_factors`). With ``m = 1`` and no factors it is
     :func:`gear_step` with ``F_s`` frozen, operation for operation.
 
@@ -402,7 +414,8 @@ def gear_step_chain(c, x1, x2, fs, gp, lin):
     gp : GearParams
         The model's numbers without the stiffness table (:func:`kernel_params`).
     lin : bool
-        Cases A/B: the loadings from the row's L0, L1 columns.
+        Cases A/B: the loadings from the row's L0, L1 columns (the chain's factors folded in
+        by :func:`step_constants`).
 
     Returns
     -------

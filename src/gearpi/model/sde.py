@@ -139,15 +139,64 @@ def substep_stage_times(t: float, dt: float, m: int):
     return t0[:, None] + np.array([0.0, 0.5, 0.5, 1.0])[None, :] * h
 
 
-def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times):
-    """Per-stage factors ``(c, a)`` (each shaped like ``times``) of a case C chain: the RK4
-    stage at time ``s`` of the step ``[t_mid - dt/2, t_mid + dt/2]`` uses the loading
+def forcing_match_factor(flt, dt: float) -> float:
+    """The factor on ``F_s`` of the matched chain in cases A and B (first-order filter):
+    ``sqrt(tanh(x/2) / (x/2))``, ``x = alpha dt``.
 
-        L(s) = F_m + a(s) F_ah c_h cos((Omega_h + lambda c(s) z) s)
+    The chain holds ``F_s`` at its Strang-midpoint value over each step, so the gear sees a
+    piecewise-constant forcing whose values form an AR(1) sequence (variance ``sigma^2``,
+    correlation ``rho = e^{-x}`` from step to step). Its spectrum at frequencies well below
+    ``1/dt`` is ``sigma^2 dt (1 + rho) / (1 - rho) = sigma^2 dt coth(x/2)``; the model's
+    Ornstein-Uhlenbeck ``F_s`` has ``2 sigma^2 / alpha`` there. The chain's is higher by
+    ``(x/2) coth(x/2)`` (F3 at ``t_p/50``: ``x = 0.97``, 7.8 % more power), so it drives the
+    gear too hard; scaling ``F_s`` by this factor makes the two equal (``-> 1`` as
+    ``x -> 0``). The filter state itself keeps its exact transition.
 
-    for the slice (sample) value ``z = F_s(t_mid)`` of the Strang midpoint.
+    Parameters
+    ----------
+    flt : NoiseFilter
+        A first-order filter (:class:`gearpi.model.noise.NoiseFilter`).
+    dt : float
+        The step (model time; its sign is ignored).
 
-    ``"frozen"``: ``c = a = 1`` (the chain of the module docstring).
+    Returns
+    -------
+    float
+        The factor, in (0, 1].
+
+    Raises
+    ------
+    ValueError
+        A filter other than first order (a band-pass second-order filter has no power at low
+        frequencies to match).
+    """
+    import math
+
+    if flt.kind != "first_order":
+        raise ValueError(f"the matched chain of cases A and B needs a first-order filter, not "
+                         f"{flt.kind!r}")
+    half = 0.5 * flt.alpha * abs(dt)
+    return math.sqrt(math.tanh(half) / half) if half > 1e-12 else 1.0
+
+
+def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times,
+                  case: str = "C"):
+    """Per-stage factors ``(c, a)`` (each shaped like ``times``) of a chain: the RK4 stage at
+    time ``s`` of the step ``[t_mid - dt/2, t_mid + dt/2]`` uses the loading
+
+        L(s) = F_m + a(s) (L(s, c(s) z) - F_m)
+
+    for the slice (sample) value ``z = F_s(t_mid)`` of the Strang midpoint, ``L(s, F_s)`` the
+    model's loading (eqs. 3-6); in case C, ``F_m + a(s) F_ah c_h cos((Omega_h + lambda c(s) z)
+    s)``.
+
+    ``"frozen"``: ``c = a = 1`` (the chain of the module docstring), every case.
+
+    ``"matched"`` in cases A and B (first-order filter; ``F_s`` enters the loading linearly):
+    ``a = 1`` and ``c`` = :func:`forcing_match_factor`, which makes the low-frequency
+    spectrum of the held forcing the model's.
+
+    The case C chains follow its load phase ``lambda s F_s``:
 
     ``"bridge"`` (first-order filter only): the conditional law of ``F(s)`` given
     ``F(t_mid) = z`` is ``N(e^{-alpha |u|} z, sigma^2 (1 - e^{-2 alpha |u|}))``, ``u = s - t_mid``
@@ -183,6 +232,8 @@ def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times):
         The step (model time).
     times : array_like
         The stage times ``s`` (model time), any shape.
+    case : str, optional
+        The loading case, ``"A"`` ... ``"D"``.
 
     Returns
     -------
@@ -194,7 +245,9 @@ def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times):
     Raises
     ------
     ValueError
-        An unknown ``kind``, or ``"bridge"`` with a filter other than first order.
+        An unknown ``kind``; ``"bridge"`` outside case C or with a filter other than first
+        order; ``"matched"`` in case D, or in cases A and B with a filter other than first
+        order.
     """
     import math
 
@@ -206,6 +259,12 @@ def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times):
         return one, one.copy()
     if kind not in CHAINS:
         raise ValueError(f"chain = {kind!r}: allowed: {', '.join(CHAINS)}")
+    if kind == "matched" and case in ("A", "B"):
+        return np.full_like(times, forcing_match_factor(flt, dt)), one
+    if case != "C":
+        raise ValueError(f"chain = {kind!r} in case {case!r}: " + (
+            "'matched' is defined in cases A, B and C" if kind == "matched"
+            else "'bridge' follows case C's load phase"))
     P = flt.stationary_covariance()
     o = flt.out
     if kind == "bridge":

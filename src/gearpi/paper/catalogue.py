@@ -195,7 +195,8 @@ def base_data(case: str, preset: str, level: Level, save: list[int]) -> dict:
         "time": {"end": float(save[-1]), "save": [float(s) for s in save], "unit": "periods"},
         # every numerical setting fixed by the level (case C's own defaults, a finer dt, the
         # adaptive box and case D's active set are not used: the levels were timed and
-        # measured without them)
+        # measured without them); the chain is each case's default (the matched one for a
+        # first-order filter in cases A-C: the better chain at the same cost)
         "pi": {"stepping": "fixed", "dt": level.pi_dt, "adapt_box": False,
                "active_threshold": 0.0},
         "mcs": {"n_samples": level.mcs_n, "scheme": "reference", "dt": level.mcs_dt,

@@ -106,7 +106,7 @@ def stage_constants_chain(t, dt, fs, gp, m, cf, af, ch):
     """:func:`stage_constants` of the chain's options (issue 17): ``X(dt)`` as ``m`` RK4 steps
     of ``dt / m`` from ``t`` -> loadings (S, 4 m) and stiffness (4 m,), sub-step ``j`` in
     columns ``4 j .. 4 j + 3``, the stiffness on the piece of the whole step's midpoint (the
-    step never straddles a switch, nor do its sub-steps). ``ch``: apply a case C chain's stage
+    step never straddles a switch, nor do its sub-steps). ``ch``: apply a chain's stage
     factors ``cf``, ``af`` (4 m,) of :func:`gearpi.model.sde.chain_factors`,
     ``L = F_m + af (L(s, cf F_s) - F_m)``.
 
@@ -718,6 +718,7 @@ def step_constants(t: float, dt: float, fs: np.ndarray, gp, substeps: int = 1,
     out = []
     for t0, h in ((t + dt, -dt), (t, dt)):
         times = substep_stage_times(t0, h, substeps).ravel()
-        cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, times)
+        cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, times,
+                               "ABCD"[gp.case])
         out += stage_constants_chain(t0, h, fs, gp, substeps, cf, af, chain != "frozen")
     return tuple(out)  # m = 1 with factors: (S, 4), the one-step kernels take them as they are
