@@ -24,6 +24,7 @@ from gearpi.model.sde import (
     chain_factors,
     forcing_match_factor,
     gear_rk4_step,
+    phase_match_factors,
     substep_stage_times,
 )
 from gearpi.pi.pullback import pullback, step_constants
@@ -226,19 +227,22 @@ def test_chains_refused_where_undefined():
     B (first-order filter) and C; case D has the frozen chain only."""
     with pytest.raises(ValueError, match="case C"):
         load_config(PAPER_TOML, ['model.case="A"', 'pi.chain="bridge"'])
-    with pytest.raises(ValueError, match="frozen' only"):
-        load_config(PAPER_TOML, ['model.case="D"', 'pi.chain="matched"'])
-    with pytest.raises(ValueError, match="first-order"):
-        load_config(PAPER_TOML, ['model.case="A"', 'pi.chain="matched"',
-                                 'noise.preset="F_alpha2"'])
+    with pytest.raises(ValueError, match="case C"):
+        load_config(PAPER_TOML, ['model.case="D"', 'pi.chain="bridge"'])
+    for case in "AD":
+        with pytest.raises(ValueError, match="first-order"):
+            load_config(PAPER_TOML, [f'model.case="{case}"', 'pi.chain="matched"',
+                                     'noise.preset="F_alpha2"'])
     with pytest.raises(ValueError, match="first-order"):
         load_config(PAPER_TOML, ['model.case="C"', 'pi.chain="bridge"',
                                  'noise.preset="F_alpha2"'])
     flt = NoiseFilter.first_order_equal_energy(1.0)
     with pytest.raises(ValueError, match="case 'D'"):
-        chain_factors("matched", flt, 0.5, 1.0, 0.1, [1.0], "D")
+        chain_factors("bridge", flt, 0.5, 1.0, 0.1, [1.0], "D")
     with pytest.raises(ValueError, match="first-order"):
         forcing_match_factor(NoiseFilter.second_order_equal_energy(1.0, 0.5), 0.1)
+    with pytest.raises(ValueError, match="first-order"):
+        phase_match_factors(NoiseFilter.second_order_equal_energy(1.0, 0.5), 0.5, 0.1)
 
 
 # -- the matched chain of cases A and B --------------------------------------------------------
@@ -258,6 +262,55 @@ def test_forcing_match_factor_closed_form():
         c, f = chain_factors("matched", flt, 0.7, 2.1, dt, times, case)
         np.testing.assert_array_equal(c, a)
         np.testing.assert_array_equal(f, 1.0)
+
+
+@pytest.mark.parametrize("lam", [0.05, 0.5, 2.0])
+def test_phase_match_factors_match_the_envelope(lam):
+    """Case D's matched chain: the held envelope a e^{i lambda c F} has the model's mean
+    e^{-q/2} and, summed over a long run of steps (rho^k = e^{-alpha dt |k|}), the model's
+    low-frequency power, the integral of e^{-q} (e^{q e^{-alpha |u|}} - 1) by quadrature
+    (rtol 1e-9: the bisection to 1e-30 and the quadrature's own error); for small q the
+    factor on F_s is the linear one of cases A and B (within q / 8, the envelope's curvature);
+    lambda = 0: (that, 1)."""
+    from scipy.integrate import quad
+
+    alpha, dt = 5.0, 0.1933  # F3 at t_p/50
+    flt = NoiseFilter.first_order_equal_energy(alpha)
+    c, a = phase_match_factors(flt, lam, dt)
+    q = lam**2
+    model = 2 * quad(lambda u: math.exp(-q) * math.expm1(q * math.exp(-alpha * u)), 0, 60,
+                     epsabs=0, epsrel=1e-12, limit=200)[0]
+    rho = np.exp(-alpha * dt * np.abs(np.arange(-3000, 3001)))
+    chain = a**2 * math.exp(-c * c * q) * dt * np.expm1(c * c * q * rho).sum()
+    assert chain == pytest.approx(model, rel=1e-9)
+    assert a * math.exp(-0.5 * c * c * q) == pytest.approx(math.exp(-0.5 * q), rel=1e-12)
+    assert abs(c - forcing_match_factor(flt, dt)) <= q / 8
+    assert phase_match_factors(flt, 0.0, dt) == (forcing_match_factor(flt, dt), 1.0)
+    cs, as_ = chain_factors("matched", flt, lam, 1.0, dt, [0.9, 1.0, 1.1], "D")
+    np.testing.assert_array_equal(cs, c)
+    np.testing.assert_array_equal(as_, a)
+
+
+def test_rkm_case_d_matched_chain_columns():
+    """MCS rkm in case D with the matched chain: the step table carries (c, a) of
+    phase_match_factors at every stage of every step, and the kernel's stage load is the
+    model's loading with them, as PI's (test_pi_chain_stage_constants)."""
+    cfg = load_config(PAPER_TOML, ['model.case="D"', 'pi.chain="matched"', 'noise.preset="F3"',
+                                   'mcs.scheme="rkm"', "time.end=1", "pi.dt=0.02"])
+    plan, times, _ = make_plan(Problem.from_config(cfg))
+    gp, flt = cfg.gear().params(), cfg.noise_filter()
+    c, a = phase_match_factors(flt, gp.lam, float(times[1] - times[0]))
+    table = plan.consts
+    np.testing.assert_allclose(table[:, K.C_FAC : K.C_FAC + 3], c, rtol=1e-12)
+    np.testing.assert_allclose(table[:, K.C_FAC + 3 : K.C_FAC + 6], a, rtol=1e-12)
+    assert np.all(table[:, K.C_CHAIN] == 1.0) and not plan.lin
+    from gearpi.model.gear import loading
+
+    row = table[3]
+    s, fs = row[K.C_T], 0.7
+    want = gp.F_m + a * (loading(s, c * fs, gp) - gp.F_m)
+    assert K._chain_load(s, fs, row, K.C_FAC, 0, plan.gp, True) == pytest.approx(want,
+                                                                               rel=1e-14)
 
 
 @pytest.mark.parametrize("m", [1, 2])
@@ -367,18 +420,21 @@ def test_case_c_chains_at_lambda_zero_are_frozen(chain):
     np.testing.assert_allclose(a.state_mean.values, b.state_mean.values, rtol=1e-12)
 
 
-def test_pi_case_c_chain_stage_constants():
-    """PI's stage constants with a case C chain are the model's loading with the factors,
-    L = F_m + a (L(s, c F_s) - F_m), at the stage times of each sub-step."""
+@pytest.mark.parametrize(("case", "chain"), [("C", "bridge"), ("D", "matched")])
+def test_pi_chain_stage_constants(case, chain):
+    """PI's stage constants with a case C or D chain are the model's loading with the
+    factors, L = F_m + a (L(s, c F_s) - F_m), at the stage times of each sub-step."""
     from gearpi.model.gear import loading
 
-    cfg = load_config(PAPER_TOML, ['model.case="C"', 'pi.chain="bridge"', "time.end=10"])
+    cfg = load_config(PAPER_TOML, [f'model.case="{case}"', f'pi.chain="{chain}"',
+                                   "time.end=10", 'noise.preset="F3"'])
     gp, flt = cfg.gear().params(), cfg.noise_filter()
     fs = np.array([-1.0, 0.5])
-    t, dt = 40.0, 0.02
-    Lb, kb, Lf, kf = step_constants(t, dt, fs, gp, 2, "bridge", flt)
+    t, dt = 40.0, 0.2
+    Lb, kb, Lf, kf = step_constants(t, dt, fs, gp, 2, chain, flt)
     st = substep_stage_times(t, dt, 2).ravel()
-    c, a = chain_factors("bridge", flt, gp.lam, t + 0.5 * dt, dt, st)
+    c, a = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, st, case)
+    assert c.min() < 0.99  # the factors are not all 1 (F3, alpha dt = 1)
     for s, f in enumerate(fs):
         want = [gp.F_m + a[j] * (loading(st[j], c[j] * f, gp) - gp.F_m) for j in range(8)]
         np.testing.assert_allclose(Lf[s], want, rtol=1e-14, atol=1e-14)

@@ -286,17 +286,18 @@ def test_slow_first_order_filter_gets_the_long_step_where_not_given():
     assert long_step("C", True, filter_preset("F1"), t_p) is None
     assert long_step("D", True, filter_preset("F2"), t_p) == pytest.approx(t_p / 50)
     assert long_step("D", True, filter_preset("F3"), t_p) is None
+    assert long_step("D", True, filter_preset("F3"), t_p, "matched") is None
     assert long_step("A", True, filter_preset("F_alpha3"), t_p) == pytest.approx(t_p / 50)
     assert long_step("B", True, filter_preset("F_alpha2"), t_p) == pytest.approx(t_p / 50)
     assert long_step("B", True, filter_preset("F_alpha3"), t_p) is None
 
 
 def test_first_order_filter_gets_the_matched_chain_in_cases_a_and_b():
-    """Cases A and B with a first-order filter: ``[pi] chain`` not given is "matched"
+    """Cases A, B and D with a first-order filter: ``[pi] chain`` not given is "matched"
     (gearpi.defaults.FORCING_CHAIN; also in stationary and first-passage runs, so that one
     problem has one chain), stored in the TOML; a given chain is kept; event stepping (no
-    chain option), second-order filters, white noise and case D keep "frozen"; case C has
-    its own matched chain."""
+    chain option), second-order filters and white noise keep "frozen"; case C has its own
+    matched chain."""
     fp = "first_passage={event='below', level=-1.0}"
     for case in "AB":
         for extra in ([], ["noise.preset='F1'"], ["noise.preset='F3'"],
@@ -306,21 +307,24 @@ def test_first_order_filter_gets_the_matched_chain_in_cases_a_and_b():
             assert cfg.pi.chain == "matched", (case, extra)
             assert config_from_dict(tomllib.loads(cfg.to_toml())) == cfg
     for other in (["pi.chain='frozen'"], ["pi.stepping='event'"], ["noise.preset='F_alpha2'"],
-                  ["noise.preset='none'", "noise.kind='white'"], ["model.case='D'"]):
+                  ["noise.preset='none'", "noise.kind='white'"],
+                  ["model.case='D'", "noise.preset='F_alpha2'"]):
         assert load_config(PAPER_TOML, other).pi.chain == "frozen", other
-    assert load_config(PAPER_TOML, ["model.case='C'"]).pi.chain == "matched"
+    for case in "CD":  # case C's own matched chain; case D's, as A's and B's
+        assert load_config(PAPER_TOML, [f"model.case='{case}'"]).pi.chain == "matched"
 
 
 def test_case_d_gets_the_adaptive_box_where_not_given():
     """Case D with a filter and a numeric end: ``adapt_box = true`` and ``box_tail = 1e-6``
     where not given (its PDF runs along thin filaments the fixed grid smears: BENCHMARKS), with
-    a first-order filter the active set at ``active_threshold = 1e-8`` (0: dense), and with
-    F1 and F2 (alpha dt <= 0.2 at t_p/50) ``dt = t_p/50`` with two RK4 sub-steps, where
-    neither is given (with one its filaments moved with the step: gearpi.defaults.long_step,
-    LONG_STEP_SUBSTEPS_CASE_D); F3 keeps t_p/100; given values are kept."""
+    a first-order filter the active set at ``active_threshold = 1e-8`` (0: dense) and the
+    matched chain, and with F1 and F2 (alpha dt <= 0.2 at t_p/50) ``dt = t_p/50`` with two
+    RK4 sub-steps where neither is given (with one its filaments moved with the step:
+    gearpi.defaults.long_step, LONG_STEP_SUBSTEPS_CASE_D); F3 keeps t_p/100 (its default grid
+    at t_p/50 missed the target in x2); given values are kept."""
     for preset, dt, m in (("F1", 1 / 50, 2), ("F2", 1 / 50, 2), ("F3", PIConfig().dt, 1)):
         d = load_config(PAPER_TOML, ["model.case='D'", f"noise.preset='{preset}'"])
-        assert d.pi.adapt_box is True and d.pi.box_tail == 1e-6
+        assert d.pi.adapt_box is True and d.pi.box_tail == 1e-6 and d.pi.chain == "matched"
         assert d.pi.dt == pytest.approx(dt) and d.pi.substeps == m, preset
         assert d.pi.active_threshold == 1e-8  # the active set (measured with F2: BENCHMARKS)
         assert config_from_dict(tomllib.loads(d.to_toml())) == d

@@ -303,7 +303,7 @@ class PIConfig(_Section):
     #: the step); 1: one RK4 step (issue 17, :mod:`gearpi.model.sde`)
     substeps: Annotated[int, Field(ge=1, le=64)] = 1
     #: how X(dt) sees the filter output over the step: "frozen" (the chain of
-    #: :mod:`gearpi.model.sde`), "bridge" (case C) or "matched" (cases A-C)
+    #: :mod:`gearpi.model.sde`), "bridge" (case C) or "matched" (every case)
     #: (:func:`gearpi.model.sde.chain_factors`)
     chain: Literal["frozen", "bridge", "matched"] = "frozen"
 
@@ -535,10 +535,10 @@ def _phase_case_defaults(data: dict) -> dict:
 
 
 def _forcing_chain_default(data: dict) -> dict:
-    """Cases A and B with a first-order filter, fixed or adaptive stepping: ``[pi] chain``,
+    """Cases A, B and D with a first-order filter, fixed or adaptive stepping: ``[pi] chain``,
     where not given, is :data:`~gearpi.defaults.FORCING_CHAIN` (the matched chain,
-    :func:`gearpi.model.sde.forcing_match_factor`); a new dict (invalid sections are left
-    to the field validation)."""
+    :func:`gearpi.model.sde.forcing_match_factor`, :func:`gearpi.model.sde.
+    phase_match_factors`); a new dict (invalid sections are left to the field validation)."""
     pi = _explicit(data.get("pi", {}))
     if "chain" in pi or pi.get("stepping", "fixed") == "event":
         return data
@@ -546,7 +546,7 @@ def _forcing_chain_default(data: dict) -> dict:
     if sections is None:
         return data  # reported with its key by the field validation
     model, noise, _ = sections
-    if model.case not in ("A", "B"):
+    if model.case not in ("A", "B", "D"):
         return data
     try:
         flt = noise.build()
@@ -612,7 +612,7 @@ class Config(_Section):
     def _derived_defaults(cls, data):
         """``[physical]`` given: its derived values fill ``[model]`` and ``[noise]``; then
         the PI defaults of cases C and D (:func:`_phase_case_defaults`), the matched chain of
-        a first-order filter in cases A and B (:func:`_forcing_chain_default`) and the longer
+        a first-order filter in cases A, B and D (:func:`_forcing_chain_default`) and the longer
         fixed step where it was measured (:func:`_long_step_default`)."""
         if not isinstance(data, dict):
             return data
@@ -649,14 +649,9 @@ class Config(_Section):
         chain = self.pi.chain
         case = self.model.case
         if chain == "bridge" and case != "C":
-            others = "'frozen' or 'matched'" if case in "AB" else "'frozen' only"
             raise ValueError(f"pi.chain = 'bridge' follows case C's load phase; case {case!r} "
-                             f"has pi.chain = {others}")
-        if chain == "matched" and case == "D":
-            raise ValueError("pi.chain = 'matched' is defined in cases A, B (the forcing's "
-                             "spectrum) and C (the load phase); case 'D' has pi.chain = "
-                             "'frozen' only")
-        if chain == "matched" and case in "AB" and self.noise_filter().kind != "first_order":
+                             "has pi.chain = 'frozen' or 'matched'")
+        if chain == "matched" and case in "ABD" and self.noise_filter().kind != "first_order":
             raise ValueError(f"pi.chain = 'matched' in case {case!r} needs a first-order filter "
                              "(it matches the held forcing's low-frequency spectrum, which a "
                              "band-pass second-order filter does not have); use pi.chain = "

@@ -285,16 +285,18 @@ CASE_D_ACTIVE_THRESHOLD = 1e-8
 # LONG_STEP_ALPHA_DT_MAX_SECOND_B),
 # adaptive and event stepping, stationary and first-passage runs (measured at t_p/100: "First
 # passage", "Case A's mean time").
-#: cases A and B with a first-order filter (fixed or adaptive stepping; event stepping has
-#: the frozen chain only): the default ``[pi] chain``, whose held forcing has the model's spectrum
-#: at low frequency (:func:`gearpi.model.sde.forcing_match_factor`). On the linear model
-#: (the chain's exact moments against the SDE's, L1 of x1 / x2 at 10 t_p) F3 at t_p/100:
-#: frozen 9.2e-3 / 9.5e-3, matched 6.5e-6 / 2.6e-4; at t_p/50 3.5e-2 / 3.7e-2 against
-#: 1.2e-4 / 9.4e-4; F2 at t_p/50 1.5e-3 / 1.7e-3 against 4.5e-5 / 2.5e-4. PI on the gear at
-#: 10 t_p against the reference MCS (1e6 paths; its noise 0.0082 / 0.0054 in A, 0.0069 /
-#: 0.0048 in B): A-F3 at t_p/100 frozen 0.0103 / 0.0077, matched at t_p/50 0.0078 / 0.0061;
-#: B-F3 0.0101 / 0.0072 against 0.0079 / 0.0057 (BENCHMARKS.md, "The matched chain of cases
-#: A and B", session 12). Stationary and first-passage runs take it too (one chain for a
+#: cases A, B and D with a first-order filter (fixed or adaptive stepping; event stepping has
+#: the frozen chain only): the default ``[pi] chain``, whose held forcing has the model's
+#: spectrum at low frequency (:func:`gearpi.model.sde.forcing_match_factor`; case D's phase
+#: load: :func:`gearpi.model.sde.phase_match_factors`). On the linear model (the chain's
+#: exact moments against the SDE's, L1 of x1 / x2 at 10 t_p) F3 at t_p/100: frozen 9.2e-3 /
+#: 9.5e-3, matched 6.5e-6 / 2.6e-4; at t_p/50 3.5e-2 / 3.7e-2 against 1.2e-4 / 9.4e-4; F2 at
+#: t_p/50 1.5e-3 / 1.7e-3 against 4.5e-5 / 2.5e-4. PI on the gear at 10 t_p against the
+#: reference MCS (1e6 paths; its noise 0.0082 / 0.0054 in A, 0.0069 / 0.0048 in B, 0.0094 /
+#: 0.0077 in D): A-F3 at t_p/100 frozen 0.0103 / 0.0077, matched at t_p/50 0.0078 / 0.0061;
+#: B-F3 0.0101 / 0.0072 against 0.0079 / 0.0057; D-F3 at t_p/100 0.0126 / 0.0152 frozen,
+#: 0.0110 / 0.0138 matched (BENCHMARKS.md, "The matched chain of cases A and B, and case D
+#: at t_p/50", session 12). Stationary and first-passage runs take it too (one chain for a
 #: problem, whatever is asked of it), though their defaults were measured with the frozen one.
 FORCING_CHAIN = "matched"
 
@@ -326,12 +328,15 @@ LONG_STEP_ALPHA_DT_MAX_SECOND = 0.44
 LONG_STEP_ALPHA_DT_MAX_SECOND_B = 0.2
 #: case D with a first-order filter whose alpha dt at t_p/50 is at most LONG_STEP_ALPHA_DT_MAX
 #: (F1, F2) runs t_p/50 with this many RK4 sub-steps per pullback (``[pi] substeps``): with one,
-#: its thin filaments moved with the step (D-F2 0.0108 / 0.0232 from t_p/100, session 10);
-#: with two, PI against PI at t_p/100 on the same grid, 10 t_p: D-F2 0.0005 / 0.0009, D-F1
-#: 0.0011 / 0.0016 (against the reference MCS, 1e6 paths: D-F1 0.0091 / 0.0053 at t_p/100,
-#: 0.0092 / 0.0057 at t_p/50; its noise 0.0081 / 0.0069), in 0.73x the time (D-F2 141 -> 103 s
-#: on the active set). The error was the backward RK4 step's, not the chain's (F2's chain at
-#: t_p/50: 1.7e-3). BENCHMARKS.md, "Case D at t_p/50 with two RK4 sub-steps (session 12)"
+#: its thin filaments moved with the step (D-F2 0.0108 / 0.0232 from t_p/100, session 10),
+#: the backward RK4 step's error, not the chain's (F2's chain at t_p/50: 1.7e-3). With two and
+#: the matched chain, at the defaults (the x3 rule at t_p/50: D-F1 937 x 683 x 39, D-F2 1169 x
+#: 737 x 19), 10 t_p, PI against PI at t_p/100: D-F1 0.0007 / 0.0010, D-F2 0.0002 / 0.0004;
+#: D-F1 against the reference MCS (1e6 paths) 0.0099 / 0.0059, noise 0.0081 / 0.0069; in
+#: 0.67x and 0.56x the time (191.7 -> 127.5 s, 139.5 -> 77.6 s on the active set). F3 (alpha dt
+#: 0.97) is not given it even with the matched chain: its t_p/50 grid (13 x3 nodes for 15) was
+#: 0.0171 from the reference in x2. BENCHMARKS.md, "The matched chain of cases A and B, and
+#: case D at t_p/50", session 12
 LONG_STEP_SUBSTEPS_CASE_D = 2
 
 
@@ -360,8 +365,8 @@ def long_step(case: str, backlash: bool, flt, t_p: float,
     - case A or B with a first-order filter has ``alpha dt`` at most
       :data:`LONG_STEP_ALPHA_DT_MAX` (:data:`LONG_STEP_ALPHA_DT_MAX_MATCHED` with the matched
       chain);
-    - case D with a first-order filter has it at most :data:`LONG_STEP_ALPHA_DT_MAX` (with
-      :func:`long_step_substeps` sub-steps);
+    - case D with a first-order filter has it at most :data:`LONG_STEP_ALPHA_DT_MAX`, with
+      either chain (with :func:`long_step_substeps` sub-steps);
     - case A with a second-order filter has it at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND`,
       case B at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND_B`;
 
@@ -392,7 +397,7 @@ def long_step(case: str, backlash: bool, flt, t_p: float,
     if flt.kind == "first_order" and case in ("A", "B"):
         bound = LONG_STEP_ALPHA_DT_MAX_MATCHED if chain == "matched" else LONG_STEP_ALPHA_DT_MAX
         return dt if flt.alpha * dt <= bound else None
-    if flt.kind == "first_order" and case == "D":
+    if flt.kind == "first_order" and case == "D":  # either chain: F3 measured short of it
         return dt if flt.alpha * dt <= LONG_STEP_ALPHA_DT_MAX else None
     if flt.kind == "second_order" and case in ("A", "B"):
         bound = LONG_STEP_ALPHA_DT_MAX_SECOND if case == "A" else LONG_STEP_ALPHA_DT_MAX_SECOND_B

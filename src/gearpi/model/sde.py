@@ -179,6 +179,73 @@ def forcing_match_factor(flt, dt: float) -> float:
     return math.sqrt(math.tanh(half) / half) if half > 1e-12 else 1.0
 
 
+def phase_match_factors(flt, lam: float, dt: float) -> tuple[float, float]:
+    """The factors ``(c, a)`` of the matched chain in case D (first-order filter), whose
+    load ``F_m + a F_ah c_h cos(Omega_h t + lambda c F_s)`` holds ``F_s`` over the step.
+
+    The harmonic load's complex envelope ``e^{i lambda F}`` has mean ``e^{-q/2}`` and
+    fluctuations with autocovariance ``e^{-q} (e^{q rho(u)} - 1)``, ``q = lambda^2 sigma^2``,
+    ``rho(u) = e^{-alpha |u|}``; their power at low frequency is
+    ``e^{-q} (2 / alpha) Ein(q)``, ``Ein(q) = sum_n q^n / (n n!)``. Held over steps (``rho =
+    e^{-x}`` from step to step, ``x = alpha dt``), the chain's envelope ``a e^{i lambda c F}``
+    has mean ``a e^{-c^2 q / 2}`` and power ``a^2 e^{-c^2 q} dt sum_n (c^2 q)^n / n!
+    coth(n x / 2)``. ``a = e^{-(1 - c^2) q / 2}`` keeps the mean, and ``c`` (by bisection)
+    makes the powers equal. For small ``q`` the load is linear in ``F`` and ``c`` tends to
+    :func:`forcing_match_factor`'s; ``c -> 1``, ``a -> 1`` as ``x -> 0``.
+
+    Parameters
+    ----------
+    flt : NoiseFilter
+        A first-order filter (:class:`gearpi.model.noise.NoiseFilter`).
+    lam : float
+        The noise intensity ``lambda`` of the phase, eq. (6).
+    dt : float
+        The step (model time; its sign is ignored).
+
+    Returns
+    -------
+    c : float
+        The factor on ``F_s`` in the phase, in (0, 1].
+    a : float
+        The factor on the harmonic load, in (0, 1].
+
+    Raises
+    ------
+    ValueError
+        A filter other than first order.
+    """
+    import math
+
+    c_lin = forcing_match_factor(flt, dt)  # also checks the filter
+    x = flt.alpha * abs(dt)
+    q = lam**2 * float(flt.stationary_covariance()[0, 0])
+    if q < 1e-300 or x < 1e-12:
+        return c_lin, 1.0
+
+    def series(z, weight):
+        total, term, n = 0.0, 1.0, 0
+        while True:
+            n += 1
+            term *= z / n  # z^n / n!
+            inc = term * weight(n)
+            total += inc
+            if abs(inc) <= 1e-17 * abs(total) or n > 500:
+                return total
+
+    model = (2.0 / flt.alpha) * series(q, lambda n: 1.0 / n)
+    dt_abs = abs(dt)
+
+    def excess(c2):  # the chain's power over the model's, less 1 (increasing in c2)
+        return dt_abs * series(c2 * q, lambda n: 1.0 / math.tanh(0.5 * n * x)) / model - 1.0
+
+    lo, hi = 0.0, 1.0  # excess(0) = -1 < 0; excess(1) >= 0 (coth(n x / 2) >= 2 / (n x))
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if excess(mid) < 0.0 else (lo, mid)
+    c2 = 0.5 * (lo + hi)
+    return math.sqrt(c2), math.exp(-0.5 * (1.0 - c2) * q)
+
+
 def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times,
                   case: str = "C"):
     """Per-stage factors ``(c, a)`` (each shaped like ``times``) of a chain: the RK4 stage at
@@ -194,7 +261,9 @@ def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times,
 
     ``"matched"`` in cases A and B (first-order filter; ``F_s`` enters the loading linearly):
     ``a = 1`` and ``c`` = :func:`forcing_match_factor`, which makes the low-frequency
-    spectrum of the held forcing the model's.
+    spectrum of the held forcing the model's; in case D (first-order filter; ``F_s`` in the
+    load's phase) ``(c, a)`` = :func:`phase_match_factors`, the same for the harmonic load's
+    envelope.
 
     The case C chains follow its load phase ``lambda s F_s``:
 
@@ -246,8 +315,7 @@ def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times,
     ------
     ValueError
         An unknown ``kind``; ``"bridge"`` outside case C or with a filter other than first
-        order; ``"matched"`` in case D, or in cases A and B with a filter other than first
-        order.
+        order; ``"matched"`` in cases A, B and D with a filter other than first order.
     """
     import math
 
@@ -261,10 +329,12 @@ def chain_factors(kind: str, flt, lam: float, t_mid: float, dt: float, times,
         raise ValueError(f"chain = {kind!r}: allowed: {', '.join(CHAINS)}")
     if kind == "matched" and case in ("A", "B"):
         return np.full_like(times, forcing_match_factor(flt, dt)), one
+    if kind == "matched" and case == "D":
+        c, a = phase_match_factors(flt, lam, dt)
+        return np.full_like(times, c), np.full_like(times, a)
     if case != "C":
-        raise ValueError(f"chain = {kind!r} in case {case!r}: " + (
-            "'matched' is defined in cases A, B and C" if kind == "matched"
-            else "'bridge' follows case C's load phase"))
+        raise ValueError(f"chain = {kind!r} in case {case!r}: 'bridge' follows case C's "
+                         "load phase")
     P = flt.stationary_covariance()
     o = flt.out
     if kind == "bridge":
