@@ -329,6 +329,15 @@ def test_rkm_matched_chain_is_the_chain(case, m):
     np.testing.assert_allclose(kP, Pc[idx], rtol=0, atol=1e-13)
     _, P1 = chain_moments(linear_cfg(*extra, 'pi.chain="frozen"'), times)
     assert np.abs(P1[idx] - Pc[idx]).max() > 1e-6
+    # with one RK4 step the folded table runs the one-step kernel, bit for bit the same
+    plan, _, _ = make_plan(Problem.from_config(cfg))
+    if m == 1:
+        assert np.all(plan.consts[:, K.C_CHAIN] == 0.0)
+        rng = np.random.default_rng(5)
+        for c in plan.consts[:20]:
+            st = rng.normal(size=6)
+            assert (K.advance_rkm(c, *st[:4], st[4], st[5], plan.gp, plan.lin)
+                    == K.advance_rkm_chain(c, *st[:4], st[4], st[5], plan.gp, plan.lin))
 
 
 def _chain_l1(cfg):

@@ -246,6 +246,8 @@ def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
     _stage_constants(times, gp, c)
     if chain != "frozen" and gp.case in (0, 1):
         _linear_chain_loads(c, m, gp.F_m)
+        if m == 1:  # the factors are in the load columns: the one-step kernel reads them
+            c[:, C_CHAIN] = 0.0
     idx = list(range(nf)) + ([2] if scheme == SCHEME_REFERENCE else [])
     cache = {} if cache is None else cache
 
