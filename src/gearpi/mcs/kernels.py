@@ -39,7 +39,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..model.gear import loading, mesh_stiffness_piece, white_noise_variance
+from ..model.gear import CASES, loading, mesh_stiffness_piece, white_noise_variance
 from ..model.noise import van_loan
 from ..model.sde import rk4_gear_stages
 from .fp_kernels import fp_start, fp_update
@@ -151,7 +151,7 @@ def _chain_columns(c, times, m, gp, flt, chain) -> None:
     for i in range(times.size - 1):
         t, dt = times[i], times[i + 1] - times[i]
         st = substep_stage_times(t, dt, m)[:, [0, 1, 3]]  # (m, 3): t, t + h/2, t + h
-        cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, st, "ABCD"[gp.case])
+        cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, st, CASES[gp.case])
         if m == 1:
             c[i, C_FAC : C_FAC + 3], c[i, C_FAC + 3 : C_FAC + 6] = cf[0], af[0]
         else:

@@ -25,6 +25,8 @@ Z(h1 + h2)`` exactly) and its error is second order: 0.08 % at ``dt = t_p/100``,
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numba as nb
 
 from .gear import backlash, loading, mesh_stiffness_piece
@@ -179,9 +181,12 @@ def forcing_match_factor(flt, dt: float) -> float:
     return math.sqrt(math.tanh(half) / half) if half > 1e-12 else 1.0
 
 
+@lru_cache(maxsize=64)
 def phase_match_factors(flt, lam: float, dt: float) -> tuple[float, float]:
     """The factors ``(c, a)`` of the matched chain in case D (first-order filter), whose
     load ``F_m + a F_ah c_h cos(Omega_h t + lambda c F_s)`` holds ``F_s`` over the step.
+    Cached on its arguments (the frozen filter, ``lambda``, the step): PI asks for them twice
+    a step and MCS once a step, with the same few step lengths (0.2 ms a bisection).
 
     The harmonic load's complex envelope ``e^{i lambda F}`` has mean ``e^{-q/2}`` and
     fluctuations with autocovariance ``e^{-q} (e^{q rho(u)} - 1)``, ``q = lambda^2 sigma^2``,

@@ -53,7 +53,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..model.gear import backlash, backlash_region, loading, mesh_stiffness_piece
+from ..model.gear import CASES, backlash, backlash_region, loading, mesh_stiffness_piece
 from ..model.sde import gear_rk4_step, rk4_gear_stages
 from .spline import PAD, spline_cells, spline_gather
 
@@ -719,6 +719,6 @@ def step_constants(t: float, dt: float, fs: np.ndarray, gp, substeps: int = 1,
     for t0, h in ((t + dt, -dt), (t, dt)):
         times = substep_stage_times(t0, h, substeps).ravel()
         cf, af = chain_factors(chain, flt, gp.lam, t + 0.5 * dt, dt, times,
-                               "ABCD"[gp.case])
+                               CASES[gp.case])
         out += stage_constants_chain(t0, h, fs, gp, substeps, cf, af, chain != "frozen")
     return tuple(out)  # m = 1 with factors: (S, 4), the one-step kernels take them as they are
