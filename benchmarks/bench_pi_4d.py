@@ -1,14 +1,15 @@
 """PI against Monte Carlo for the second-order filter presets (4D) and white noise (2D), 10 t_p.
 
     .venv/bin/python benchmarks/bench_pi_4d.py [--presets F_alpha1,...,F_beta3,white]
-        [--grid 81,61,25,25] [--case A] [--samples 1000000] [--mcs-dt 0.0025] [--end 10]
+        [--grid 81,61,25,25 | default] [--case A] [--samples 1000000] [--mcs-dt 0.0025] [--end 10]
         [--set section.key=value ...] [--cache DIR] [--json out.json]
 
 Issue 5: case A with the second-order presets F_alpha1-3 (same width, PSD peaks at 0.5, 1,
 1.5) and F_beta1-3 (same peak, widths differ) of ``gearpi.model.presets``, and the 2D white
 noise system (``white``: ``noise.kind = "white"``, unit white noise), paper parameters
 otherwise (``examples/paper.toml``). Per preset: the PI run on ``--grid`` (x1 in [-2, 3.5],
-x2 in [-2, 2], the filter axes +-5 stationary std), an MCS ``"reference"`` run of
+x2 in [-2, 2], the filter axes +-5 stationary std; ``--grid default``: gearpi's default grid
+and box), an MCS ``"reference"`` run of
 ``--samples`` paths at ``--mcs-dt`` (t_p) on the same grid (histogram bins centred on the
 nodes) and the distances of ``bench_pi_vs_mcs.distances`` at the end: L1 of the x1 and x2
 marginals (PI node values, and PI bin averages), and the L1 the MCS sampling noise alone gives
@@ -65,7 +66,9 @@ def main() -> None:
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--presets", default=SECOND_ORDER + ",white")
-    ap.add_argument("--grid", default="81,61,25,25", help="nodes of x1, x2, x3, x4")
+    ap.add_argument("--grid", default="81,61,25,25",
+                    help="nodes of x1, x2, x3, x4 on the fixed box, or 'default' (gearpi's "
+                         "default grid)")
     ap.add_argument("--case", default="A")
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--mcs-dt", type=float, default=0.0025, help="reference dt in t_p")
@@ -75,7 +78,7 @@ def main() -> None:
                     help="folder of results by config hash (reused when the config matches)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
-    n = [int(v) for v in args.grid.split(",")]
+    n = None if args.grid == "default" else [int(v) for v in args.grid.split(",")]
     rows = []
     print(f"load average at start: {os.getloadavg()[0]:.1f}; PI overrides {args.set}\n",
           flush=True)
@@ -83,9 +86,10 @@ def main() -> None:
           "L1 x2 (bin avg) | MCS noise x1 | MCS noise x2 | <= 0.02 |", flush=True)
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|", flush=True)
     for preset in args.presets.split(","):
-        nn = n[:2] if preset == "white" else n
+        nn = None if n is None else n[:2] if preset == "white" else n
+        grid = [] if nn is None else grid_overrides(preset, nn)
         base = [f"model.case={args.case!r}", *noise_overrides(preset),
-                *grid_overrides(preset, nn), f"time.end={args.end}",
+                *grid, f"time.end={args.end}",
                 f"mcs.n_samples={args.samples}", "mcs.scheme='reference'",
                 f"mcs.dt={args.mcs_dt}"]
         mc, t_mc, _ = cached_solve(load_config(ROOT / "examples" / "paper.toml", base),
@@ -97,7 +101,8 @@ def main() -> None:
                **distances(pi, mc, args.samples)}
         ok = max(row["l1_x1"], row["l1_x2"]) <= TARGET_L1
         rows.append(row)
-        print(f"| {args.case} | {preset} | {' x '.join(map(str, nn))} | {t_pi:.1f} | "
+        shape = pi.attrs["grid_shape"]
+        print(f"| {args.case} | {preset} | {' x '.join(map(str, shape))} | {t_pi:.1f} | "
               f"{c_pi:.1f} | {t_mc:.1f} | {distance_cells(row)} | "
               f"{'yes' if ok else '**no**'} |", flush=True)
     print(f"\nload average at end: {os.getloadavg()[0]:.1f}", flush=True)

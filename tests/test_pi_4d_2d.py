@@ -44,6 +44,40 @@ def test_banded_filter_kernel_is_the_dense_kernel(h_periods):
     assert np.abs(dst - ref).max() <= 1e-13 * np.abs(ref).max()
     assert np.abs(k.matvec(src[:, 0]) - ref[:, 0]).max() <= 1e-13 * np.abs(ref[:, 0]).max()
     assert k.W <= (5 if h_periods == 0.01 else 13) < z3.size  # measured 5 and 13
+    # on listed columns only (the active set's, in runs and gaps): the same values there, the
+    # rest of dst untouched
+    cols = np.flatnonzero((np.arange(300) // 40) % 3 != 1).astype(np.int64)
+    part = np.full_like(src, np.nan)
+    k.apply(src, part, cols)
+    assert np.abs(part[:, cols] - dst[:, cols]).max() <= 1e-13 * np.abs(ref).max()
+    assert np.isnan(np.delete(part, cols, axis=1)).all()
+
+
+def test_filter_kernel_conserves_the_stationary_mass_but_its_outflow():
+    """The second-order filter's kernel on its default 25 x 25 grid (+-5 stationary std)
+    applied to the filter's own stationary density loses only what the true transition
+    carries out through the faces. That outflow, measured with this kernel converged on 37 and
+    49 nodes, is 7.4-7.7e-7 of the mass a step for F_alpha3 at t_p/50 (5.2-5.3e-7 at t_p/100);
+    with too few quadrature pieces along a direction of Q just too wide for Gauss-Hermite the
+    kernel lost 5.0e-6 a step there (0.0024 over 10 t_p, booked as ``loss_x3x4``). The bound
+    1e-6 is 1.3x the outflow; the 25-node value is within 10 % of the 37-node one at t_p/100
+    (measured 6 %)."""
+    from gearpi.model.presets import filter_preset
+    from gearpi.pi.kernel2d import BandedKernel2D, _trapezoid
+
+    flt = filter_preset("F_alpha3")
+    C = flt.stationary_covariance()
+    half = 5 * np.sqrt(np.diag(C))
+    losses = {}
+    for n, div in ((25, 50), (25, 100), (37, 100)):
+        z3, z4 = np.linspace(-half[0], half[0], n), np.linspace(-half[1], half[1], n)
+        w = np.outer(_trapezoid(z3), _trapezoid(z4)).ravel()
+        Z = np.stack(np.meshgrid(z3, z4, indexing="ij"), -1).reshape(-1, 2)
+        p = np.exp(-0.5 * np.einsum("ni,ij,nj->n", Z, np.linalg.inv(C), Z))
+        q = BandedKernel2D.build(z3, z4, *flt.transition(TP / div)).matvec(p)
+        losses[n, div] = (w @ p - w @ q) / (w @ p)
+    assert 0.0 < losses[25, 50] <= 1e-6
+    assert losses[25, 100] == pytest.approx(losses[37, 100], rel=0.1)
 
 
 def sampling_l1_sd(p_hat, n_samples: int, x) -> float:

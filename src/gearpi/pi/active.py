@@ -31,8 +31,10 @@ is exactly 0. Every operator then works on the masked tiles only:
 - ``Z`` (the filter kernel): first order, per (x1, x2) tile, the kernel's columns of the
   slices active on the tile and its rows they reach (entries above :data:`KERNEL_CUT` of
   the largest), one small product each (:func:`z_tiles`): the mask stays per slice;
-  second order (4D), on the (i1, i2) columns of the tiles active in any slice, gathered
-  into one (S, n_columns) product; white noise (2D), on the x1 rows of the active tiles;
+  second order (4D), on the (i1, i2) columns of the tiles active in any slice, in place
+  (tasks of 128 of those columns, each gathered into a contiguous tile:
+  :func:`gearpi.pi.kernel2d.band_product`); white noise (2D), on the x1 rows of the active
+  tiles;
 - clipping, tile masses and marginals run over the masked tiles only.
 
 Dense storage, active-set compute: memory is that of the dense engine (under 2 GiB for the
@@ -953,17 +955,16 @@ class ActiveSet:
                     eng.red.w["x1"], eng.red.w["x2"], tsm)
             sm = tsm.sum(axis=(1, 2))
             losses = {"x3_lo": float(k.lo @ sm), "x3_hi": float(k.hi @ sm)}
-        else:  # 4D: the columns active in any slice, gathered
+        else:  # 4D: the columns active in any slice, in place
             cols = self.pm.any(axis=0)
             node = np.repeat(np.repeat(cols, TILE, 0), TILE, 1)[:self.n1, :self.n2]
             idx = np.flatnonzero(node)
-            src = np.take(eng.p.reshape(S, -1), idx, axis=1)
-            dst = np.empty_like(src)
-            losses = eng.zop.apply(t, h, src[:, None, :], dst[:, None, :],
-                                   src @ eng.red.w12[idx])
             new = np.broadcast_to(cols[None], self.pm.shape).copy()
             scale_tiles(eng.q, self.none, self.qm & ~new, 0.0)
-            eng.q.reshape(S, -1)[:, idx] = dst
+            # p is 0 outside the active columns: its slice masses over their flat range
+            part = slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0)
+            sm = eng.p.reshape(S, -1)[:, part] @ eng.red.w12[part]
+            losses = eng.zop.apply(t, h, eng.p, eng.q, sm, idx.astype(np.int64))
         self.pm, self.qm = new, self.pm
         return losses
 

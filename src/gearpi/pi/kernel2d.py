@@ -14,7 +14,9 @@ Gaussian:
 ``Q = L L^T``, ``xi ~ N(0, I)``. ``L = V diag(sigma)`` from the eigen-decomposition of Q: for
 small h, Q is nearly singular (the G direction gets variance ~h^3), so the narrow direction
 takes a few Gauss-Hermite points and the wide one Gauss-Legendre points on pieces no longer
-than a fraction of the spacing (the integrand is piecewise cubic). The quadrature stops at
+than a fraction of the spacing (the integrand is piecewise cubic) nor than one standard
+deviation of ``xi`` (the Gaussian weight; a narrow direction too wide for Gauss-Hermite takes
+the same pieces). The quadrature stops at
 ``XI_MAX`` standard deviations, so ``G`` is exactly zero beyond a band.
 
 **Applying it.** ``K = G (M3^-1 (x) M4^-1)`` (:func:`gaussian_kernel_2d`) is dense, since
@@ -59,6 +61,11 @@ from .spline import band_factors, collocation_matrix
 #: wide axis; the wide axis is cut at +-XI_MAX standard deviations in pieces mapping to at most
 #: PIECE_FRACTION of the finer grid spacing
 GH_POINTS, GL_POINTS, XI_MAX, PIECE_FRACTION = 7, 6, 7.0, 0.5
+#: ... and at least this many pieces per standard deviation of xi, so that the Gaussian
+#: weight itself is resolved (with 4 pieces over +-7 std, a direction of Q just too wide for
+#: Gauss-Hermite lost 3-4e-6 of the mass a step in the interior, F_alpha3 at t_p/50 on 25 x 25
+#: filter nodes: 0.0024 over 10 t_p; with 2 per std, 4e-12; tests/test_pi_4d_2d.py)
+PIECES_PER_STD = 1.0
 #: (x1, x2) nodes per thread task of eq. (2): the task's (n3 n4, COLUMN_TILE) tile (625 x 128
 #: doubles = 640 KiB on a 25 x 25 filter grid) stays in L2 through the solve and the products
 #: (measured under load: 64 and 128 best, 256 and 512 ~20 % slower)
@@ -67,7 +74,8 @@ COLUMN_TILE = 128
 
 def _quadrature_xi(sig_wide: float, span: float, h: float):
     """Nodes/weights of E over xi ~ N(0, 1) along the wide axis (GL on pieces)."""
-    pieces = max(4, math.ceil(2 * XI_MAX * sig_wide * span / (PIECE_FRACTION * h)))
+    pieces = max(math.ceil(2 * XI_MAX * PIECES_PER_STD),
+                 math.ceil(2 * XI_MAX * sig_wide * span / (PIECE_FRACTION * h)))
     x, w = np.polynomial.legendre.leggauss(GL_POINTS)
     edges = np.linspace(-XI_MAX, XI_MAX, pieces + 1)
     mid, half = 0.5 * (edges[1:] + edges[:-1]), 0.5 * np.diff(edges)
@@ -197,8 +205,10 @@ class BandedKernel2D:
         Gb = G @ np.linalg.inv(collocation_matrix(n4)).T  # (I (x) M4^-1) along x4
         return cls(np.ascontiguousarray(Gb.reshape(n3, n4, n3 * n4)))
 
-    def apply(self, src2: np.ndarray, dst2: np.ndarray) -> None:
-        """``dst2 = K src2`` for node values ``src2`` ((n3 n4), m) (eq. 2).
+    def apply(self, src2: np.ndarray, dst2: np.ndarray,
+              columns: np.ndarray | None = None) -> None:
+        """``dst2 = K src2`` for node values ``src2`` ((n3 n4), m) (eq. 2), on every column
+        or on the listed ``columns`` only (the others of ``dst2`` are left as they are).
 
         Parameters
         ----------
@@ -206,9 +216,14 @@ class BandedKernel2D:
             Shape (n3 n4, m), node values on the filter plane (``z4`` fastest), one column
             per (x1, x2) node.
         dst2 : numpy.ndarray
-            Shape (n3 n4, m), overwritten with the result.
+            Shape (n3 n4, m), overwritten with the result (on ``columns``).
+        columns : numpy.ndarray or None
+            Shape (k,), int64, increasing column indices (the active set's columns,
+            :meth:`gearpi.pi.active.ActiveSet.z_step`); None: all ``m``.
         """
-        band_product(self.f3, self.A, self.lo, src2, dst2, self.n3, self.n4)
+        if columns is None:
+            columns = np.arange(src2.shape[1], dtype=np.int64)
+        band_product(self.f3, self.A, self.lo, src2, dst2, self.n3, self.n4, columns)
 
     def matvec(self, v: np.ndarray) -> np.ndarray:
         """``K v`` for one vector ``v`` (n3 n4,) (dense, for the mass bookkeeping).
@@ -258,10 +273,12 @@ def _solve_strided(f, c, first, stride, n, w):
 
 
 @nb.njit(cache=True, parallel=True)
-def band_product(f3, A, lo, src, dst, n3, n4):
-    """Eq. (2) on ``src`` -> ``dst`` ((n3 n4), m): per tile of :data:`COLUMN_TILE` columns
-    (a thread each) copy the tile, solve the x3 collocation system in place, then one small
-    product ``A[i3] @ tile[lo[i3] n4 : (lo[i3] + W) n4]`` per target row ``i3``.
+def band_product(f3, A, lo, src, dst, n3, n4, columns):
+    """Eq. (2) on the ``columns`` of ``src`` -> ``dst`` ((n3 n4), m): per task of
+    :data:`COLUMN_TILE` listed columns (a thread each) gather them into a contiguous tile,
+    solve the x3 collocation system in place, then one small product ``A[i3] @ tile[lo[i3] n4
+    : (lo[i3] + W) n4]`` per target row ``i3``, scattered back to the same columns of ``dst``.
+    The tasks are independent, so the result does not depend on the thread count.
 
     Parameters
     ----------
@@ -275,22 +292,32 @@ def band_product(f3, A, lo, src, dst, n3, n4):
     src : numpy.ndarray
         Shape (n3 n4, m), node values, ``z4`` fastest.
     dst : numpy.ndarray
-        Shape (n3 n4, m), overwritten with the result.
+        Shape (n3 n4, m), overwritten with the result on ``columns``.
     n3, n4 : int
         Nodes along x3 and x4.
+    columns : numpy.ndarray
+        Shape (k,), int64, the columns to compute (all: ``arange(m)``).
     """
-    S, m = src.shape
+    S = src.shape[0]
     Wn = A.shape[2]
-    n_tiles = (m + COLUMN_TILE - 1) // COLUMN_TILE
-    for t in nb.prange(n_tiles):
+    k = columns.size
+    n_tasks = (k + COLUMN_TILE - 1) // COLUMN_TILE
+    for t in nb.prange(n_tasks):
         j0 = t * COLUMN_TILE
-        j1 = min(m, j0 + COLUMN_TILE)
-        c = np.ascontiguousarray(src[:, j0:j1])
+        w = min(k, j0 + COLUMN_TILE) - j0
+        c = np.empty((S, w))
+        for r in range(S):
+            for j in range(w):
+                c[r, j] = src[r, columns[j0 + j]]
         for i4 in range(n4):
-            _solve_strided(f3, c, i4, n4, n3, j1 - j0)
+            _solve_strided(f3, c, i4, n4, n3, w)
         for i3 in range(n3):
             a = lo[i3] * n4
-            dst[i3 * n4:(i3 + 1) * n4, j0:j1] = np.dot(A[i3], c[a:a + Wn])
+            out = np.dot(A[i3], c[a:a + Wn])
+            for r in range(n4):
+                row = i3 * n4 + r
+                for j in range(w):
+                    dst[row, columns[j0 + j]] = out[r, j]
 
 
 class SecondOrderZ:
@@ -339,8 +366,9 @@ class SecondOrderZ:
             k = self._kernels[key] = BandedKernel2D(Gb)
         return k
 
-    def apply(self, t, h, src, dst, slice_mass):
-        """``dst = Z(h) src`` on the slices (eq. 2).
+    def apply(self, t, h, src, dst, slice_mass, columns=None):
+        """``dst = Z(h) src`` on the slices (eq. 2), on every (x1, x2) node or on the listed
+        ``columns`` only.
 
         Parameters
         ----------
@@ -354,6 +382,9 @@ class SecondOrderZ:
             Shape (S, n1, n2), overwritten with the result.
         slice_mass : numpy.ndarray
             Shape (S,), the (x1, x2) mass of each slice of ``src``.
+        columns : numpy.ndarray or None
+            Shape (k,), int64, increasing flat (i1, i2) indices to compute (the active set's;
+            ``dst`` is left as it is elsewhere); None: all.
 
         Returns
         -------
@@ -362,7 +393,7 @@ class SecondOrderZ:
         """
         k = self.kernel(h)
         S = src.shape[0]
-        k.apply(src.reshape(S, -1), dst.reshape(S, -1))
+        k.apply(src.reshape(S, -1), dst.reshape(S, -1), columns)
         moved = float(self.w @ k.matvec(slice_mass))
         return {"x3x4": float(self.w @ slice_mass) - moved}
 
