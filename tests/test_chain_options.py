@@ -447,3 +447,36 @@ def test_pi_chain_stage_constants(case, chain):
     for s, f in enumerate(fs):
         want = [gp.F_m + a[j] * (loading(st[j], c[j] * f, gp) - gp.F_m) for j in range(8)]
         np.testing.assert_allclose(Lf[s], want, rtol=1e-14, atol=1e-14)
+
+
+def test_case_c_graded_schedule_keeps_the_phase_bound_at_fewer_steps():
+    """Case C's graded step (``[pi] graded``, its default with the matched chain): every step
+    keeps the chain's phase error per step, ``lambda t sqrt(2 Q_dt)`` at the step's end, within
+    the matched chain's bound (a grading by the interval's start would break it at each
+    interval's end); the steps are whole fractions ``t_p / n`` (n a multiple of 100, at most
+    t_p/100), never lengthen through the run, hit every breakpoint, and number fewer than the
+    ungraded step of the end's rule needs (F3 to 10 t_p: 1850 against 4000). MCS ``rkm``, PI's
+    chain, takes the same steps; the reference scheme is not graded."""
+    from gearpi.defaults import CASE_C_PHASE_MAX_MATCHED, case_c_phase_per_step
+    from gearpi.mcs.engine import step_times_for
+    from gearpi.schedule import breakpoints
+
+    cfg = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'"])
+    pr = Problem.from_config(cfg)
+    ts = fixed_schedule(pr)
+    dt = np.diff(ts)
+    lam = pr.gear.params().lam
+    phase = [case_c_phase_per_step(pr.noise, lam, t, h) for t, h in zip(ts[1:], dt, strict=True)]
+    assert max(phase) <= CASE_C_PHASE_MAX_MATCHED
+    n = pr.t_p / dt
+    assert np.allclose(n, np.round(n / 100) * 100, rtol=1e-9) and n.min() >= 100 - 1e-9
+    assert np.all(np.diff(dt) <= 1e-12)  # the steps never lengthen
+    assert np.isin(breakpoints(pr), ts).all()
+    ungraded = fixed_schedule(Problem.from_config(
+        load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'", "pi.graded=false"])))
+    assert (dt.size, ungraded.size - 1) == (1850, 4000)
+    rkm = Problem.from_config(load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'",
+                                                       "mcs.scheme='rkm'"]))
+    assert np.array_equal(step_times_for(rkm)[0], ts)
+    ref_times = step_times_for(pr)[0]  # the reference scheme: uniform steps of mcs.dt
+    assert np.allclose(np.diff(ref_times), pr.mcs.dt, rtol=0.02)

@@ -203,21 +203,27 @@ def test_case_c_steps_follow_the_phase_rule():
 
 
 def test_case_c_gets_its_pi_defaults_where_not_given():
-    """Case C with a filter and a numeric end: ``[pi] dt``, ``adapt_box`` and ``box_tail`` not
-    given take case C's defaults (and are stored in the result's TOML); given ones are kept;
-    other cases, white noise and ``end = "stationary"`` keep the general defaults."""
+    """Case C with a filter and a numeric end: ``[pi] dt``, ``graded``, ``adapt_box`` and
+    ``box_tail`` not given take case C's defaults (and are stored in the result's TOML): the
+    matched chain's graded step, t_p/100 at the longest; ungraded (or with the frozen chain)
+    the phase rule's step at the end; given ones are kept (a given dt is not graded); other
+    cases, white noise and ``end = "stationary"`` keep the general defaults."""
     c3 = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'"])
-    assert c3.pi.dt == pytest.approx(1 / 400) and c3.pi.adapt_box is True
-    assert c3.pi.chain == "matched"
+    assert c3.pi.dt == pytest.approx(1 / 100) and c3.pi.graded is True
+    assert c3.pi.adapt_box is True and c3.pi.chain == "matched"
+    ungraded = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'",
+                                        "pi.graded=false"])
+    assert ungraded.pi.dt == pytest.approx(1 / 400) and ungraded.pi.graded is False
     frozen = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'",
                                       "pi.chain='frozen'"])
-    assert frozen.pi.dt == pytest.approx(1 / 2000)
+    assert frozen.pi.dt == pytest.approx(1 / 2000) and not frozen.pi.graded
     assert c3.pi.box_tail == 1e-6
     again = config_from_dict(tomllib.loads(c3.to_toml()))
     assert again == c3
     kept = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'", "pi.dt=0.01",
                                     "pi.adapt_box=false", "pi.box_tail=1e-9"])
     assert kept.pi.dt == 0.01 and kept.pi.adapt_box is False and kept.pi.box_tail == 1e-9
+    assert not kept.pi.graded and "graded" not in kept.to_toml()
     in_time = load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F2'", "time.unit='time'",
                                        f"time.end={10 * 2 * math.pi / 0.65}"])
     assert in_time.pi.dt == pytest.approx(2 * math.pi / 0.65 / 100)  # matched chain
@@ -230,6 +236,13 @@ def test_case_c_gets_its_pi_defaults_where_not_given():
         cfg = load_config(PAPER_TOML, other)
         assert cfg.pi.dt == PIConfig().dt and cfg.pi.adapt_box is False, other
         assert cfg.pi.box_tail == Config().pi.box_tail, other
+        assert not cfg.pi.graded, other
+    for bad in (["model.case='A'", "pi.graded=true"],
+                ["model.case='C'", "pi.graded=true", "pi.stepping='adaptive'"],
+                ["model.case='B'", "noise.preset='none'", "noise.kind='white'",
+                 "pi.graded=true"]):
+        with pytest.raises(ConfigError, match="pi.graded"):
+            load_config(PAPER_TOML, bad)
 
 
 def test_slow_first_order_filter_gets_the_long_step_where_not_given():
@@ -340,3 +353,24 @@ def test_case_d_gets_the_adaptive_box_where_not_given():
     assert kept.pi.adapt_box is False and kept.pi.box_tail == 1e-9
     one = load_config(PAPER_TOML, ["model.case='D'", "pi.box_tail=1e-8"])
     assert one.pi.adapt_box is True and one.pi.box_tail == 1e-8
+
+
+def test_second_order_filter_gets_the_active_set_in_cases_a_and_b():
+    """A second-order filter (4D) in case A or B with a numeric end: ``active_threshold =
+    1e-8`` where not given (measured 1.17-1.26x faster at the dense engine's answer to 5e-8:
+    gearpi.defaults.SECOND_ORDER_ACTIVE_THRESHOLD), stored in the TOML; a given one is kept
+    (0: dense); first-order filters in A and B, white noise, cases C and D in 4D and a
+    stationary end keep the dense engine."""
+    for case in "AB":
+        for preset in ("F_alpha1", "F_alpha3", "F_beta1"):
+            cfg = load_config(PAPER_TOML, [f"model.case='{case}'", f"noise.preset={preset!r}"])
+            assert cfg.pi.active_threshold == 1e-8, (case, preset)
+            assert config_from_dict(tomllib.loads(cfg.to_toml())) == cfg
+    dense = load_config(PAPER_TOML, ["noise.preset='F_alpha2'", "pi.active_threshold=0.0"])
+    assert dense.pi.active_threshold == 0.0
+    for other in (["noise.preset='F2'"], ["model.case='B'", "noise.preset='F3'"],
+                  ["noise.preset='none'", "noise.kind='white'"],
+                  ["model.case='C'", "noise.preset='F_alpha2'"],
+                  ["model.case='D'", "noise.preset='F_alpha2'"],
+                  ["noise.preset='F_alpha2'", "time.end='stationary'"]):
+        assert load_config(PAPER_TOML, other).pi.active_threshold is None, other

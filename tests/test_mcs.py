@@ -367,8 +367,9 @@ def test_memory_does_not_grow_with_n_samples():
 
 
 def test_reference_sub_step_default_is_pi_dt_over_10_within_t_p_over_1000_and_4000():
-    """The reference scheme's default sub-step: PI dt / 10, but no finer than t_p / 4000 (case
-    C's default PI step for F3 at 10 t_p is t_p/2000) and no coarser than t_p / 1000 (PI's
+    """The reference scheme's default sub-step: PI's finest step / 10 (case C's graded step:
+    the one at the end, t_p/400 for F3 at 10 t_p), but no finer than t_p / 4000 (the frozen
+    chain's case C step for F3 is t_p/2000) and no coarser than t_p / 1000 (PI's
     default t_p/50 for F1, F2 or a coarse PI step leave the reference where it was measured
     converged); ``[mcs] dt`` overrides them."""
     from gearpi.defaults import REFERENCE_MAX_STEPS
@@ -378,6 +379,9 @@ def test_reference_sub_step_default_is_pi_dt_over_10_within_t_p_over_1000_and_40
     for sets, want in (([], t_p / 1000), (["pi.dt=0.05"], t_p / 1000),
                        (["noise.preset='F3'", "pi.dt=0.005"], t_p / 2000),
                        (["model.case='C'", "noise.preset='F3'"], t_p / REFERENCE_MAX_STEPS),
+                       (["model.case='C'", "noise.preset='F3'", "pi.chain='frozen'"],
+                        t_p / REFERENCE_MAX_STEPS),
+                       (["model.case='C'", "noise.preset='F3'", "time.end=2"], t_p / 1000),
                        (["model.case='C'", "noise.preset='F3'", "mcs.dt=0.0001"], t_p / 10000)):
         problem = Problem.from_config(load_config(PAPER_TOML, sets))
         _, dt = step_times_for(problem)

@@ -29,9 +29,11 @@ from pydantic import (
 
 from .defaults import (
     CASE_C_CHAIN,
-    CASE_D_ACTIVE_THRESHOLD,
+    CASE_C_GRADED,
+    CASE_C_STEP_DIVISOR,
     FORCING_CHAIN,
     PHASE_CASE_PI_DEFAULTS,
+    active_threshold_default,
     case_c_phase_max,
     case_c_steps_per_period,
     long_step,
@@ -306,6 +308,10 @@ class PIConfig(_Section):
     #: :mod:`gearpi.model.sde`), "bridge" (case C) or "matched" (every case)
     #: (:func:`gearpi.model.sde.chain_factors`)
     chain: Literal["frozen", "bridge", "matched"] = "frozen"
+    #: case C, fixed or event stepping: the step shortens through the run as the load phase
+    #: asks, ``dt`` the longest (:func:`gearpi.defaults.case_c_graded_step`); case C's
+    #: default where ``dt`` is not given. None (left out of the stored config) is false
+    graded: bool | None = None
 
     @model_validator(mode="after")
     def _dts(self):
@@ -496,19 +502,29 @@ def _run_sections(data: dict):
         return None
 
 
+def _numeric_end_sections(data: dict):
+    """:func:`_run_sections` of a run with a numeric ``[time] end``; None for an invalid
+    section (the field validation then reports it with its key) or a stationary end."""
+    sections = _run_sections(data)
+    if sections is None or sections[2].stationary:
+        return None
+    return sections
+
+
 def _phase_case_defaults(data: dict) -> dict:
     """Cases C and D with a filter and a numeric ``[time] end``: ``[pi] adapt_box`` and
     ``box_tail`` (and in case C ``chain`` and ``dt``), where not given, get the rules measured
     for them (a new dict; invalid sections are left to the field validation): case C's
-    ``chain = "matched"`` (:data:`~gearpi.defaults.CASE_C_CHAIN`) and ``dt = t_p / n`` with
-    ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period` under the chain's phase bound
-    (:func:`~gearpi.defaults.case_c_phase_max`); case D with a first-order filter
-    ``active_threshold`` (:data:`~gearpi.defaults.CASE_D_ACTIVE_THRESHOLD`); and
+    ``chain = "matched"`` (:data:`~gearpi.defaults.CASE_C_CHAIN`); with it, where ``dt`` is
+    not given and the stepping is not adaptive, the graded step (``graded = true``,
+    :data:`~gearpi.defaults.CASE_C_GRADED`, ``dt = t_p / 100`` the longest); otherwise ``dt =
+    t_p / n`` with ``n`` from :func:`~gearpi.defaults.case_c_steps_per_period` at the end under
+    the chain's phase bound (:func:`~gearpi.defaults.case_c_phase_max`); and
     :data:`~gearpi.defaults.PHASE_CASE_PI_DEFAULTS` (the measurements: docs/methods.md,
     "Cases C and D: defaults of their own").
     """
     pi = _explicit(data.get("pi", {}))
-    if all(k in pi for k in ("dt", "chain", "active_threshold", *PHASE_CASE_PI_DEFAULTS)):
+    if all(k in pi for k in ("dt", "chain", "graded", *PHASE_CASE_PI_DEFAULTS)):
         return data
     sections = _run_sections(data)
     if sections is None:
@@ -524,14 +540,40 @@ def _phase_case_defaults(data: dict) -> dict:
         save = time.save if time.save is not None else [time.end]
         t_end = max([time.end, *save]) * scale
         pi.setdefault("chain", CASE_C_CHAIN)
-        n = case_c_steps_per_period(flt, gear.params().lam, t_p, t_end,
-                                    case_c_phase_max(pi["chain"]))
+        if ("dt" not in pi and pi.get("stepping", "fixed") != "adaptive"
+                and pi["chain"] == "matched"):  # measured with the matched chain
+            pi.setdefault("graded", CASE_C_GRADED)
+        if pi.get("graded", False):  # dt is the longest step, the phase rule shortens it
+            n = CASE_C_STEP_DIVISOR
+        else:
+            n = case_c_steps_per_period(flt, gear.params().lam, t_p, t_end,
+                                        case_c_phase_max(pi["chain"]))
         pi.setdefault("dt", t_p / n / scale)
     for key, value in PHASE_CASE_PI_DEFAULTS.items():
         pi.setdefault(key, value)
-    if model.case == "D" and flt.n_states == 1:
-        pi.setdefault("active_threshold", CASE_D_ACTIVE_THRESHOLD)
     return {**data, "pi": pi}
+
+
+def _active_set_default(data: dict) -> dict:
+    """A numeric ``[time] end`` without ``[pi] active_threshold``: the active set's threshold
+    where it was measured faster than the dense engine at the same answer
+    (:func:`~gearpi.defaults.active_threshold_default`: a first-order filter in case D, a
+    second-order one in cases A and B); a new dict (invalid sections are left to the field
+    validation)."""
+    pi = _explicit(data.get("pi", {}))
+    if "active_threshold" in pi:
+        return data
+    sections = _numeric_end_sections(data)
+    if sections is None:
+        return data
+    model, noise, _ = sections
+    try:
+        threshold = active_threshold_default(model.case, noise.build())
+    except ValueError:
+        return data  # reported with its key by the field validation
+    if threshold is None:
+        return data
+    return {**data, "pi": {**pi, "active_threshold": threshold}}
 
 
 def _forcing_chain_default(data: dict) -> dict:
@@ -570,12 +612,10 @@ def _long_step_default(data: dict) -> dict:
     if ("dt" in pi or pi.get("stepping", "fixed") != "fixed"
             or data.get("first_passage") is not None):
         return data
-    sections = _run_sections(data)
+    sections = _numeric_end_sections(data)
     if sections is None:
-        return data  # reported with its key by the field validation
-    model, noise, time = sections
-    if time.stationary:
         return data
+    model, noise, time = sections
     try:
         gear, flt = model.build(), noise.build()
     except ValueError:
@@ -613,7 +653,8 @@ class Config(_Section):
         """``[physical]`` given: its derived values fill ``[model]`` and ``[noise]``; then
         the PI defaults of cases C and D (:func:`_phase_case_defaults`), the matched chain of
         a first-order filter in cases A, B and D (:func:`_forcing_chain_default`) and the longer
-        fixed step where it was measured (:func:`_long_step_default`)."""
+        fixed step where it was measured (:func:`_long_step_default`), and the active set
+        where it was measured faster (:func:`_active_set_default`)."""
         if not isinstance(data, dict):
             return data
         raw = data.get("physical")
@@ -624,7 +665,8 @@ class Config(_Section):
             except ValidationError:
                 return data  # reported with its key by the field validation
             data = _fill_from_physical(data, phys)
-        return _long_step_default(_forcing_chain_default(_phase_case_defaults(data)))
+        return _active_set_default(_long_step_default(_forcing_chain_default(
+            _phase_case_defaults(data))))
 
     @model_validator(mode="after")
     def _compatible(self):
@@ -660,6 +702,11 @@ class Config(_Section):
             raise ValueError("pi.chain = 'bridge' needs a first-order filter (its conditional "
                              "law given the slice is derived for that only); use "
                              "pi.chain = 'matched'")
+        if self.pi.graded and (case != "C" or self.noise_filter().n_states == 0
+                               or self.pi.stepping == "adaptive"):
+            raise ValueError("pi.graded = true follows case C's load phase with a filter, in "
+                             f"fixed or event stepping (here case {case!r}, stepping "
+                             f"{self.pi.stepping!r}); set pi.graded = false")
         if (self.pi.substeps > 1 or chain != "frozen") and self.pi.stepping == "event":
             raise ValueError("pi.substeps > 1 or pi.chain != 'frozen' with pi.stepping = "
                              "'event': the event pullback splits one frozen RK4 step at the "

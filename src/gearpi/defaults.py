@@ -28,6 +28,8 @@ __all__ = [
     "CASE_D_SHIFT_PER_NODE",
     "MIN_N3_CASE_D",
     "CASE_D_ACTIVE_THRESHOLD",
+    "SECOND_ORDER_ACTIVE_THRESHOLD",
+    "active_threshold_default",
     "LOSS_WARN",
     "LOSS_HARD",
     "KERNEL_RATIO_MIN",
@@ -39,6 +41,8 @@ __all__ = [
     "case_c_phase_max",
     "case_c_phase_per_step",
     "case_c_steps_per_period",
+    "CASE_C_GRADED",
+    "case_c_graded_step",
     "PHASE_CASE_PI_DEFAULTS",
     "REFERENCE_REFINEMENT",
     "REFERENCE_MIN_STEPS",
@@ -250,6 +254,47 @@ def case_c_steps_per_period(flt, lam: float, t_p: float, t_end: float,
     return hi * CASE_C_STEP_DIVISOR
 
 
+#: case C with a filter and ``[pi] dt`` not given: the fixed step is graded
+#: (``[pi] graded``, :func:`case_c_graded_step`): the phase error per step grows like
+#: ``lambda t``, so the step :func:`case_c_steps_per_period` needs at the end is shorter than
+#: the one each earlier instant needs; graded, each interval between breakpoints gets the step
+#: its own end needs (BENCHMARKS.md, "Case C's graded step", session 13)
+CASE_C_GRADED = True
+
+
+def case_c_graded_step(flt, lam: float, t_p: float, t: float, dt_max: float,
+                       phase_max: float) -> float:
+    """The graded step of case C (``[pi] graded``) for an interval of the schedule that ends
+    at ``t``: ``min(dt_max, t_p / n)``, ``n`` of :func:`case_c_steps_per_period` at ``t``
+    (the chain's phase error per step, :func:`case_c_phase_per_step`, within ``phase_max``
+    at the interval's end, hence over all of it). The steps are whole fractions ``t_p / n``
+    with ``n`` a multiple of :data:`CASE_C_STEP_DIVISOR`, so a run meets a few step lengths.
+
+    Parameters
+    ----------
+    flt : NoiseFilter
+        The noise filter (:class:`gearpi.model.noise.NoiseFilter`).
+    lam : float
+        The noise intensity ``lambda`` of the phase, eq. (5).
+    t_p : float
+        The mesh period (model time).
+    t : float
+        The end of the interval (model time).
+    dt_max : float
+        The longest step (``[pi] dt``, model time).
+    phase_max : float
+        The largest phase error per step (rad, :func:`case_c_phase_max`).
+
+    Returns
+    -------
+    float
+        The step (model time).
+    """
+    if t <= 0.0:
+        return dt_max
+    return min(dt_max, t_p / case_c_steps_per_period(flt, lam, t_p, t, phase_max))
+
+
 # -- Case D ---------------------------------------------------------------------------------------
 # Measured in BENCHMARKS.md, "Session 5: case D's defaults (adaptive box, a finer grid, x3 by the
 # conditional shift)".
@@ -268,6 +313,38 @@ MIN_N3_CASE_D = 11
 #: mass dropped, marginals within L1 1.8e-6 of the dense run's; 2.01x (332 -> 165 s) with
 #: the prefilter on tile runs ("The active set's prefilter on tile runs", session 11)
 CASE_D_ACTIVE_THRESHOLD = 1e-8
+#: a second-order filter (the 4D system) in case A or B with a numeric end: the active set's
+#: default threshold. BENCHMARKS.md, "The 4D active set (session 13)": case A at its defaults
+#: to 10 t_p, F_alpha3 373 -> 295 s (1.26x; 0.52 of the nodes active on average), F_beta1 257
+#: -> 220 s (1.17x), 1.5-1.7e-7 of the mass dropped, marginals within L1 5e-8 of the dense
+#: engine's; B-F_alpha2 in the same section
+SECOND_ORDER_ACTIVE_THRESHOLD = 1e-8
+
+
+def active_threshold_default(case: str, flt) -> float | None:
+    """The default ``[pi] active_threshold`` of a run with a numeric end in ``case`` with
+    noise ``flt``: :data:`CASE_D_ACTIVE_THRESHOLD` for a first-order filter in case D,
+    :data:`SECOND_ORDER_ACTIVE_THRESHOLD` for a second-order one in case A or B, else None (the
+    dense engine: case C's density fills its adaptive box, so the tiles skip nothing there,
+    0.93x; cases A and B in 3D were slower on the active set, 0.67x).
+
+    Parameters
+    ----------
+    case : str
+        The loading case, ``"A"`` ... ``"D"``.
+    flt : gearpi.model.NoiseFilter
+        The noise filter.
+
+    Returns
+    -------
+    float or None
+        The threshold, or None.
+    """
+    if case == "D" and flt.n_states == 1:
+        return CASE_D_ACTIVE_THRESHOLD
+    if case in ("A", "B") and flt.n_states == 2:
+        return SECOND_ORDER_ACTIVE_THRESHOLD
+    return None
 
 # -- Cases A and B: the chain and the fixed step ---------------------------------------------------
 # Measured in BENCHMARKS.md, "PI's step (issue 17, session 10)" and "The matched chain of cases A

@@ -25,6 +25,7 @@ from .defaults import (  # the measured thresholds (the section of each: gearpi.
     LOSS_WARN,
     MAX_DEFAULT_NODES_BOX,
     NODES_PER_NOISE_STD,
+    case_c_graded_step,
     case_c_phase_max,
     case_c_phase_per_step,
     case_c_steps_per_period,
@@ -344,14 +345,20 @@ def resolution_warnings(problem: Problem | Config) -> list[str]:
     grid = problem.grid
     dt, dt_key = longest_pi_step(problem.pi)
     out = []
-    axis, sigma = noise_spread(problem, dt)
+    last = dt  # the step at the end: graded (case C), the shortest
+    if problem.pi.graded:
+        last = case_c_graded_step(problem.noise, problem.gear.params().lam, problem.t_p,
+                                  problem.t_end, dt, case_c_phase_max(problem.pi.chain))
+        dt_key = f"the graded step at the end (pi.dt = {dt / problem.time_scale:g})"
+    axis, sigma = noise_spread(problem, last)
     ax = grid[axis]
     if sigma > 0 and sigma / ax.h < KERNEL_RATIO_MIN:
         n = math.ceil((ax.max - ax.min) / sigma) + 1
         out.append(f"warning: noise spread per step {sigma:.3g} < node spacing {ax.h:.3g} of "
-                   f"{axis} ({dt_key} = {dt / problem.time_scale:g}): the step's kernel is "
-                   f"sub-grid; suggested grid.{axis}.n >= {n}")
-    out += _case_c_phase(problem, dt, dt_key)
+                   f"{axis} ({dt_key} = {last / problem.time_scale:g}): the step's kernel "
+                   f"is sub-grid; suggested grid.{axis}.n >= {n}")
+    out += _case_c_phase(problem, last, dt_key)
+    dt_key = longest_pi_step(problem.pi)[1]
     out += _response_resolution(problem, grid) + _case_c_realignment(problem, grid)
     speeds = {"x1": max(abs(grid["x2"].min), abs(grid["x2"].max)),
               "x2": _max_accel(problem, grid)}

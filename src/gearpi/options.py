@@ -34,6 +34,9 @@ class PIOptions:
         :func:`gearpi.exact.chain_moments` follow it too).
     chain : {"frozen", "bridge", "matched"}
         How ``X(dt)`` sees the filter output (:func:`gearpi.model.sde.chain_factors`).
+    graded : bool
+        Case C: the fixed step shortens through the run by the load phase's rule, ``dt``
+        the longest (:func:`gearpi.defaults.case_c_graded_step`).
     """
 
     stepping: str
@@ -47,6 +50,7 @@ class PIOptions:
     active_threshold: float | None = None
     substeps: int = 1
     chain: str = "frozen"
+    graded: bool = False
 
 
 def pi_options(cfg: Config) -> PIOptions:
@@ -66,4 +70,4 @@ def pi_options(cfg: Config) -> PIOptions:
     p, scale = cfg.pi, cfg.time_scale
     return PIOptions(p.stepping, p.pullback, p.spline_order, p.adapt_box, p.box_tail,
                      p.dt * scale, p.dt_min * scale, p.dt_max * scale, p.active_threshold,
-                     p.substeps, p.chain)
+                     p.substeps, p.chain, bool(p.graded))

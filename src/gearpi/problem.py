@@ -15,7 +15,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .config import Config
-from .defaults import REFERENCE_MAX_STEPS, REFERENCE_MIN_STEPS, REFERENCE_REFINEMENT
+from .defaults import (
+    REFERENCE_MAX_STEPS,
+    REFERENCE_MIN_STEPS,
+    REFERENCE_REFINEMENT,
+    case_c_graded_step,
+    case_c_phase_max,
+)
 from .grid import Grid, build_grid
 from .model import GearModel, NoiseFilter
 from .model.physical import derived_attrs
@@ -163,7 +169,8 @@ class Problem:
                             stationary_first_passage=fp is not None and t.stationary),
             steady=steady,
             first_passage=None if fp is None else FirstPassageEvent(fp.event, fp.level),
-            pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p),
+            pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p, _finest_pi_step(pi, gear, flt,
+                                                                        max(times))),
             noise_label=noise.preset if noise.preset not in (None, "none") else noise.kind,
             config_toml=cfg.to_toml(),
             derived=() if cfg.physical is None else tuple(derived_attrs(
@@ -171,17 +178,27 @@ class Problem:
         )
 
 
-def _mcs_options(cfg: Config, scale: float, t_p: float) -> MCSOptions:
+def _finest_pi_step(pi: PIOptions, gear: GearModel, flt: NoiseFilter, t_end: float) -> float:
+    """PI's shortest fixed step (model time): ``pi.dt``, or with ``graded`` (case C) the
+    graded step at the end (:func:`~gearpi.defaults.case_c_graded_step`)."""
+    if not pi.graded or t_end <= 0.0:
+        return pi.dt
+    return case_c_graded_step(flt, gear.params().lam, gear.t_p, t_end, pi.dt,
+                              case_c_phase_max(pi.chain))
+
+
+def _mcs_options(cfg: Config, scale: float, t_p: float, pi_finest: float) -> MCSOptions:
     """``[mcs]`` with its step resolved: ``[mcs] dt`` if set; else ``rkm`` steps as PI's
-    ``[pi] dt``, ``reference`` PI's dt / :data:`~gearpi.defaults.REFERENCE_REFINEMENT` but
-    no coarser than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MIN_STEPS` and no finer than
-    ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS` (``t_p``: the mesh period, model
-    time)."""
+    ``[pi] dt`` (graded as PI's are), ``reference`` PI's finest step ``pi_finest`` (model
+    time: ``dt``, or the graded step at the end) / :data:`~gearpi.defaults.REFERENCE_REFINEMENT`
+    but no coarser than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MIN_STEPS` and no finer
+    than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS` (``t_p``: the mesh period,
+    model time)."""
     m = cfg.mcs
     if m.dt is not None:
         dt = m.dt * scale
     elif m.scheme == "reference":
-        dt = min(max(cfg.pi.dt * scale / REFERENCE_REFINEMENT, t_p / REFERENCE_MAX_STEPS),
+        dt = min(max(pi_finest / REFERENCE_REFINEMENT, t_p / REFERENCE_MAX_STEPS),
                  t_p / REFERENCE_MIN_STEPS)
     else:
         dt = cfg.pi.dt * scale

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from .config import MERGE_RTOL
+from .defaults import case_c_graded_step, case_c_phase_max
 from .problem import Problem, as_problem
 from .tolerances import CEIL_SLACK
 
@@ -40,9 +41,11 @@ def breakpoints(problem: Problem, t_end: float | None = None) -> np.ndarray:
     return pts[keep]
 
 
-def fixed_schedule(problem: Problem, dt: float | None = None) -> np.ndarray:
+def fixed_schedule(problem: Problem, dt: float | None = None,
+                   graded: bool | None = None) -> np.ndarray:
     """Step times ``t_0 = 0 < t_1 < ... < t_N = end`` for steps of at most ``dt``, equal
-    within each interval between :func:`breakpoints`.
+    within each interval between :func:`breakpoints`; graded (case C, ``[pi] graded``), each
+    interval's steps are at most :func:`~gearpi.defaults.case_c_graded_step` at its end.
 
     Parameters
     ----------
@@ -50,6 +53,8 @@ def fixed_schedule(problem: Problem, dt: float | None = None) -> np.ndarray:
         Its save times (the last one ends the schedule) and gear model.
     dt : float, optional
         The longest step (model time); default ``problem.pi.dt``.
+    graded : bool, optional
+        Grade the steps by case C's load phase; default ``problem.pi.graded``.
 
     Returns
     -------
@@ -58,11 +63,18 @@ def fixed_schedule(problem: Problem, dt: float | None = None) -> np.ndarray:
     """
     problem = as_problem(problem)
     dt = problem.pi.dt if dt is None else dt
+    graded = problem.pi.graded if graded is None else graded
     pts = breakpoints(problem)
     if pts.size == 1:
         return pts
+    step = lambda b: dt  # noqa: E731 - the interval's step, given its end
+    if graded:
+        flt, gear = problem.noise, problem.gear
+        phase_max = case_c_phase_max(problem.pi.chain)
+        step = lambda b: case_c_graded_step(flt, gear.params().lam, gear.t_p, b, dt,  # noqa: E731
+                                            phase_max)
     pieces = [pts[:1]]
     for a, b in zip(pts[:-1], pts[1:], strict=True):
-        n = max(1, math.ceil((b - a) / dt - CEIL_SLACK))
+        n = max(1, math.ceil((b - a) / step(b) - CEIL_SLACK))
         pieces.append(np.linspace(a, b, n + 1)[1:])
     return np.concatenate(pieces)

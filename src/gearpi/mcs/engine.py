@@ -286,7 +286,8 @@ def step_times_for(problem: Problem, step_times=None) -> tuple[np.ndarray, float
     ----------
     problem : Problem
         Its ``mcs.dt`` (resolved from ``[mcs] dt`` or the scheme's default by
-        :meth:`~gearpi.problem.Problem.from_config`) sets the fixed schedule.
+        :meth:`~gearpi.problem.Problem.from_config`) sets the fixed schedule; ``rkm`` is
+        graded with ``[pi] graded`` (case C), as PI's steps are.
     step_times : array_like, optional
         rkm only: the step times (model time, from 0, increasing; e.g. a PI run's steps).
 
@@ -303,9 +304,10 @@ def step_times_for(problem: Problem, step_times=None) -> tuple[np.ndarray, float
     problem = as_problem(problem)
     if problem.mcs.scheme == "reference" and step_times is not None:
         raise ValueError("step_times: apply to mcs.scheme = 'rkm' only, not 'reference'")
-    if step_times is None:
+    if step_times is None:  # rkm is PI's chain: graded as PI's steps are (case C)
         dt = problem.mcs.dt
-        return fixed_schedule(problem, dt), dt
+        graded = problem.pi.graded and problem.mcs.scheme == "rkm"
+        return fixed_schedule(problem, dt, graded), dt
     times = np.asarray(step_times, dtype=float)
     if times.ndim != 1 or times.size < 1 or times[0] != 0.0 or np.any(np.diff(times) <= 0):
         raise ValueError("step_times: must start at 0 and increase strictly")
