@@ -480,3 +480,10 @@ def test_case_c_graded_schedule_keeps_the_phase_bound_at_fewer_steps():
     assert np.array_equal(step_times_for(rkm)[0], ts)
     ref_times = step_times_for(pr)[0]  # the reference scheme: uniform steps of mcs.dt
     assert np.allclose(np.diff(ref_times), pr.mcs.dt, rtol=0.02)
+    # the guards read the step at the end: no phase warning; the kernel-width one names it
+    from gearpi.guards import resolution_warnings
+
+    assert not any("phase" in w for w in resolution_warnings(pr))
+    coarse = resolution_warnings(Problem.from_config(load_config(
+        PAPER_TOML, ["model.case='C'", "noise.preset='F1'", "grid.x3.n=15"])))
+    assert any("pi.graded's step at the end = 0.01)" in w for w in coarse), coarse

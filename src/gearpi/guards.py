@@ -349,7 +349,7 @@ def resolution_warnings(problem: Problem | Config) -> list[str]:
     if problem.pi.graded:
         last = case_c_graded_step(problem.noise, problem.gear.params().lam, problem.t_p,
                                   problem.t_end, dt, case_c_phase_max(problem.pi.chain))
-        dt_key = f"the graded step at the end (pi.dt = {dt / problem.time_scale:g})"
+        dt_key = "pi.graded's step at the end"  # within the phase bound by construction
     axis, sigma = noise_spread(problem, last)
     ax = grid[axis]
     if sigma > 0 and sigma / ax.h < KERNEL_RATIO_MIN:
