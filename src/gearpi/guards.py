@@ -25,7 +25,6 @@ from .defaults import (  # the measured thresholds (the section of each: gearpi.
     LOSS_WARN,
     MAX_DEFAULT_NODES_BOX,
     NODES_PER_NOISE_STD,
-    case_c_graded_step,
     case_c_phase_max,
     case_c_phase_per_step,
     case_c_steps_per_period,
@@ -34,7 +33,7 @@ from .errors import GuardError
 from .errors import LossError as LossError  # importable here as before (a GuardError)
 from .grid import Grid, default_xnodes, longest_pi_step, nodes_to_resolve, response_noise_std
 from .model.gear import gear_accel_array, white_noise_variance
-from .problem import Problem, as_problem
+from .problem import Problem, as_problem, pi_step_at
 
 #: filter axes: the filter output is sampled to +-5 stationary std for the drift bound (the
 #: default filter axis span, gearpi.grid.FILTER_HALF_WIDTH_STD)
@@ -345,10 +344,9 @@ def resolution_warnings(problem: Problem | Config) -> list[str]:
     grid = problem.grid
     dt, dt_key = longest_pi_step(problem.pi)
     out = []
-    last = dt  # the step at the end: graded (case C), the shortest
+    # the step at the end: graded (case C), the shortest
+    last = pi_step_at(problem.pi, problem.gear, problem.noise, problem.t_end, dt)
     if problem.pi.graded:
-        last = case_c_graded_step(problem.noise, problem.gear.params().lam, problem.t_p,
-                                  problem.t_end, dt, case_c_phase_max(problem.pi.chain))
         dt_key = "pi.graded's step at the end"  # within the phase bound by construction
     axis, sigma = noise_spread(problem, last)
     ax = grid[axis]

@@ -169,8 +169,8 @@ class Problem:
                             stationary_first_passage=fp is not None and t.stationary),
             steady=steady,
             first_passage=None if fp is None else FirstPassageEvent(fp.event, fp.level),
-            pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p, _finest_pi_step(pi, gear, flt,
-                                                                        max(times))),
+            pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p,
+                                    pi_step_at(pi, gear, flt, max(times))),
             noise_label=noise.preset if noise.preset not in (None, "none") else noise.kind,
             config_toml=cfg.to_toml(),
             derived=() if cfg.physical is None else tuple(derived_attrs(
@@ -178,12 +178,35 @@ class Problem:
         )
 
 
-def _finest_pi_step(pi: PIOptions, gear: GearModel, flt: NoiseFilter, t_end: float) -> float:
-    """PI's shortest fixed step (model time): ``pi.dt``, or with ``graded`` (case C) the
-    graded step at the end (:func:`~gearpi.defaults.case_c_graded_step`)."""
-    if not pi.graded or t_end <= 0.0:
-        return pi.dt
-    return case_c_graded_step(flt, gear.params().lam, gear.t_p, t_end, pi.dt,
+def pi_step_at(pi: PIOptions, gear: GearModel, flt: NoiseFilter, t: float,
+               dt_max: float | None = None) -> float:
+    """PI's fixed step (model time) for an interval of its schedule that ends at ``t``:
+    ``dt_max`` (default ``pi.dt``), or with ``pi.graded`` (case C) the graded step there
+    (:func:`~gearpi.defaults.case_c_graded_step` under the chain's phase bound), at most
+    ``dt_max``. At the run's end it is PI's shortest step.
+
+    Parameters
+    ----------
+    pi : PIOptions
+        The PI settings (``dt``, ``graded``, ``chain``).
+    gear : GearModel
+        The gear pair (its ``lambda`` and mesh period).
+    flt : NoiseFilter
+        The noise filter.
+    t : float
+        The end of the interval (model time).
+    dt_max : float, optional
+        The longest step (model time); default ``pi.dt``.
+
+    Returns
+    -------
+    float
+        The step (model time).
+    """
+    dt = pi.dt if dt_max is None else dt_max
+    if not pi.graded:
+        return dt
+    return case_c_graded_step(flt, gear.params().lam, gear.t_p, t, dt,
                               case_c_phase_max(pi.chain))
 
 

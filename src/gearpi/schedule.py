@@ -11,8 +11,7 @@ import math
 import numpy as np
 
 from .config import MERGE_RTOL
-from .defaults import case_c_graded_step, case_c_phase_max
-from .problem import Problem, as_problem
+from .problem import Problem, as_problem, pi_step_at
 from .tolerances import CEIL_SLACK
 
 
@@ -45,7 +44,7 @@ def fixed_schedule(problem: Problem, dt: float | None = None,
                    graded: bool | None = None) -> np.ndarray:
     """Step times ``t_0 = 0 < t_1 < ... < t_N = end`` for steps of at most ``dt``, equal
     within each interval between :func:`breakpoints`; graded (case C, ``[pi] graded``), each
-    interval's steps are at most :func:`~gearpi.defaults.case_c_graded_step` at its end.
+    interval's steps are at most :func:`~gearpi.problem.pi_step_at` at its end.
 
     Parameters
     ----------
@@ -67,14 +66,9 @@ def fixed_schedule(problem: Problem, dt: float | None = None,
     pts = breakpoints(problem)
     if pts.size == 1:
         return pts
-    step = lambda b: dt  # noqa: E731 - the interval's step, given its end
-    if graded:
-        flt, gear = problem.noise, problem.gear
-        phase_max = case_c_phase_max(problem.pi.chain)
-        step = lambda b: case_c_graded_step(flt, gear.params().lam, gear.t_p, b, dt,  # noqa: E731
-                                            phase_max)
     pieces = [pts[:1]]
     for a, b in zip(pts[:-1], pts[1:], strict=True):
-        n = max(1, math.ceil((b - a) / step(b) - CEIL_SLACK))
+        h = pi_step_at(problem.pi, problem.gear, problem.noise, b, dt) if graded else dt
+        n = max(1, math.ceil((b - a) / h - CEIL_SLACK))
         pieces.append(np.linspace(a, b, n + 1)[1:])
     return np.concatenate(pieces)

@@ -964,7 +964,7 @@ class ActiveSet:
             # p is 0 outside the active columns: its slice masses over their flat range
             part = slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0)
             sm = eng.p.reshape(S, -1)[:, part] @ eng.red.w12[part]
-            losses = eng.zop.apply(t, h, eng.p, eng.q, sm, idx.astype(np.int64))
+            losses = eng.zop.apply(t, h, eng.p, eng.q, sm, idx.astype(np.int64, copy=False))
         self.pm, self.qm = new, self.pm
         return losses
 
