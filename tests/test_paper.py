@@ -66,6 +66,44 @@ def test_catalogue_covers_figures_2_to_19():
         {(r.method, r.cfg.to_toml()) for r in runs_for(figure(8), TINY)}
 
 
+def test_full_level_runs_at_gearpi_defaults():
+    """The full set runs every case at gearpi's defaults (the accuracy BENCHMARKS.md measured
+    them at): each PI run's [pi] section and grid are those of the paper's config written
+    without [grid] and [pi], and each MCS run bins on its PI run's nodes (the distances need
+    one grid). A level that forced its own step, box or active set (as the quick one does)
+    fails the first check; one that resolved the MCS grid at another end time, the last."""
+    from gearpi.config import config_from_dict
+    from gearpi.grid import resolve_grid
+    from gearpi.model.presets import PAPER_INITIAL, PAPER_MODEL
+    from gearpi.paper import FULL
+
+    assert FULL.defaults and not QUICK.defaults
+
+    def axes(cfg):
+        return [(a.name, a.min, a.max, a.n) for a in resolve_grid(cfg).axes]
+
+    for number in (4, 6, 7, 15):  # cases A, C, D in 3D; case A in 4D
+        fig = figure(number)
+        runs = runs_for(fig, FULL)
+        for pi_run, mcs_run in zip(runs[::2], runs[1::2], strict=True):
+            assert (pi_run.method, mcs_run.method) == ("pi", "mcs")
+            plain = config_from_dict({
+                "model": {**PAPER_MODEL, "excitation": "force", "case": fig.case},
+                "noise": {"preset": pi_run.preset},
+                "initial": {k: list(v) for k, v in PAPER_INITIAL.items()},
+                "time": {"end": 10.0, "save": [10.0], "unit": "periods"}})
+            assert pi_run.cfg.pi == plain.pi
+            assert axes(pi_run.cfg) == axes(plain)
+            assert mcs_run.cfg.grid == pi_run.cfg.grid
+            assert mcs_run.cfg.mcs.n_samples == 1_000_000 and mcs_run.cfg.mcs.dt is None
+    # the per-case rules show through: case D's adaptive box and active set, case C-F3's
+    # graded step, case A 4D's active set
+    d = runs_for(figure(7), FULL)[0].cfg.pi
+    assert d.adapt_box and d.active_threshold > 0
+    assert runs_for(figure(6), FULL)[4].cfg.pi.graded
+    assert runs_for(figure(15), FULL)[0].cfg.pi.active_threshold > 0
+
+
 def test_every_expected_file(paper_run):
     out, s1, *_ = paper_run
     for n in ONLY:

@@ -54,30 +54,35 @@ def test_banded_filter_kernel_is_the_dense_kernel(h_periods):
 
 
 def test_filter_kernel_conserves_the_stationary_mass_but_its_outflow():
-    """The second-order filter's kernel on its default 25 x 25 grid (+-5 stationary std)
+    """The second-order filter's kernel on its default 21 x 21 grid (+-5 stationary std)
     applied to the filter's own stationary density loses only what the true transition
     carries out through the faces. That outflow, measured with this kernel converged on 37 and
     49 nodes, is 7.4-7.7e-7 of the mass a step for F_alpha3 at t_p/50 (5.2-5.3e-7 at t_p/100);
     with too few quadrature pieces along a direction of Q just too wide for Gauss-Hermite the
-    kernel lost 5.0e-6 a step there (0.0024 over 10 t_p, booked as ``loss_x3x4``). The bound
-    1e-6 is 1.3x the outflow; the 25-node value is within 10 % of the 37-node one at t_p/100
-    (measured 6 %)."""
+    kernel lost 5.0e-6 a step there on 25 x 25 (0.0024 over 10 t_p, booked as ``loss_x3x4``).
+    The bound 1e-6 is 1.3x the outflow (measured 7.4e-7 on 21 nodes). The kernel converges to
+    the outflow: at t_p/100 the 25-node value is within 10 % of the 37-node one (measured 6 %),
+    closer than the 21-node one (measured 13 %)."""
+    from gearpi.defaults import DEFAULT_N
     from gearpi.model.presets import filter_preset
     from gearpi.pi.kernel2d import BandedKernel2D, _trapezoid
 
     flt = filter_preset("F_alpha3")
     C = flt.stationary_covariance()
     half = 5 * np.sqrt(np.diag(C))
+    n0 = DEFAULT_N["x3_second"]
+    assert DEFAULT_N["x4"] == n0 == 21
     losses = {}
-    for n, div in ((25, 50), (25, 100), (37, 100)):
+    for n, div in ((n0, 50), (n0, 100), (25, 100), (37, 100)):
         z3, z4 = np.linspace(-half[0], half[0], n), np.linspace(-half[1], half[1], n)
         w = np.outer(_trapezoid(z3), _trapezoid(z4)).ravel()
         Z = np.stack(np.meshgrid(z3, z4, indexing="ij"), -1).reshape(-1, 2)
         p = np.exp(-0.5 * np.einsum("ni,ij,nj->n", Z, np.linalg.inv(C), Z))
         q = BandedKernel2D.build(z3, z4, *flt.transition(TP / div)).matvec(p)
         losses[n, div] = (w @ p - w @ q) / (w @ p)
-    assert 0.0 < losses[25, 50] <= 1e-6
+    assert 0.0 < losses[n0, 50] <= 1e-6
     assert losses[25, 100] == pytest.approx(losses[37, 100], rel=0.1)
+    assert abs(losses[25, 100] - losses[37, 100]) < abs(losses[n0, 100] - losses[37, 100])
 
 
 def sampling_l1_sd(p_hat, n_samples: int, x) -> float:

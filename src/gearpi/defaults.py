@@ -67,7 +67,12 @@ __all__ = [
 #: default node counts per axis (x1, x2, then filter axes for 1 and 2 filter states)
 #: 241 x 161 in (x1, x2): the coarsest measured to meet issue 4's L1 <= 0.015 against MCS at
 #: 10 t_p in cases A (F1, F2, F3) and B (121 x 81 misses it for A-F1, A-F3 and B; BENCHMARKS)
-DEFAULT_N = {"x1": 241, "x2": 161, "x3_first": 31, "x3_second": 25, "x4": 25}
+#: 21 x 21 on a second-order filter's plane (spacing 0.5 stationary std over +-5 std): at the
+#: 4D defaults to 10 t_p against 1e6 reference paths (t_p/400; BENCHMARKS.md, "The 4D filter
+#: plane's nodes", session 14), A-F_beta1 (the preset the filter plane limits: 0.067 on 15 x
+#: 15 in session 3) is 0.0090 / 0.0059 from it on 21 x 21 and 0.0142 / 0.0103 on 17 x 17,
+#: A-F_alpha3 0.0097 / 0.0074 on 21 x 21 (0.0092 / 0.0069 on 25 x 25), in 0.62x the time
+DEFAULT_N = {"x1": 241, "x2": 161, "x3_first": 31, "x3_second": 21, "x4": 21}
 #: default (x1, x2) node counts grow beyond DEFAULT_N until the spacing is at most
 #: 1/NODES_PER_NOISE_STD of :func:`gearpi.grid.response_noise_std`: B-F3 (std 0.069 in x1)
 #: missed the target with 2.8 spacings per std (241 nodes over 6: L1 0.019) and met it with

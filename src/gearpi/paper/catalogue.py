@@ -28,15 +28,21 @@ KINDS = ("basins", "psd", "marginals", "joint", "marginals4d")
 
 @dataclass(frozen=True)
 class Level:
-    """Numerical settings of a figure set. Grid sizes are node counts; the axis ranges are
-    gearpi's defaults (:func:`gearpi.grid.resolve_grid`). Times in mesh periods."""
+    """Numerical settings of a figure set. Grid sizes are node counts on gearpi's default axis
+    ranges (:func:`gearpi.grid.resolve_grid`); ``n3d = n4d = pi_dt = None`` is *gearpi's
+    defaults*: each run takes the grid, step, chain, adaptive box, active set and case C's
+    graded step that a config without ``[grid]`` and ``[pi]`` gets (:mod:`gearpi.defaults`,
+    the rules measured per case and filter in BENCHMARKS.md); a level with node counts fixes
+    the grid and a fixed step ``pi_dt`` and switches the adaptive box and active set off.
+    ``mcs_dt = None``: the reference scheme's default sub-step (PI's finest step / 10,
+    :func:`gearpi.problem.pi_step_at`). Times in mesh periods."""
 
     name: str
-    n3d: tuple[int, int, int]  # (x1, x2, x3) nodes, first-order filter
-    n4d: tuple[int, int, int, int]  # (x1, x2, x3, x4) nodes, second-order filter
-    pi_dt: float
+    n3d: tuple[int, int, int] | None  # (x1, x2, x3) nodes, first-order filter
+    n4d: tuple[int, int, int, int] | None  # (x1, x2, x3, x4) nodes, second-order filter
+    pi_dt: float | None
     mcs_n: int
-    mcs_dt: float  # reference scheme sub-step
+    mcs_dt: float | None  # reference scheme sub-step
     stationary_end: int  # whole mesh periods: the "stationary" (periodic) save time
     mcs_stationary: bool  # MCS also runs to the stationary time (distances there too)
     basins: tuple[int, int]  # initial conditions of Fig. 2
@@ -46,6 +52,11 @@ class Level:
     #: status instead of a refusal; :func:`gearpi.api.solve`)
     allow_loss: bool = False
 
+    @property
+    def defaults(self) -> bool:
+        """Whether the runs take gearpi's per-case defaults (no node counts, no step)."""
+        return self.n3d is None and self.n4d is None and self.pi_dt is None
+
     def describe(self) -> str:
         """One line: the grids, steps, samples and times of this level.
 
@@ -54,10 +65,16 @@ class Level:
         str
             The line (times in mesh periods).
         """
-        return (f"{self.name}: 3D grid {'x'.join(map(str, self.n3d))}, 4D grid "
-                f"{'x'.join(map(str, self.n4d))}, PI dt = {self.pi_dt} t_p (fixed), MCS "
-                f"{self.mcs_n} samples (reference scheme, dt = {self.mcs_dt} t_p), stationary "
-                f"time {self.stationary_end} t_p, basins {self.basins[0]}x{self.basins[1]}")
+        if self.defaults:
+            pi = ("gearpi's defaults per case and filter (grid, step, chain, adaptive box, "
+                  "active set)")
+        else:
+            pi = (f"3D grid {'x'.join(map(str, self.n3d))}, 4D grid "
+                  f"{'x'.join(map(str, self.n4d))}, PI dt = {self.pi_dt} t_p (fixed)")
+        sub = "its default sub-step" if self.mcs_dt is None else f"dt = {self.mcs_dt} t_p"
+        return (f"{self.name}: {pi}, MCS {self.mcs_n} samples (reference scheme, {sub}), "
+                f"stationary time {self.stationary_end} t_p, basins "
+                f"{self.basins[0]}x{self.basins[1]}")
 
 
 #: the quick set (``make run``) is a demonstration on coarse grids, some of which lose more than
@@ -66,9 +83,13 @@ class Level:
 QUICK = Level("quick", (56, 41, 15), (41, 31, 11, 11), 0.02, 20_000, 0.005, 20, True, (31, 21),
               note="coarse grids and few samples: the whole set in minutes",
               allow_loss=True)
-FULL = Level("full", (241, 161, 31), (101, 71, 21, 21), 0.01, 1_000_000, 0.002, 50, False,
-             (61, 41), note="gearpi's default 3D grid, a 4D grid of 3.2 million nodes, 10^6 "
-             "MCS samples")
+#: the full set: every run at gearpi's defaults (the accuracy BENCHMARKS.md measured them at),
+#: against 10^6 reference MCS paths. The joint ("stationary") figures are drawn at the
+#: marginals' time, 10 t_p, from the same runs: case A's slowest mode relaxes by 1.2 % a period
+#: (no fixed time of tens of periods is stationary), and case C's PI cost grows as t^3 (its
+#: step as 1/t^2 under the load-phase bound, its x3 nodes as t)
+FULL = Level("full", None, None, None, 1_000_000, None, MARGINAL_TIME, False, (61, 41),
+             note="gearpi's defaults per case and filter, 10^6 MCS samples")
 LEVELS = {"quick": QUICK, "full": FULL}
 
 
@@ -193,19 +214,21 @@ def base_data(case: str, preset: str, level: Level, save: list[int]) -> dict:
         "noise": {"preset": preset},
         "initial": {k: list(v) for k, v in PAPER_INITIAL.items()},
         "time": {"end": float(save[-1]), "save": [float(s) for s in save], "unit": "periods"},
-        # every numerical setting fixed by the level (case C's own defaults, a finer dt, the
-        # adaptive box and case D's active set are not used: the levels were timed and
-        # measured without them); the chain is each case's default (the matched one for a
-        # first-order filter in cases A-C: the better chain at the same cost)
-        "pi": {"stepping": "fixed", "dt": level.pi_dt, "adapt_box": False,
-               "active_threshold": 0.0},
-        "mcs": {"n_samples": level.mcs_n, "scheme": "reference", "dt": level.mcs_dt,
-                "seed": level.mcs_seed},
+        # a level with node counts fixes every numerical setting (case C's own defaults, the
+        # adaptive box and the active set are not used: such levels were timed and measured
+        # without them); the chain is each case's default either way. A defaults level
+        # (Level.defaults) leaves [pi] to gearpi's per-case rules.
+        "pi": {} if level.defaults else {"stepping": "fixed", "dt": level.pi_dt,
+                                         "adapt_box": False, "active_threshold": 0.0},
+        "mcs": {"n_samples": level.mcs_n, "scheme": "reference", "seed": level.mcs_seed,
+                **({} if level.mcs_dt is None else {"dt": level.mcs_dt})},
     }
 
 
-def make_config(case: str, preset: str, level: Level, save: list[int]) -> Config:
-    """Config of one run: gearpi's default axis ranges with the level's node counts.
+def make_config(case: str, preset: str, level: Level, save: list[int],
+                grid: dict | None = None) -> Config:
+    """Config of one run: gearpi's default axis ranges with the level's node counts (a
+    defaults level: gearpi's default grid), written out as the run's ``[grid]``.
 
     Parameters
     ----------
@@ -217,6 +240,9 @@ def make_config(case: str, preset: str, level: Level, save: list[int]) -> Config
         The numerical level (:data:`QUICK` or :data:`FULL`).
     save : list of int
         The save times, in mesh periods (the last one ends the run).
+    grid : dict, optional
+        The ``[grid]`` section to use instead (the PI run's, for the MCS run beside it, so that
+        both bin on the same nodes whatever their end times).
 
     Returns
     -------
@@ -224,10 +250,13 @@ def make_config(case: str, preset: str, level: Level, save: list[int]) -> Config
         The validated configuration.
     """
     data = base_data(case, preset, level, save)
-    grid = resolve_grid(config_from_dict(data))
-    counts = level.n3d if len(grid.axes) == 3 else level.n4d
-    data["grid"] = {a.name: {"min": a.min, "max": a.max, "n": n}
-                    for a, n in zip(grid.axes, counts, strict=True)}
+    if grid is None:
+        axes = resolve_grid(config_from_dict(data)).axes
+        counts = ([a.n for a in axes] if level.defaults else
+                  level.n3d if len(axes) == 3 else level.n4d)
+        grid = {a.name: {"min": a.min, "max": a.max, "n": n}
+                for a, n in zip(axes, counts, strict=True)}
+    data["grid"] = grid
     return config_from_dict(data)
 
 
@@ -251,10 +280,11 @@ def runs_for(fig: Figure, level: Level) -> list[Run]:
     runs = []
     for preset in fig.presets:
         first = FILTER_PRESETS[preset][0] == "first_order"
-        stat = [MARGINAL_TIME, level.stationary_end] if first else [MARGINAL_TIME]
+        stat = sorted({MARGINAL_TIME, level.stationary_end}) if first else [MARGINAL_TIME]
         pi_cfg = make_config(fig.case, preset, level, stat)
-        mcs_cfg = pi_cfg if level.mcs_stationary or not first else make_config(
-            fig.case, preset, level, [MARGINAL_TIME])
+        mcs_cfg = pi_cfg if level.mcs_stationary or stat == [MARGINAL_TIME] else make_config(
+            fig.case, preset, level, [MARGINAL_TIME],
+            grid=pi_cfg.grid.model_dump(exclude_none=True))
         tag = f"case {fig.case}, {preset}"
         runs += [Run("pi", pi_cfg, f"PI {tag}", preset), Run("mcs", mcs_cfg, f"MCS {tag}", preset)]
     return runs

@@ -47,8 +47,11 @@ ASSUMPTIONS = (
      "The paper's Figs. 8-11 show the 'stationary' joint PDF without saying when it is "
      "reached. gearpi has a criterion, [time] end = \"stationary\" (the joint PDF's L1 change "
      "per mesh period below tol), but case A keeps drifting for hundreds of periods (about 360 "
-     "to reach tol = 1e-4), too long for this report: we show the PDF at a long fixed time, a "
-     "whole number of mesh periods (phase 0 of the periodic response), stated per figure."),
+     "to reach tol = 1e-4), too long for this report: we show the PDF at a fixed time, a whole "
+     "number of mesh periods (phase 0 of the periodic response), stated per figure. The full "
+     "set draws them at the marginals' 10 t_p from the same runs: no time of tens of periods "
+     "is stationary in case A, and case C's PI cost grows as t^3 (its load phase lambda F_s t "
+     "makes the step shrink as 1/t^2 and the x3 nodes grow as t)."),
     ("Time stepping",
      "The paper uses adaptive steps (eq. 21); the figures here use fixed steps (the option "
      "[pi] stepping = \"adaptive\" exists); the step is stated per figure."),
@@ -116,6 +119,8 @@ def _params(fo, level) -> str:
     m = cfg.model
     grid = " x ".join(f"{name} [{ax.min:.3g}, {ax.max:.3g}] n={ax.n}" for name in
                       ("x1", "x2", "x3", "x4") if (ax := getattr(cfg.grid, name)) is not None)
+    graded = " (the longest; graded by the load phase)" if cfg.pi.graded else ""
+    active = (f"threshold {cfg.pi.active_threshold:g}" if cfg.pi.active_threshold else "off")
     items = [
         f"case {m.case}, filters {', '.join(fo.figure.presets)}, zeta = {m.zeta}, F_m = {m.F_m}, "
         f"F_ah = {m.F_ah}, Omega_h = {m.Omega_h}, lambda = {m.noise_intensity}, excitation "
@@ -123,9 +128,13 @@ def _params(fo, level) -> str:
         f"initial PDF: mean {list(cfg.initial.mean)}, std {list(cfg.initial.std)}, filter "
         "stationary",
         f"grid: {grid}",
-        f"PI: {cfg.pi.stepping} dt = {cfg.pi.dt} t_p, pullback {cfg.pi.pullback}, "
-        f"B-spline order {getattr(cfg.pi, 'spline_order', 3)}; save times {cfg.time.save} t_p",
-        f"MCS: {cfg.mcs.n_samples} samples, scheme {cfg.mcs.scheme}, dt = {cfg.mcs.dt} t_p, "
+        f"PI: {cfg.pi.stepping} dt = {cfg.pi.dt:.6g} t_p{graded}, {cfg.pi.substeps} RK4 "
+        f"sub-step(s), chain {cfg.pi.chain}, pullback {cfg.pi.pullback}, B-spline order "
+        f"{getattr(cfg.pi, 'spline_order', 3)}, adaptive box "
+        f"{'on' if cfg.pi.adapt_box else 'off'}, active set {active}; save times "
+        f"{cfg.time.save} t_p",
+        f"MCS: {cfg.mcs.n_samples} samples, scheme {cfg.mcs.scheme}, dt = "
+        f"{'default' if cfg.mcs.dt is None else cfg.mcs.dt} t_p, "
         f"seed {cfg.mcs.seed}; save times "
         f"{next((o.run.cfg.time.save for o in fo.outcomes if o.run.method == 'mcs'), '-')} t_p",
     ]

@@ -10,6 +10,7 @@ Use::
 from __future__ import annotations
 
 import functools
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -104,7 +105,8 @@ def pi4d_missing(o: Outcome) -> bool:
 
 # -- estimate --------------------------------------------------------------------------------
 def run_cost_s(run: Run) -> float:
-    """Expected seconds of ``run`` from :data:`RATES`: PI node-steps, MCS sample-steps.
+    """Expected seconds of ``run`` from :data:`RATES`: PI node-steps (its grid's nodes times its
+    steps, graded or not), MCS sample-steps (at its resolved sub-step).
 
     Parameters
     ----------
@@ -116,16 +118,17 @@ def run_cost_s(run: Run) -> float:
     float
         The expected wall time, s.
     """
-    cfg = run.cfg
-    end = cfg.time.end
+    from ..problem import Problem
+    from ..schedule import fixed_schedule
+
+    problem = Problem.from_config(run.cfg)
+    end = max(problem.save_times)
     if run.method == "pi":
-        nodes = 1
-        for name in ("x1", "x2", "x3", "x4"):
-            ax = getattr(cfg.grid, name)
-            nodes *= ax.n if ax is not None else 1
-        units = nodes * end / cfg.pi.dt
+        steps = (fixed_schedule(problem).size - 1 if problem.pi.stepping != "adaptive"
+                 else end / problem.pi.dt)
+        units = math.prod(problem.grid.shape) * steps
     else:
-        units = cfg.mcs.n_samples * end / (cfg.mcs.dt or cfg.pi.dt / 10)
+        units = problem.mcs.n_samples * end / problem.mcs.dt
     return units / RATES[(run.method, run.dim)]
 
 
