@@ -414,8 +414,10 @@ def test_step_guard_accumulates_losses_incrementally():
 def test_resolution_warnings_fire_with_suggested_values():
     ok = load_config(PAPER_TOML)  # F2, the default grid, dt = t_p/100: measured accurate
     assert resolution_warnings(ok) == []
-    white = load_config(PAPER_TOML, ["noise.preset='none'", "noise.kind='white'"])
-    (msg,) = resolution_warnings(white)
+    # white noise on 81 x2 nodes: spread / spacing 0.31, the ratio measured 6x less accurate
+    white = load_config(PAPER_TOML, ["noise.preset='none'", "noise.kind='white'",
+                                     "grid.x2={min=-2.0, max=2.0, n=81}"])
+    (msg,) = [m for m in resolution_warnings(white) if "noise spread" in m]
     assert "of x2" in msg and "suggested grid.x2.n >= " in msg
     n = int(msg.rsplit(">= ", 1)[1])
     wider = load_config(PAPER_TOML, ["noise.preset='none'", "noise.kind='white'",

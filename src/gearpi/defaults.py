@@ -521,8 +521,14 @@ LOSS_HARD = 1e-2
 #: spread per step no longer spans a cell, so what the grid represents of each step's diffusion
 #: is the spline projection, whose error accumulates over the steps (h^p / dt;
 #: measured: 2D white noise on 121 x 81, ratio 0.3, L1 5.6e-3 at 10 t_p, 6x the 3D error with
-#: ratio 1.3 on the same (x1, x2) grid, BENCHMARKS "Path integration")
-KERNEL_RATIO_MIN = 1.0
+#: ratio 1.3 on the same (x1, x2) grid, BENCHMARKS "Path integration"). The limit lies between
+#: the ratios measured accurate and those measured not (BENCHMARKS, "The 4D filter plane's
+#: nodes", session 14): accurate at 0.59 (A-F1 on 31 x3 nodes at t_p/100: L1 0.0083 against
+#: the reference, its noise 0.0086) and 0.60 (A-F_beta1 on a 21 x 21 filter plane: within
+#: 0.0010 of 25 x 25, 0.0090 from the reference); not at 0.48 (A-F_beta1 on 17 x 17: moved
+#: 0.0094), 0.42 (F2 on 11 x3 nodes: its x3 marginal 0.011 off) and 0.3 (above). With the
+#: limit at 1 the paper's defaults warned for F1, the second-order presets and 4D case C.
+KERNEL_RATIO_MIN = 0.55
 #: largest CFL-like ratio |drift| dt / h verified accurate: the dt = 0.02 t_p row of
 #: BENCHMARKS' PI accuracy table has 10.5 (x1) and 9.1 (x2) with L1 <= 1.9e-3 against the exact
 #: solution, B-F3 on 361 x 241 (x1 in [-2.5, 3.5], x2 in [-2, 2], dt = t_p/100) has 11.6

@@ -351,7 +351,7 @@ def resolution_warnings(problem: Problem | Config) -> list[str]:
     axis, sigma = noise_spread(problem, last)
     ax = grid[axis]
     if sigma > 0 and sigma / ax.h < KERNEL_RATIO_MIN:
-        n = math.ceil((ax.max - ax.min) / sigma) + 1
+        n = math.ceil((ax.max - ax.min) * KERNEL_RATIO_MIN / sigma) + 1  # spread >= limit
         out.append(f"warning: noise spread per step {sigma:.3g} < node spacing {ax.h:.3g} of "
                    f"{axis} ({dt_key} = {last / problem.time_scale:g}): the step's kernel "
                    f"is sub-grid; suggested grid.{axis}.n >= {n}")
