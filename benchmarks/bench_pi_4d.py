@@ -119,8 +119,8 @@ def main() -> None:
             ok = max(row["l1_x1"], row["l1_x2"]) <= TARGET_L1
             first = pi if first is None else first
             vs_first = " / ".join(
-                f"{l1_distance(pi[f'pdf_{ax}'].values[-1], first[f'pdf_{ax}'].values[-1], pi[ax].values):.4f}"
-                for ax in ("x1", "x2"))
+                f"{l1_distance(pi[v].values[-1], first[v].values[-1], pi[ax].values):.4f}"
+                for ax, v in (("x1", "pdf_x1"), ("x2", "pdf_x2")))
             row["l1_vs_first"] = vs_first
             rows.append(row)
             shape = pi.attrs["grid_shape"]
