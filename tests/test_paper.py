@@ -104,6 +104,25 @@ def test_full_level_runs_at_gearpi_defaults():
     assert runs_for(figure(15), FULL)[0].cfg.pi.active_threshold > 0
 
 
+def test_runtime_estimate_counts_each_runs_work():
+    """The estimate's work per run: PI's nodes times its steps as its schedule has them (C-F3's
+    graded steps at the full level: 1850 to 10 t_p, not 10 t_p / dt = 1000) and MCS's paths
+    times its sub-steps (the reference scheme's default there, t_p/4000), each at RATES plus
+    the per-run overhead."""
+    import math
+
+    from gearpi.paper import FULL
+    from gearpi.paper.runner import OVERHEAD_S, RATES, run_cost_s, run_units
+    from gearpi.problem import Problem
+
+    pi_run, mcs_run = runs_for(figure(6), FULL)[4:6]
+    assert pi_run.preset == mcs_run.preset == "F3"
+    nodes = math.prod(Problem.from_config(pi_run.cfg).grid.shape)
+    assert run_units(pi_run) == nodes * 1850
+    assert run_units(mcs_run) == pytest.approx(1e6 * 10 * 4000, rel=1e-9)
+    assert run_cost_s(mcs_run) == pytest.approx(OVERHEAD_S["run"] + 4e10 / RATES[("mcs", 3)])
+
+
 def test_every_expected_file(paper_run):
     out, s1, *_ = paper_run
     for n in ONLY:

@@ -411,6 +411,20 @@ def test_step_guard_accumulates_losses_incrementally():
     assert math.isclose(g.cum["x1_hi"], 0.012)
 
 
+def test_defaults_of_the_paper_cases_raise_no_resolution_warning():
+    """gearpi's defaults (grid, step, chain, box) for the paper's 12 first-order pairs, its six
+    second-order presets in case A and F_alpha2 in cases B and C are inside what was measured
+    accurate: no resolution warning. With the sub-grid kernel limit at 1 (before session 14)
+    F1 and every second-order default warned, though measured accurate (defaults.py,
+    KERNEL_RATIO_MIN)."""
+    runs = [(c, p) for c in "ABCD" for p in ("F1", "F2", "F3")]
+    runs += [("A", p) for p in ("F_alpha1", "F_alpha2", "F_alpha3", "F_beta1", "F_beta2",
+                                "F_beta3")] + [("B", "F_alpha2"), ("C", "F_alpha2")]
+    for case, preset in runs:
+        cfg = load_config(PAPER_TOML, [f"model.case={case!r}", f"noise.preset={preset!r}"])
+        assert resolution_warnings(cfg) == [], (case, preset)
+
+
 def test_resolution_warnings_fire_with_suggested_values():
     ok = load_config(PAPER_TOML)  # F2, the default grid, dt = t_p/100: measured accurate
     assert resolution_warnings(ok) == []

@@ -27,11 +27,15 @@ from .catalogue import CATALOGUE, Figure, Level, Run, base_data, figure, runs_fo
 
 #: throughput for the runtime estimate when the cache holds no results to calibrate on:
 #: PI node-steps per second and MCS sample-steps (reference scheme) per second, by state
-#: dimension; the medians measured by the quick set on a shared 2-core machine (load average
-#: 8-11), Dec 2026. Results in the cache replace them (:func:`measured_rates`).
-RATES = {("pi", 3): 1.4e6, ("pi", 4): 1.2e6, ("mcs", 3): 2.5e7, ("mcs", 4): 2.5e7}
-#: seconds for the rest of a figure (drawing, saving; Fig. 2's basins per 1000 conditions)
-OVERHEAD_S = {"figure": 2.0, "basins_per_1000": 3.0}
+#: dimension; measured on the full set's long runs on an idle 2-core machine, 18 Dec 2026
+#: (PI at the defaults: A-F2 6.8e7, A-F_beta1 on 21 x 21 filter nodes 5.9e7; MCS 1e6 paths at
+#: t_p/1000: 6.6e7; 4D at t_p/400: 5.7e7; the active set makes case D faster per grid node).
+#: Results in the cache replace them (:func:`measured_rates`).
+RATES = {("pi", 3): 6.0e7, ("pi", 4): 5.0e7, ("mcs", 3): 6.5e7, ("mcs", 4): 5.5e7}
+#: seconds for the rest of a figure (drawing, saving; Fig. 2's basins per 1000 conditions) and
+#: of a run beyond its node- or sample-steps (setup, kernels, writing: the quick set's small
+#: runs took about 3 s each)
+OVERHEAD_S = {"figure": 2.0, "basins_per_1000": 3.0, "run": 2.0}
 
 
 @dataclass
@@ -104,9 +108,9 @@ def pi4d_missing(o: Outcome) -> bool:
 
 
 # -- estimate --------------------------------------------------------------------------------
-def run_cost_s(run: Run) -> float:
-    """Expected seconds of ``run`` from :data:`RATES`: PI node-steps (its grid's nodes times its
-    steps, graded or not), MCS sample-steps (at its resolved sub-step).
+def run_units(run: Run) -> float:
+    """The work of ``run``: PI node-steps (its grid's nodes times its steps, graded or not),
+    MCS sample-steps (at its resolved sub-step).
 
     Parameters
     ----------
@@ -116,7 +120,7 @@ def run_cost_s(run: Run) -> float:
     Returns
     -------
     float
-        The expected wall time, s.
+        Node-steps (PI) or sample-steps (MCS).
     """
     from ..problem import Problem
     from ..schedule import fixed_schedule
@@ -126,15 +130,33 @@ def run_cost_s(run: Run) -> float:
     if run.method == "pi":
         steps = (fixed_schedule(problem).size - 1 if problem.pi.stepping != "adaptive"
                  else end / problem.pi.dt)
-        units = math.prod(problem.grid.shape) * steps
-    else:
-        units = problem.mcs.n_samples * end / problem.mcs.dt
-    return units / RATES[(run.method, run.dim)]
+        return math.prod(problem.grid.shape) * steps
+    return problem.mcs.n_samples * end / problem.mcs.dt
+
+
+def run_cost_s(run: Run, rates: dict | None = None) -> float:
+    """Expected seconds of ``run``: :data:`OVERHEAD_S` ``["run"]`` plus its work
+    (:func:`run_units`) at ``rates`` (default :data:`RATES`).
+
+    Parameters
+    ----------
+    run : Run
+        The run.
+    rates : dict, optional
+        ``(method, dimension) ->`` node-steps or sample-steps per second.
+
+    Returns
+    -------
+    float
+        The expected wall time, s.
+    """
+    return OVERHEAD_S["run"] + run_units(run) / (rates or RATES)[(run.method, run.dim)]
 
 
 def measured_rates(cache: ResultCache) -> dict:
     """:data:`RATES`, replaced by the median rate of the results already in the cache (each
-    file holds its config and the wall time measured around its solver call).
+    file holds its config and the wall time measured around its solver call, less
+    :data:`OVERHEAD_S` ``["run"]``, at most half of it).
 
     Parameters
     ----------
@@ -154,11 +176,12 @@ def measured_rates(cache: ResultCache) -> dict:
             with xr.open_dataset(path, engine="h5netcdf") as ds:
                 method, wall, toml = ds.attrs["method"], ds.attrs[WALL_ATTR], ds.attrs["config"]
             run = Run(method, config_from_dict(tomllib.loads(toml)), "", "")
+            units = run_units(run)
         except Exception:  # noqa: BLE001 - a file we cannot read does not calibrate
             continue
         if wall > 0:
-            found.setdefault((method, run.dim), []).append(run_cost_s(run) * RATES[
-                (method, run.dim)] / wall)
+            busy = max(wall - OVERHEAD_S["run"], 0.5 * wall)
+            found.setdefault((method, run.dim), []).append(units / busy)
     return {**RATES, **{k: float(np.median(v)) for k, v in found.items()}}
 
 
@@ -192,8 +215,7 @@ def estimate_s(figs: Sequence[Figure], level: Level, cache: ResultCache) -> floa
                 continue
             seen.add(path)
             if not path.is_file() or cache.load(run) is None:
-                total += run_cost_s(run) * RATES[(run.method, run.dim)] / rates[
-                    (run.method, run.dim)]
+                total += run_cost_s(run, rates)
     return total
 
 
