@@ -33,7 +33,8 @@ PAPER = str(ROOT / "examples" / "paper.toml")
 VOLATILE_ATTRS = {
     "gearpi_version", "wall_time_s", "cpu_time_s", "threads", "numba_threads", "machine",
     "python", "created", "resumed", "elapsed_s", "node_updates_per_s", "time_x_step_s",
-    "time_z_step_s",
+    "time_z_step_s", "time_active_masks_s", "time_active_prefilter_s",
+    "time_active_pullback_s",
 }
 
 GRID3 = ["--set", "grid.x1={min=-2.5, max=3.5, n=25}", "--set",

@@ -23,6 +23,7 @@ from conftest import PAPER_TOML, linear_cfg
 from gearpi import reliability as R
 from gearpi.config import load_config
 from gearpi.exact import chain_moments, gaussian_moments
+from gearpi.mcs import kernels as K
 from gearpi.mcs import make_plan, solve_mcs
 from gearpi.mcs.engine import EXTRA_LEVELS, chunk_generator, run_chunks
 from gearpi.mcs.solve import counted_measures
@@ -38,16 +39,18 @@ def run(cfg, **kw):
 
 
 # -- the kernels' counts are the counts of the paths ---------------------------------------------
-def test_kernel_counts_are_the_counts_of_the_paths():
+@pytest.mark.parametrize("save", ["[0.7, 1.5]", "[0.3, 1.5]"])
+def test_kernel_counts_are_the_counts_of_the_paths(save):
     """200 paths (one block of one chunk) of the backlash model, reference scheme: the run
     in one piece against the same paths replayed step by step (the samples' states carried
     from one one-step segment to the next consume the random stream in the same order, so
     the paths are bitwise the same) and counted with numpy: exceedance and regime counts at
     the save times, up- and down-crossings of every level over each save's window (the
     second window starts inside the run, so both of its marks are exercised). Exact integer
-    equality."""
+    equality. Saves at 0.3 and 1.5 t_p leave the steps in (0.3, 0.5] t_p outside every
+    window, which the kernel does not count (``kernels.counting_steps``)."""
     cfg = load_config(PAPER_TOML, ['mcs.scheme="reference"', "mcs.dt=0.01", "mcs.n_samples=200",
-                                   "time.end=1.5", "time.save=[0.7, 1.5]", "mcs.seed=3"])
+                                   "time.end=1.5", f"time.save={save}", "mcs.seed=3"])
     problem = Problem.from_config(cfg)
     grid = problem.grid
     plan, times, dt = make_plan(problem)
@@ -83,6 +86,13 @@ def test_kernel_counts_are_the_counts_of_the_paths():
         np.testing.assert_array_equal(whole.cross_x[0, s], [up[levels.size:],
                                                             down[levels.size:]])
         assert up.sum() > 100 and down.sum() > 100  # the test counts something
+    counted = K.counting_steps(times.size - 1, plan.mark_ptr, plan.mark_sign)
+    k_gap = np.flatnonzero(~counted)
+    if save == "[0.3, 1.5]":  # the steps ending in (0.3, 0.5) t_p are skipped, no others
+        t_gap = times[k_gap] / cfg.gear().t_p
+        assert k_gap.size > 10 and t_gap.min() > 0.3 and t_gap.max() < 0.5
+    else:
+        assert k_gap.size == 0
 
 
 # -- against exact probabilities and the histogram (linear model) ----------------------------

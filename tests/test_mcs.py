@@ -108,6 +108,49 @@ def test_chunk_generator_is_the_spawned_child():
         np.testing.assert_array_equal(a, b)
 
 
+@nb.njit
+def _per_sample_reference(rng, n, consts, init, gp, nf, lin):
+    """The reference scheme sample by sample through ``advance_reference`` (which reads the
+    step row inside and evaluates every stage's loading), drawing the normals in the
+    engine's order (block by block: the initial state, then each step's)."""
+    n_pre, _ = K.normals_per_step(K.SCHEME_REFERENCE, nf)
+    out = np.empty((n, 4))
+    X1, X2 = np.empty(K.BLOCK), np.empty(K.BLOCK)
+    Z0, Z1 = np.zeros(K.BLOCK), np.zeros(K.BLOCK)
+    W = np.zeros((6, K.BLOCK))
+    for start in range(0, n, K.BLOCK):
+        m = min(K.BLOCK, n - start)
+        K._draw_initial(rng, m, init, nf, X1, X2, Z0, Z1)
+        for k in range(consts.shape[0]):
+            K._draw_normals(rng, m, n_pre, 0, W)
+            for i in range(m):
+                X1[i], X2[i], Z0[i], Z1[i] = K.advance_reference(
+                    consts[k], X1[i], X2[i], Z0[i], Z1[i], W[0, i], W[1, i], W[2, i], gp, lin)
+        for i in range(m):
+            out[start + i] = X1[i], X2[i], Z0[i], Z1[i]
+    return out
+
+
+@pytest.mark.parametrize("case,preset", [("A", "F2"), ("B", "F_alpha2"), ("C", "F2"),
+                                         ("D", "F3")])
+def test_reference_block_loop_is_the_per_sample_step_bit_for_bit(case, preset):
+    """The engine's block loop of the reference scheme (cases A/B: the step row's numbers
+    taken before the sample loop so that it vectorises; cases C/D: the loading at a step's
+    start taken from the previous step's end) gives the end states of ``advance_reference``
+    applied sample by sample, bit for bit, over two blocks (one partial) and 2 t_p."""
+    cfg = cfg_of(f'model.case="{case}"', f'noise.preset="{preset}"', "time.end=2.0",
+                 'mcs.scheme="reference"', "mcs.dt=0.01", "mcs.n_samples=300")
+    plan, _, _ = make_plan(Problem.from_config(cfg))
+    states = np.zeros((300, 4))
+    from gearpi.mcs.engine import run_chunks
+
+    run_chunks(plan, 0, 1, states=states, fresh=True)
+    want = _per_sample_reference(chunk_generator(plan.seed, 0), 300, plan.consts, plan.init,
+                                 plan.gp, plan.nf, plan.lin)
+    assert np.isfinite(want).all() and np.abs(want[:, 0]).max() > 1.0  # impacts happen
+    np.testing.assert_array_equal(states, want)
+
+
 # -- moments against the exact Gaussian results (linear model) ---------------------------------
 def _kernel_moments(cfg):
     """Exact mean and covariance at the save times of the chain the MCS KERNEL realises, for

@@ -333,18 +333,33 @@ def gear_step(c, x1, x2, fa, fm, fd, wm, gp, lin):
     x2 : float
         The velocity after the step.
     """
-    dt = c[C_DT]
+    return _gear_step_row(gear_row(c), x1, x2, fa, fm, fd, wm, gp, lin)
+
+
+@nb.njit(cache=True, inline="always")
+def gear_row(c):
+    """The numbers of row ``c`` a gear step reads, as a tuple of floats: ``(dt, t, L0 (3),
+    L1 (3), K (3))``. A sample loop takes them once, before the loop: a load from the row
+    inside it, which may alias the sample arrays for the compiler, keeps the loop from
+    vectorising (measured: the reference sub-step of case A 43 -> 10 ns a sample; BENCHMARKS.md,
+    "The reference MCS's speed")."""
+    return (c[C_DT], c[C_T], (c[C_L0], c[C_L0 + 1], c[C_L0 + 2]),
+            (c[C_L1], c[C_L1 + 1], c[C_L1 + 2]), (c[C_K], c[C_K + 1], c[C_K + 2]))
+
+
+@nb.njit(cache=True, inline="always")
+def _gear_step_row(g, x1, x2, fa, fm, fd, wm, gp, lin):
+    """:func:`gear_step` on the numbers ``g`` of :func:`gear_row`."""
+    dt, t, l0, l1, k = g
     if lin:
-        la = c[C_L0] + c[C_L1] * fa
-        lm = c[C_L0 + 1] + c[C_L1 + 1] * fm + wm
-        ld = c[C_L0 + 2] + c[C_L1 + 2] * fd
+        la = l0[0] + l1[0] * fa
+        lm = l0[1] + l1[1] * fm + wm
+        ld = l0[2] + l1[2] * fd
     else:
-        t = c[C_T]
         la = loading(t, fa, gp)
         lm = loading(t + 0.5 * dt, fm, gp) + wm
         ld = loading(t + dt, fd, gp)
-    return rk4_gear_stages(dt, x1, x2, la, lm, ld, c[C_K], c[C_K + 1], c[C_K + 2],
-                           gp.zeta, gp.backlash)
+    return rk4_gear_stages(dt, x1, x2, la, lm, ld, k[0], k[1], k[2], gp.zeta, gp.backlash)
 
 
 @nb.njit(cache=True, inline="always")
@@ -551,16 +566,43 @@ def advance_reference(c, x1, x2, z0, z1, w0, w1, w2, gp, lin):
     z1 : float
         The second filter state after the step.
     """
+    return _advance_reference_row(reference_row(c), x1, x2, z0, z1, w0, w1, w2, gp, lin)
+
+
+@nb.njit(cache=True, inline="always")
+def reference_row(c):
+    """The numbers of row ``c`` a reference sub-step reads (:func:`advance_reference`), as a
+    tuple: the rows of the augmented transition ``Phi`` (first two columns) and of its factor
+    ``S`` (3 x 3), the output weights, the white-noise std and :func:`gear_row` (taken once
+    per step, before the sample loop)."""
     p, s = C_PRE_PHI, C_PRE_S
-    dt = c[C_DT]
-    fa = c[C_OUT] * z0 + c[C_OUT + 1] * z1
-    y0 = c[p] * z0 + c[p + 1] * z1 + c[s] * w0 + c[s + 1] * w1 + c[s + 2] * w2
-    y1 = c[p + 3] * z0 + c[p + 4] * z1 + c[s + 3] * w0 + c[s + 4] * w1 + c[s + 5] * w2
-    integral = c[p + 6] * z0 + c[p + 7] * z1 + c[s + 6] * w0 + c[s + 7] * w1 + c[s + 8] * w2
-    fd = c[C_OUT] * y0 + c[C_OUT + 1] * y1
+    return ((c[p], c[p + 1], c[p + 3], c[p + 4], c[p + 6], c[p + 7]),
+            (c[s], c[s + 1], c[s + 2], c[s + 3], c[s + 4], c[s + 5], c[s + 6], c[s + 7],
+             c[s + 8]), (c[C_OUT], c[C_OUT + 1]), c[C_G_PRE], gear_row(c))
+
+
+@nb.njit(cache=True, inline="always")
+def _reference_forcing(r, z0, z1, w0, w1, w2):
+    """A reference sub-step's noise, on the numbers ``r`` of :func:`reference_row`: ``F_s`` at
+    the stages ``(fa, fm, fd)``, the white-noise midpoint acceleration ``wm`` and the filter
+    state after the sub-step ``(y0, y1)``."""
+    phi, sq, o, g_pre, g = r
+    dt = g[0]
+    fa = o[0] * z0 + o[1] * z1
+    y0 = phi[0] * z0 + phi[1] * z1 + sq[0] * w0 + sq[1] * w1 + sq[2] * w2
+    y1 = phi[2] * z0 + phi[3] * z1 + sq[3] * w0 + sq[4] * w1 + sq[5] * w2
+    integral = phi[4] * z0 + phi[5] * z1 + sq[6] * w0 + sq[7] * w1 + sq[8] * w2
+    fd = o[0] * y0 + o[1] * y1
     fm = (6.0 * integral / dt - fa - fd) * 0.25
-    wm = 1.5 * c[C_G_PRE] * w0 / dt
-    x1, x2 = gear_step(c, x1, x2, fa, fm, fd, wm, gp, lin)
+    wm = 1.5 * g_pre * w0 / dt
+    return fa, fm, fd, wm, y0, y1
+
+
+@nb.njit(cache=True, inline="always")
+def _advance_reference_row(r, x1, x2, z0, z1, w0, w1, w2, gp, lin):
+    """:func:`advance_reference` on the numbers ``r`` of :func:`reference_row`."""
+    fa, fm, fd, wm, y0, y1 = _reference_forcing(r, z0, z1, w0, w1, w2)
+    x1, x2 = _gear_step_row(r[4], x1, x2, fa, fm, fd, wm, gp, lin)
     return x1, x2, y0, y1
 
 
@@ -602,15 +644,36 @@ def _rkm_chain_loop(c, m, X1, X2, Z0, Z1, W, gp, lin):
 
 
 @nb.njit(cache=True, inline="always")
-def _reference_loop(c, m, X1, X2, Z0, Z1, W, gp, lin):
+def _reference_loop(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, lin):
+    """Reference sub-steps of samples ``0 .. m-1``. Cases A/B: the row's numbers are taken
+    before the loop, which then vectorises (:func:`gear_row`). Cases C/D (a ``cos`` at each
+    stage): the numbers are read per sample (hoisted, the loop vectorises around the scalar
+    calls, measured 1.5x slower), and the loading at the sub-step's start is the previous
+    sub-step's at its end, ``LD`` (BLOCK,), where ``reuse``: the same time and ``F_s`` bit
+    for bit, so the same value with two ``cos`` calls instead of three."""
+    if lin:
+        r = reference_row(c)
+        for i in range(m):
+            X1[i], X2[i], Z0[i], Z1[i] = _advance_reference_row(
+                r, X1[i], X2[i], Z0[i], Z1[i], W[0, i], W[1, i], W[2, i], gp, True)
+        return
     for i in range(m):
-        X1[i], X2[i], Z0[i], Z1[i] = advance_reference(c, X1[i], X2[i], Z0[i], Z1[i],
-                                                       W[0, i], W[1, i], W[2, i], gp, lin)
+        r = reference_row(c)
+        fa, fm, fd, wm, y0, y1 = _reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i],
+                                                    W[2, i])
+        dt, t, _, _, k = r[4]
+        la = LD[i] if reuse else loading(t, fa, gp)
+        ld = loading(t + dt, fd, gp)
+        lm = loading(t + 0.5 * dt, fm, gp) + wm
+        X1[i], X2[i] = rk4_gear_stages(dt, X1[i], X2[i], la, lm, ld, k[0], k[1], k[2],
+                                       gp.zeta, gp.backlash)
+        Z0[i], Z1[i], LD[i] = y0, y1, ld
 
 
 @nb.njit(cache=True, inline="always")
-def advance_block(c, m, X1, X2, Z0, Z1, W, gp, scheme, lin):
-    """Advance samples ``0 .. m-1`` by the step of row ``c`` (normals ``W``: (6, BLOCK)).
+def advance_block(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, scheme, lin):
+    """Advance samples ``0 .. m-1`` by the step of row ``c`` (normals ``W``: (6, BLOCK);
+    the reference scheme in cases C/D: ``LD``, ``reuse`` of :func:`_reference_loop`).
     ``lin`` is passed as a literal to each loop copy: without the ``cos`` call of cases C/D
     in its body, the loop of cases A/B vectorises (measured 3x faster).
 
@@ -647,9 +710,9 @@ def advance_block(c, m, X1, X2, Z0, Z1, W, gp, scheme, lin):
             for i in range(m):
                 X2[i], Z0[i], Z1[i] = trailing_rkm(c, X2[i], Z0[i], Z1[i], W[3, i], W[4, i])
     elif lin:
-        _reference_loop(c, m, X1, X2, Z0, Z1, W, gp, True)
+        _reference_loop(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, True)
     else:
-        _reference_loop(c, m, X1, X2, Z0, Z1, W, gp, False)
+        _reference_loop(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, False)
 
 
 @nb.njit(cache=True, inline="always")
@@ -760,6 +823,42 @@ def _record_levels(s, x1, a0, inv_h, n_lev, extra, above, above_x):
         for e in range(extra.shape[0]):
             if x1 > extra[e]:
                 above_x[s, e] += 1
+
+
+@nb.njit(cache=True)
+def counting_steps(n_steps, mark_ptr, mark_sign):
+    """The time indices whose step's crossings are counted: those inside a crossing window,
+    ``k0 <= i <= k1`` (:func:`_apply_marks`). Outside every window a count would be added
+    and subtracted again; skipping it (the 8-12 ns a sample-step of :func:`_count_crossings`)
+    leaves every ``cross`` exact: the count at a window's ``k0``, from the last counted step,
+    enters the marks at ``k0`` and ``k1`` alike.
+
+    Parameters
+    ----------
+    n_steps : int
+        The run's steps.
+    mark_ptr : numpy.ndarray
+        Shape (n_steps + 2,), int64, the first mark of each time index.
+    mark_sign : numpy.ndarray
+        Shape (n_marks,), int64, -1 at a window's start, +1 at its end.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n_steps + 1,), bool: count the crossings of the step that ends at index ``i``.
+    """
+    on = np.zeros(n_steps + 1, dtype=np.bool_)
+    depth = 0
+    for i in range(n_steps + 1):
+        end = False
+        for q in range(mark_ptr[i], mark_ptr[i + 1]):
+            if mark_sign[q] < 0:
+                depth += 1
+            else:
+                depth -= 1
+                end = True
+        on[i] = depth > 0 or end
+    return on
 
 
 @nb.njit(cache=True, inline="always")
@@ -929,10 +1028,12 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
     bc = np.zeros((2, n_lev + 1), dtype=np.int64)
     bx = np.zeros((2, extra.shape[0]), dtype=np.int64)
     W = np.zeros((6, BLOCK))
+    LD = np.zeros(BLOCK)  # the reference's loading at the end of the last step (cases C/D)
     x = np.empty(4)
     idx = np.zeros(4, dtype=np.int64)
     alive = np.zeros(BLOCK, dtype=np.bool_)
     armed = np.zeros(BLOCK, dtype=np.bool_)
+    counted = counting_steps(n_steps, mark_ptr, mark_sign)
     for start in range(0, n, BLOCK):
         m = min(BLOCK, n - start)
         if carry and not fresh:
@@ -958,9 +1059,13 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
             c = consts[k]
             post = c[C_POST] != 0.0
             _draw_normals(rng, m, n_pre, n_post if post else 0, W)
-            advance_block(c, m, X1, X2, Z0, Z1, W, gp, scheme, lin)
+            # the step starts where the last one ended, bit for bit (t + dt as gear_step
+            # forms it): its first loading is the last one's (_reference_loop)
+            reuse = k > 0 and c[C_T] == consts[k - 1, C_T] + consts[k - 1, C_DT]
+            advance_block(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, scheme, lin)
             fp_update(k + 1, m, X1, fp, alive, armed, fp_count)
-            _count_crossings(m, X1, XP, J, a0, lh, n_lev, extra, bc, bx)
+            if counted[k + 1]:
+                _count_crossings(m, X1, XP, J, a0, lh, n_lev, extra, bc, bx)
             _apply_marks(k + 1, mark_ptr, mark_save, mark_sign, bc, bx, cross, cross_x)
             s = save_at[k + 1]
             if s >= 0:

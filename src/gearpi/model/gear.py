@@ -66,11 +66,10 @@ def backlash(q, enabled):
     """
     if not enabled:
         return q
-    if q > 1.0:
-        return q - 1.0
-    if q < -1.0:
-        return q + 1.0
-    return 0.0
+    # branch-free, ``q - clip(q, -1, 1)``: bit for bit the three pieces (``q - 1``, ``q - (-1)
+    # = q + 1``, ``q - q = 0``), but a select, not a jump: a path ensemble in mixed regimes
+    # mispredicts the jumps (measured in BENCHMARKS.md, "The reference MCS's speed")
+    return q - min(max(q, -1.0), 1.0)
 
 
 @nb.njit(cache=True, inline="always")
