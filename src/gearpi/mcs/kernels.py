@@ -333,11 +333,11 @@ def gear_step(c, x1, x2, fa, fm, fd, wm, gp, lin):
     x2 : float
         The velocity after the step.
     """
-    return _gear_step_row(gear_row(c), x1, x2, fa, fm, fd, wm, gp, lin)
+    return _gear_step_row(_gear_row(c), x1, x2, fa, fm, fd, wm, gp, lin)
 
 
 @nb.njit(cache=True, inline="always")
-def gear_row(c):
+def _gear_row(c):
     """The numbers of row ``c`` a gear step reads, as a tuple of floats: ``(dt, t, L0 (3),
     L1 (3), K (3))``. A sample loop takes them once, before the loop: a load from the row
     inside it, which may alias the sample arrays for the compiler, keeps the loop from
@@ -349,7 +349,7 @@ def gear_row(c):
 
 @nb.njit(cache=True, inline="always")
 def _gear_step_row(g, x1, x2, fa, fm, fd, wm, gp, lin):
-    """:func:`gear_step` on the numbers ``g`` of :func:`gear_row`."""
+    """:func:`gear_step` on the numbers ``g`` of :func:`_gear_row`."""
     dt, t, l0, l1, k = g
     if lin:
         la = l0[0] + l1[0] * fa
@@ -566,24 +566,24 @@ def advance_reference(c, x1, x2, z0, z1, w0, w1, w2, gp, lin):
     z1 : float
         The second filter state after the step.
     """
-    return _advance_reference_row(reference_row(c), x1, x2, z0, z1, w0, w1, w2, gp, lin)
+    return _advance_reference_row(_reference_row(c), x1, x2, z0, z1, w0, w1, w2, gp, lin)
 
 
 @nb.njit(cache=True, inline="always")
-def reference_row(c):
+def _reference_row(c):
     """The numbers of row ``c`` a reference sub-step reads (:func:`advance_reference`), as a
     tuple: the rows of the augmented transition ``Phi`` (first two columns) and of its factor
-    ``S`` (3 x 3), the output weights, the white-noise std and :func:`gear_row` (taken once
+    ``S`` (3 x 3), the output weights, the white-noise std and :func:`_gear_row` (taken once
     per step, before the sample loop)."""
     p, s = C_PRE_PHI, C_PRE_S
     return ((c[p], c[p + 1], c[p + 3], c[p + 4], c[p + 6], c[p + 7]),
             (c[s], c[s + 1], c[s + 2], c[s + 3], c[s + 4], c[s + 5], c[s + 6], c[s + 7],
-             c[s + 8]), (c[C_OUT], c[C_OUT + 1]), c[C_G_PRE], gear_row(c))
+             c[s + 8]), (c[C_OUT], c[C_OUT + 1]), c[C_G_PRE], _gear_row(c))
 
 
 @nb.njit(cache=True, inline="always")
 def _reference_forcing(r, z0, z1, w0, w1, w2):
-    """A reference sub-step's noise, on the numbers ``r`` of :func:`reference_row`: ``F_s`` at
+    """A reference sub-step's noise, on the numbers ``r`` of :func:`_reference_row`: ``F_s`` at
     the stages ``(fa, fm, fd)``, the white-noise midpoint acceleration ``wm`` and the filter
     state after the sub-step ``(y0, y1)``."""
     phi, sq, o, g_pre, g = r
@@ -600,7 +600,7 @@ def _reference_forcing(r, z0, z1, w0, w1, w2):
 
 @nb.njit(cache=True, inline="always")
 def _advance_reference_row(r, x1, x2, z0, z1, w0, w1, w2, gp, lin):
-    """:func:`advance_reference` on the numbers ``r`` of :func:`reference_row`."""
+    """:func:`advance_reference` on the numbers ``r`` of :func:`_reference_row`."""
     fa, fm, fd, wm, y0, y1 = _reference_forcing(r, z0, z1, w0, w1, w2)
     x1, x2 = _gear_step_row(r[4], x1, x2, fa, fm, fd, wm, gp, lin)
     return x1, x2, y0, y1
@@ -646,19 +646,19 @@ def _rkm_chain_loop(c, m, X1, X2, Z0, Z1, W, gp, lin):
 @nb.njit(cache=True, inline="always")
 def _reference_loop(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, lin):
     """Reference sub-steps of samples ``0 .. m-1``. Cases A/B: the row's numbers are taken
-    before the loop, which then vectorises (:func:`gear_row`). Cases C/D (a ``cos`` at each
+    before the loop, which then vectorises (:func:`_gear_row`). Cases C/D (a ``cos`` at each
     stage): the numbers are read per sample (hoisted, the loop vectorises around the scalar
     calls, measured 1.5x slower), and the loading at the sub-step's start is the previous
     sub-step's at its end, ``LD`` (BLOCK,), where ``reuse``: the same time and ``F_s`` bit
     for bit, so the same value with two ``cos`` calls instead of three."""
     if lin:
-        r = reference_row(c)
+        r = _reference_row(c)
         for i in range(m):
             X1[i], X2[i], Z0[i], Z1[i] = _advance_reference_row(
                 r, X1[i], X2[i], Z0[i], Z1[i], W[0, i], W[1, i], W[2, i], gp, True)
         return
     for i in range(m):
-        r = reference_row(c)
+        r = _reference_row(c)
         fa, fm, fd, wm, y0, y1 = _reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i],
                                                     W[2, i])
         dt, t, _, _, k = r[4]
@@ -689,6 +689,11 @@ def advance_block(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, scheme, lin):
         Shape (BLOCK,), their filter states; updated.
     W : numpy.ndarray
         Shape (6, BLOCK), the step's standard normals (:func:`_draw_normals`).
+    LD : numpy.ndarray
+        Shape (BLOCK,), each sample's loading at the end of the last step (the reference
+        scheme in cases C/D); updated.
+    reuse : bool
+        This step starts where the last one ended, bit for bit: its first loading is ``LD``.
     gp : GearParams
         The model's numbers without the stiffness table (:func:`kernel_params`).
     scheme : int
