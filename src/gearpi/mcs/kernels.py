@@ -333,7 +333,9 @@ def gear_step(c, x1, x2, fa, fm, fd, wm, gp, lin):
     x2 : float
         The velocity after the step.
     """
-    return _gear_step_row(_gear_row(c), x1, x2, fa, fm, fd, wm, gp, lin)
+    g = _gear_row(c)
+    x1, x2, _ = _gear_step_row(g, x1, x2, _start_loading(g, fa, gp, lin), fm, fd, wm, gp, lin)
+    return x1, x2
 
 
 @nb.njit(cache=True, inline="always")
@@ -348,18 +350,28 @@ def _gear_row(c):
 
 
 @nb.njit(cache=True, inline="always")
-def _gear_step_row(g, x1, x2, fa, fm, fd, wm, gp, lin):
-    """:func:`gear_step` on the numbers ``g`` of :func:`_gear_row`."""
+def _start_loading(g, fa, gp, lin):
+    """The loading at the start of a gear step on the numbers ``g`` of :func:`_gear_row`,
+    with ``F_s = fa`` there (:func:`_gear_step_row` takes it as an argument: where a step
+    starts where the last one ended, that one's end loading is the same number)."""
+    dt, t, l0, l1, k = g
+    return l0[0] + l1[0] * fa if lin else loading(t, fa, gp)
+
+
+@nb.njit(cache=True, inline="always")
+def _gear_step_row(g, x1, x2, la, fm, fd, wm, gp, lin):
+    """:func:`gear_step` on the numbers ``g`` of :func:`_gear_row`, from the loading ``la``
+    at the step's start (:func:`_start_loading`); returns ``(x1, x2, ld)``, ``ld`` the loading
+    at its end."""
     dt, t, l0, l1, k = g
     if lin:
-        la = l0[0] + l1[0] * fa
         lm = l0[1] + l1[1] * fm + wm
         ld = l0[2] + l1[2] * fd
     else:
-        la = loading(t, fa, gp)
         lm = loading(t + 0.5 * dt, fm, gp) + wm
         ld = loading(t + dt, fd, gp)
-    return rk4_gear_stages(dt, x1, x2, la, lm, ld, k[0], k[1], k[2], gp.zeta, gp.backlash)
+    x1, x2 = rk4_gear_stages(dt, x1, x2, la, lm, ld, k[0], k[1], k[2], gp.zeta, gp.backlash)
+    return x1, x2, ld
 
 
 @nb.njit(cache=True, inline="always")
@@ -602,7 +614,8 @@ def _reference_forcing(r, z0, z1, w0, w1, w2):
 def _advance_reference_row(r, x1, x2, z0, z1, w0, w1, w2, gp, lin):
     """:func:`advance_reference` on the numbers ``r`` of :func:`_reference_row`."""
     fa, fm, fd, wm, y0, y1 = _reference_forcing(r, z0, z1, w0, w1, w2)
-    x1, x2 = _gear_step_row(r[4], x1, x2, fa, fm, fd, wm, gp, lin)
+    g = r[4]
+    x1, x2, _ = _gear_step_row(g, x1, x2, _start_loading(g, fa, gp, lin), fm, fd, wm, gp, lin)
     return x1, x2, y0, y1
 
 
@@ -661,13 +674,10 @@ def _reference_loop(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, lin):
         r = _reference_row(c)
         fa, fm, fd, wm, y0, y1 = _reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i],
                                                     W[2, i])
-        dt, t, _, _, k = r[4]
-        la = LD[i] if reuse else loading(t, fa, gp)
-        ld = loading(t + dt, fd, gp)
-        lm = loading(t + 0.5 * dt, fm, gp) + wm
-        X1[i], X2[i] = rk4_gear_stages(dt, X1[i], X2[i], la, lm, ld, k[0], k[1], k[2],
-                                       gp.zeta, gp.backlash)
-        Z0[i], Z1[i], LD[i] = y0, y1, ld
+        g = r[4]
+        la = LD[i] if reuse else _start_loading(g, fa, gp, False)
+        X1[i], X2[i], LD[i] = _gear_step_row(g, X1[i], X2[i], la, fm, fd, wm, gp, False)
+        Z0[i], Z1[i] = y0, y1
 
 
 @nb.njit(cache=True, inline="always")
@@ -693,7 +703,8 @@ def advance_block(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, scheme, lin):
         Shape (BLOCK,), each sample's loading at the end of the last step (the reference
         scheme in cases C/D); updated.
     reuse : bool
-        This step starts where the last one ended, bit for bit: its first loading is ``LD``.
+        This step starts where the last one ended, bit for bit (:func:`continuing_steps`):
+        its first loading is ``LD``.
     gp : GearParams
         The model's numbers without the stiffness table (:func:`kernel_params`).
     scheme : int
@@ -864,6 +875,29 @@ def counting_steps(n_steps, mark_ptr, mark_sign):
                 end = True
         on[i] = depth > 0 or end
     return on
+
+
+@nb.njit(cache=True)
+def continuing_steps(consts):
+    """Which steps start where the last one ended, bit for bit (its ``t + dt`` as the gear
+    step forms it): there a step's first loading is the last one's end loading
+    (:func:`_reference_loop`). A property of the schedule, so formed once per run.
+
+    Parameters
+    ----------
+    consts : numpy.ndarray
+        Shape (n_steps, N_CONST) or wider, from :func:`step_constants`.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n_steps,), bool; step 0 is False.
+    """
+    n_steps = consts.shape[0]
+    out = np.zeros(n_steps, dtype=np.bool_)
+    for k in range(1, n_steps):
+        out[k] = consts[k, C_T] == consts[k - 1, C_T] + consts[k - 1, C_DT]
+    return out
 
 
 @nb.njit(cache=True, inline="always")
@@ -1039,6 +1073,7 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
     alive = np.zeros(BLOCK, dtype=np.bool_)
     armed = np.zeros(BLOCK, dtype=np.bool_)
     counted = counting_steps(n_steps, mark_ptr, mark_sign)
+    continues = continuing_steps(consts)
     for start in range(0, n, BLOCK):
         m = min(BLOCK, n - start)
         if carry and not fresh:
@@ -1064,10 +1099,7 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
             c = consts[k]
             post = c[C_POST] != 0.0
             _draw_normals(rng, m, n_pre, n_post if post else 0, W)
-            # the step starts where the last one ended, bit for bit (t + dt as gear_step
-            # forms it): its first loading is the last one's (_reference_loop)
-            reuse = k > 0 and c[C_T] == consts[k - 1, C_T] + consts[k - 1, C_DT]
-            advance_block(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, scheme, lin)
+            advance_block(c, m, X1, X2, Z0, Z1, W, LD, continues[k], gp, scheme, lin)
             fp_update(k + 1, m, X1, fp, alive, armed, fp_count)
             if counted[k + 1]:
                 _count_crossings(m, X1, XP, J, a0, lh, n_lev, extra, bc, bx)
