@@ -1,0 +1,287 @@
+"""The reference scheme's own step error, measured by coupling: one fine run drives coarser ones.
+
+The reference scheme (:mod:`gearpi.mcs.kernels`) draws, per sub-step ``h``, the filter state
+and the integral of its output ``I = int F_s dt`` from their exact joint law. Over a coarse
+step ``H = k h`` the filter state at its ends is the fine run's state there, and the integral
+is the sum of the ``k`` fine integrals: both have exactly the law the coarse scheme draws
+them from (the exact transition over ``H`` is the composition of the ``k`` exact ones). So a
+coarse path driven by the fine path's noise, step by step, is a path of the reference scheme
+at ``H`` -- the same law as an independent run at ``H`` -- and it stays near the fine path:
+the two histograms differ only through the paths whose bins differ, not through sampling
+noise. The L1 distance between them (:func:`reference_step_bias`) estimates the coarse
+scheme's step error with far fewer paths than two independent runs need (those differ by
+their sampling noise, 0.008 in x1 at 1e6 paths on the default grid). In expectation it is an
+upper bound of the L1 distance between the two schemes' binned laws
+(``E|N_H(B) - N_h(B)| >= |E N_H(B) - E N_h(B)|`` in each bin), and it stays one where the
+dynamics separate coupled paths (impacts, coexisting attractors): a small value then proves
+a small step error, a large one proves nothing.
+
+What it serves: the reference's default sub-step (:data:`gearpi.defaults.REFERENCE_MIN_STEPS`,
+BENCHMARKS.md, "The reference scheme's step"), which sets the cost of every accuracy figure.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numba as nb
+import numpy as np
+from numba.typed import List as TypedList
+
+from ..problem import Problem, as_problem
+from ..reliability import BACKSIDE_LEVEL, CONTACT_LEVEL
+from . import kernels as K
+from .engine import chunk_generator, make_plan, step_times_for
+
+__all__ = ["reference_step_bias"]
+
+#: the backlash boundaries whose crossings are counted: down-crossings of x1 = -1 (back-side
+#: impacts) and up-crossings of x1 = +1 (contact on the drive side after a loss of contact)
+LEVELS = (BACKSIDE_LEVEL, CONTACT_LEVEL)
+
+
+@nb.njit(cache=True, inline="always")
+def _bin(x, lo, inv_h, n):
+    """The bin of ``x`` on ``n`` bins from ``lo`` of width ``1 / inv_h``, -1 outside."""
+    j = math.floor((x - lo) * inv_h)
+    return int(j) if 0 <= j < n else -1
+
+
+@nb.njit(cache=True, inline="always")
+def _tally(r, s, x1, x2, jf, lo, inv_h, nbin, hist, flips, below):
+    """Add one path's ``(x1, x2)`` to run ``r``'s histograms at save index ``s``; where its
+    bin on an axis differs from the fine path's ``jf`` (2,), one flip in each of the two bins
+    (run 0, the fine path itself: ``jf`` is filled)."""
+    for a in range(2):
+        j = _bin(x1 if a == 0 else x2, lo[a], inv_h[a], nbin[a])
+        if r == 0:
+            jf[a] = j
+        elif j != jf[a]:
+            if j >= 0:
+                flips[r - 1, s, a, j] += 1
+            if jf[a] >= 0:
+                flips[r - 1, s, a, jf[a]] += 1
+        if j >= 0:
+            hist[r, s, a, j] += 1
+    if x1 < LEVELS[0]:
+        below[r, s] += 1
+
+
+@nb.njit(cache=True, inline="always")
+def _crossings(r, xp, x, cross):
+    """Count run ``r``'s down-crossing of ``LEVELS[0]`` and up-crossing of ``LEVELS[1]``
+    between consecutive step ends ``xp``, ``x``."""
+    if xp >= LEVELS[0] > x:
+        cross[r, 0] += 1
+    if xp <= LEVELS[1] < x:
+        cross[r, 1] += 1
+
+
+@nb.njit(cache=True, inline="always")
+def _fine_loop(r, dt, m, X1, X2, Z0, Z1, W, FD, INT, gp, lin):
+    """One fine reference sub-step of paths ``0 .. m-1`` on the numbers ``r`` of the row
+    (:func:`gearpi.mcs.kernels._reference_row`), keeping each path's ``F_s`` at the end
+    ``FD`` and the drawn integral ``INT`` (Simpson's rule on the stage values the scheme
+    forms from it)."""
+    for i in range(m):
+        fa, fm, fd, wm, Z0[i], Z1[i] = K._reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i],
+                                                            W[2, i])
+        g = r[4]
+        X1[i], X2[i], _ = K._gear_step_row(g, X1[i], X2[i], K._start_loading(g, fa, gp, lin),
+                                           fm, fd, wm, gp, lin)
+        FD[i] = fd
+        INT[i] = dt * (fa + 4.0 * fm + fd) / 6.0
+
+
+@nb.njit(cache=True, inline="always")
+def _coarse_loop(g, dt, m, C1, C2, FA, ACC, FD, gp, lin):
+    """One coarse sub-step of paths ``0 .. m-1`` (row numbers ``g`` of
+    :func:`gearpi.mcs.kernels._gear_row`): ``F_s`` at its start ``FA``, at its end the fine
+    path's ``FD``, the midpoint value from the summed fine integrals ``ACC`` as the scheme
+    forms it from its own integral; ``FA`` moves on, ``ACC`` restarts."""
+    for i in range(m):
+        fm = (6.0 * ACC[i] / dt - FA[i] - FD[i]) * 0.25
+        la = K._start_loading(g, FA[i], gp, lin)
+        C1[i], C2[i], _ = K._gear_step_row(g, C1[i], C2[i], la, fm, FD[i], 0.0, gp, lin)
+        FA[i], ACC[i] = FD[i], 0.0
+
+
+@nb.njit(cache=True)
+def _coupled_chunk(rng, n, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv_h, nbin,
+                   hist, flips, below, cross):
+    """``n`` fine paths of the reference scheme on the rows ``cf`` (n_steps, N_CONST), each
+    driving one coarse path per multiple ``ks[j]`` on the rows ``cc[offs[j]:offs[j + 1]]``,
+    in blocks of :data:`gearpi.mcs.kernels.BLOCK` paths (normals drawn path by path, as the
+    engine draws them); counts added to ``hist`` (1 + K, n_save, 2, n_max), ``flips``
+    (K, n_save, 2, n_max), ``below`` (1 + K, n_save) and ``cross`` (1 + K, 2), run 0 the fine
+    one."""
+    B = K.BLOCK
+    n_steps = cf.shape[0]
+    nk = ks.shape[0]
+    n_pre = K.normals_per_step(K.SCHEME_REFERENCE, nf)[0]
+    X1, X2, Z0, Z1 = np.empty(B), np.empty(B), np.zeros(B), np.zeros(B)
+    XP = np.empty(B)
+    FD = np.empty(B)
+    INT = np.empty(B)
+    C1 = np.empty((nk, B))
+    C2 = np.empty((nk, B))
+    FA = np.empty((nk, B))  # F_s at the start of each path's current coarse step
+    ACC = np.zeros((nk, B))  # the fine integrals summed over it
+    W = np.zeros((6, B))
+    JF = np.zeros((B, 2), np.int64)
+    o0, o1 = cf[0, K.C_OUT], cf[0, K.C_OUT + 1]
+    for start in range(0, n, B):
+        m = min(B, n - start)
+        K._draw_initial(rng, m, init, nf, X1, X2, Z0, Z1)
+        for j in range(nk):
+            for i in range(m):
+                C1[j, i], C2[j, i] = X1[i], X2[i]
+                FA[j, i], ACC[j, i] = o0 * Z0[i] + o1 * Z1[i], 0.0
+        s = save_at[0]
+        if s >= 0:
+            for i in range(m):
+                for r in range(nk + 1):
+                    _tally(r, s, X1[i], X2[i], JF[i], lo, inv_h, nbin, hist, flips, below)
+        for k in range(n_steps):
+            K._draw_normals(rng, m, n_pre, 0, W)
+            XP[:m] = X1[:m]
+            r = K._reference_row(cf[k])
+            if lin:  # a literal to each copy: the loop of cases A/B then vectorises
+                _fine_loop(r, cf[k, K.C_DT], m, X1, X2, Z0, Z1, W, FD, INT, gp, True)
+            else:
+                _fine_loop(r, cf[k, K.C_DT], m, X1, X2, Z0, Z1, W, FD, INT, gp, False)
+            for i in range(m):
+                _crossings(0, XP[i], X1[i], cross)
+            s = save_at[k + 1]
+            if s >= 0:
+                for i in range(m):
+                    _tally(0, s, X1[i], X2[i], JF[i], lo, inv_h, nbin, hist, flips, below)
+            for j in range(nk):
+                for i in range(m):
+                    ACC[j, i] += INT[i]
+                if (k + 1) % ks[j] != 0:
+                    continue
+                c = cc[offs[j] + (k + 1) // ks[j] - 1]
+                XP[:m] = C1[j, :m]
+                g = K._gear_row(c)
+                if lin:
+                    _coarse_loop(g, c[K.C_DT], m, C1[j], C2[j], FA[j], ACC[j], FD, gp, True)
+                else:
+                    _coarse_loop(g, c[K.C_DT], m, C1[j], C2[j], FA[j], ACC[j], FD, gp, False)
+                for i in range(m):
+                    _crossings(j + 1, XP[i], C1[j, i], cross)
+                if s >= 0:
+                    for i in range(m):
+                        _tally(j + 1, s, C1[j, i], C2[j, i], JF[i], lo, inv_h, nbin, hist,
+                               flips, below)
+
+
+@nb.njit(cache=True, parallel=True)
+def _coupled_batch(gens, sizes, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv_h, nbin,
+                   hist, flips, below, cross):
+    """:func:`_coupled_chunk` of each chunk ``k`` (generator ``gens[k]``, ``sizes[k]`` paths)
+    in parallel, into its own slice of the outputs (leading axis: chunk)."""
+    for kk in nb.prange(sizes.shape[0]):
+        k = np.int64(kk)
+        _coupled_chunk(gens[k], sizes[k], cf, cc, offs, ks, save_at, init, gp, nf, lin, lo,
+                       inv_h, nbin, hist[k], flips[k], below[k], cross[k])
+
+
+def _with_step(problem: Problem, dt: float) -> Problem:
+    """``problem`` with the reference scheme at sub-step ``dt`` (model time)."""
+    return replace(problem, mcs=replace(problem.mcs, scheme="reference", dt=dt))
+
+
+def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = None,
+                        dt: float | None = None, seed: int | None = None) -> dict:
+    """Histograms of the reference scheme at sub-steps ``dt`` and ``k dt`` (each ``k`` of
+    ``multiples``), the coarse paths driven by the fine ones' noise (module docstring).
+
+    The coarsest schedule is the reference's own at ``max(multiples) dt`` (equal steps between
+    the stiffness switches and save times); the fine one and the others split each of its
+    steps into equal parts, so that every coarse step is a union of fine ones (the fine steps
+    are then at most ``dt``). Bins: the problem's grid, x1 and x2.
+
+    Parameters
+    ----------
+    problem : Problem or Config
+        The run: model, noise, initial law, save times, grid; ``[mcs]``'s samples, seed and
+        chunk size unless given here. A white-noise run is refused (no filter integral).
+    multiples : sequence of int, optional
+        The coarse steps as multiples of ``dt``, each >= 1.
+    n_samples : int, optional
+        Fine paths (default ``[mcs] n_samples``).
+    dt : float, optional
+        The fine sub-step (model time; default the reference's resolved ``[mcs] dt``).
+    seed : int, optional
+        Default ``[mcs] seed``.
+
+    Returns
+    -------
+    dict
+        ``"dt"`` (1 + K,) model-time steps, fine first; ``"save"`` (n_save,) save times
+        (model time); ``"hist"`` (1 + K, n_save, 2, n_max) int64 counts of x1 and x2 on the
+        grid's bins; ``"below"`` (1 + K, n_save) paths with ``x1 < -1``; ``"crossings"``
+        (1 + K, 2) back-side impacts (down-crossings of -1) and contact returns (up-crossings
+        of +1) summed over the paths and steps; ``"l1"`` (K, n_save, 2) the L1 distance of
+        each coarse run's x1 and x2 densities from the fine run's (two *independent* runs
+        differ by their sampling noise, :func:`gearpi.analysis.sampling_l1`);
+        ``"l1_coupled_noise"`` (K, n_save, 2) the L1 the coupled pair shows with no step
+        error at all: each bin's count difference a sum of ``F_B`` random +-1 (``F_B`` the
+        paths that enter or leave bin B between the fine and the coarse run), ``sum_B
+        sqrt(2 F_B / pi) / n``; an ``"l1"`` well above it is the step's error, one near it
+        bounds that error by it; ``"flipped"`` (K, n_save, 2) the fraction of paths in
+        another bin than their fine path's; ``"n"`` paths.
+
+    Raises
+    ------
+    ValueError
+        White noise; a multiple < 1 or one that does not divide the largest.
+    """
+    problem = as_problem(problem)
+    if problem.noise.n_states == 0:
+        raise ValueError("reference_step_bias: needs a filter (white noise has no integral "
+                         "to couple through)")
+    ks = np.asarray(multiples, dtype=np.int64)
+    if ks.ndim != 1 or ks.size == 0 or np.any(ks < 1):
+        raise ValueError(f"multiples: each an integer >= 1, got {multiples!r}")
+    if np.any(ks.max() % ks):
+        raise ValueError(f"multiples: each must divide the largest, got {multiples!r}")
+    h = float(problem.mcs.dt if dt is None else dt)
+    kmax = int(ks.max())
+    # the coarsest schedule is the reference's own at kmax h (equal steps between the
+    # stiffness switches); the others split each of its steps into equal parts
+    times_c, _ = step_times_for(_with_step(problem, kmax * h))
+
+    def plan_at(parts):
+        frac = np.arange(parts) / parts
+        times = np.append((times_c[:-1, None] + np.diff(times_c)[:, None] * frac).ravel(),
+                          times_c[-1])
+        return make_plan(_with_step(problem, kmax * h / parts), times=times,
+                         dt=kmax * h / parts)
+
+    plan_f, times_f, _ = plan_at(kmax)
+    tables = [plan_at(kmax // int(k))[0].consts for k in ks]
+    offs = np.concatenate([[0], np.cumsum([t.shape[0] for t in tables])]).astype(np.int64)
+    cc = np.ascontiguousarray(np.concatenate(tables))
+    n = int(problem.mcs.n_samples if n_samples is None else n_samples)
+    seed = int(problem.mcs.seed if seed is None else seed)
+    size = int(problem.mcs.chunk_size)
+    sizes = np.array([min(size, n - s) for s in range(0, n, size)], np.int64)
+    nr, n_save, n_max = 1 + ks.size, plan_f.n_save, int(plan_f.nbin[:2].max())
+    hist = np.zeros((sizes.size, nr, n_save, 2, n_max), np.int64)
+    flips = np.zeros((sizes.size, nr - 1, n_save, 2, n_max), np.int64)
+    below = np.zeros((sizes.size, nr, n_save), np.int64)
+    cross = np.zeros((sizes.size, nr, 2), np.int64)
+    gens = TypedList([chunk_generator(seed, k) for k in range(sizes.size)])
+    _coupled_batch(gens, sizes, plan_f.consts, cc, offs, ks, plan_f.save_at, plan_f.init,
+                   plan_f.gp, plan_f.nf, plan_f.lin, plan_f.lo, plan_f.inv_h, plan_f.nbin,
+                   hist, flips, below, cross)
+    hist, flips, below, cross = hist.sum(0), flips.sum(0), below.sum(0), cross.sum(0)
+    l1 = np.abs(hist[1:] - hist[:1]).sum(-1) / n
+    floor = np.sqrt(2.0 * flips / math.pi).sum(-1) / n
+    save = times_f[plan_f.save_at >= 0]
+    return {"dt": np.concatenate([[h], ks * h]), "save": save, "hist": hist, "below": below,
+            "crossings": cross, "l1": l1, "l1_coupled_noise": floor,
+            "flipped": flips.sum(-1) / (2 * n), "n": n}
