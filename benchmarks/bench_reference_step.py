@@ -28,15 +28,19 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run(case: str, preset: str, n: int, fine: int, multiples: list[int], end: float) -> dict:
     """The coupled ensembles of one run and its wall time."""
+    import numba as nb
+
     from gearpi.analysis import sampling_l1
     from gearpi.config import load_config
     from gearpi.grid import resolve_grid
     from gearpi.mcs.step_bias import reference_step_bias
 
     saves = sorted({s for s in (1.0, 5.0, end) if s <= end})
+    chunk = max(1000, -(-n // (4 * nb.get_num_threads())))  # 4 chunks a thread: balance
     cfg = load_config(ROOT / "examples" / "paper.toml", [
         f'model.case="{case}"', f'noise.preset="{preset}"', f"time.end={end}",
-        f"time.save={saves}", 'mcs.scheme="reference"', f"mcs.dt={1.0 / fine}"])
+        f"time.save={saves}", 'mcs.scheme="reference"', f"mcs.dt={1.0 / fine}",
+        f"mcs.chunk_size={chunk}"])
     t0 = time.perf_counter()
     out = reference_step_bias(cfg, multiples, n_samples=n)
     out["wall"] = time.perf_counter() - t0

@@ -331,7 +331,8 @@ def test_result_follows_the_contract():
         assert v in ds
     assert ds.attrs["method"] == "mcs" and ds.attrs["n_samples"] == 3000
     assert ds.attrs["seed"] == 1 and ds.attrs["scheme"] == "reference"
-    assert ds.attrs["dt"] == pytest.approx(0.001 * cfg.time_scale)  # PI dt / 10
+    # PI's t_p/50 (case A, F_alpha1) / 10, at case A's bound t_p/500
+    assert ds.attrs["dt"] == pytest.approx(0.002 * cfg.time_scale)
     for a in ds.pdf_x1.dims[1:]:
         np.testing.assert_allclose(ds[a].values, resolve_grid(cfg)[a].nodes)
 
@@ -409,17 +410,20 @@ def test_memory_does_not_grow_with_n_samples():
     assert memory_estimate(make_plan(Problem.from_config(cfg))[0], 2) < 2**30
 
 
-def test_reference_sub_step_default_is_pi_dt_over_10_within_t_p_over_1000_and_4000():
+def test_reference_sub_step_default_is_pi_dt_over_10_within_its_case_bounds():
     """The reference scheme's default sub-step: PI's finest step / 10 (case C's graded step:
     the one at the end, t_p/400 for F3 at 10 t_p), but no finer than t_p / 4000 (the frozen
-    chain's case C step for F3 is t_p/2000) and no coarser than t_p / 1000 (PI's
-    default t_p/50 for F1, F2 or a coarse PI step leave the reference where it was measured
-    converged); ``[mcs] dt`` overrides them."""
+    chain's case C step for F3 is t_p/2000) and no coarser than t_p / 500 in cases A and B,
+    t_p / 1000 in cases C and D (PI's default t_p/50 for F1, F2 or a coarse PI step leave the
+    reference where it was measured converged, gearpi.defaults.REFERENCE_MIN_STEPS);
+    ``[mcs] dt`` overrides them."""
     from gearpi.defaults import REFERENCE_MAX_STEPS
     from gearpi.mcs.engine import step_times_for
 
     t_p = 2 * math.pi / 0.65
-    for sets, want in (([], t_p / 1000), (["pi.dt=0.05"], t_p / 1000),
+    for sets, want in (([], t_p / 500), (["pi.dt=0.05"], t_p / 500),
+                       (["model.case='B'", "pi.dt=0.05"], t_p / 500),
+                       (["model.case='D'"], t_p / 1000),
                        (["noise.preset='F3'", "pi.dt=0.005"], t_p / 2000),
                        (["model.case='C'", "noise.preset='F3'"], t_p / REFERENCE_MAX_STEPS),
                        (["model.case='C'", "noise.preset='F3'", "pi.chain='frozen'"],

@@ -488,16 +488,28 @@ def long_step(case: str, backlash: bool, flt, t_p: float,
 
 
 # -- MCS: the reference scheme's default step ------------------------------------------------------
-# Measured in BENCHMARKS.md, "Session 3: the default node-count rule, case C at finer steps" (the
-# reference scheme's convergence in h, C-F3) and "Case C against an independent oracle".
+# Measured in BENCHMARKS.md, "The reference scheme's step, by coupling (session 16)", "Session 3:
+# the default node-count rule, case C at finer steps" (the reference scheme's convergence in h,
+# C-F3) and "Case C against an independent oracle".
 #: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
 REFERENCE_REFINEMENT = 10
-#: ... but no coarser than t_p / REFERENCE_MIN_STEPS (the step at which the hardest case was
-#: measured converged, below; PI's own default step may be t_p/50, LONG_STEP_PER_PERIOD)
-REFERENCE_MIN_STEPS = 1000
+#: ... but no coarser than t_p / REFERENCE_MIN_STEPS[case] (PI's own default step may be
+#: t_p/50, LONG_STEP_PER_PERIOD). Measured by coupling (gearpi.mcs.step_bias: a coarse
+#: ensemble driven by a fine one's noise, 1e5 paths from t_p/1000, the paper's gear pair, x1 /
+#: x2 marginals on the default grid at 1, 5 and 10 t_p): in cases A and B t_p/500 is within
+#: L1 0.0021 / 0.0011 of t_p/1000 (A-F2, A-F3, B-F3, A-F_alpha2), each distance at the coupled
+#: pair's no-error level (0.0019 / 0.0009), a quarter of a 1e6-path reference's own sampling
+#: noise (0.007-0.009 in x1). Cases C and D keep t_p/1000: their coupled paths part sooner
+#: (C-F1, D-F2, D-F3 at t_p/500: 0.0036-0.0066 against levels of 0.0033-0.0088; C-F1 at
+#: t_p/250 0.0076 against 0.0063, the load phase's error showing), so a step error of a few
+#: 1e-3 is not excluded there
+REFERENCE_MIN_STEPS = {"A": 500, "B": 500, "C": 1000, "D": 1000}
 #: ... and no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
-#: otherwise make it t_p/20000): the hardest case measured, C-F3 at 10 t_p, is converged at
-#: t_p/1000 to within the sampling noise (L1 0.013 from t_p/2500, noise of the pair 0.011)
+#: otherwise make it t_p/20000). The hardest case, C-F3 at 10 t_p, gets t_p/4000 from PI's
+#: graded t_p/400 and needs it: coupled to it, t_p/1000 is L1 0.0186 away in x1 (no-error
+#: level 0.0120) and t_p/2000 0.0095 (0.0077), an error of order one in h that puts
+#: t_p/4000's own near 0.005 (an extrapolation; two independent 2.5e5-path runs, t_p/1000
+#: against t_p/2500, 0.013 at a pair noise of 0.011, could not resolve it)
 REFERENCE_MAX_STEPS = 4000
 
 # -- The exact Gaussian of the linear model (gearpi.exact) -----------------------------------------

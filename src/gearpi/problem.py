@@ -214,15 +214,15 @@ def _mcs_options(cfg: Config, scale: float, t_p: float, pi_finest: float) -> MCS
     """``[mcs]`` with its step resolved: ``[mcs] dt`` if set; else ``rkm`` steps as PI's
     ``[pi] dt`` (graded as PI's are), ``reference`` PI's finest step ``pi_finest`` (model
     time: ``dt``, or the graded step at the end) / :data:`~gearpi.defaults.REFERENCE_REFINEMENT`
-    but no coarser than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MIN_STEPS` and no finer
-    than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS` (``t_p``: the mesh period,
-    model time)."""
+    but no coarser than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MIN_STEPS` (per case) and
+    no finer than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS` (``t_p``: the mesh
+    period, model time)."""
     m = cfg.mcs
     if m.dt is not None:
         dt = m.dt * scale
     elif m.scheme == "reference":
         dt = min(max(pi_finest / REFERENCE_REFINEMENT, t_p / REFERENCE_MAX_STEPS),
-                 t_p / REFERENCE_MIN_STEPS)
+                 t_p / REFERENCE_MIN_STEPS[cfg.model.case])
     else:
         dt = cfg.pi.dt * scale
     return MCSOptions(int(m.n_samples), m.scheme, dt, int(m.seed), int(m.chunk_size))

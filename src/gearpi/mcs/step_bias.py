@@ -17,7 +17,8 @@ dynamics separate coupled paths (impacts, coexisting attractors): a small value 
 a small step error, a large one proves nothing.
 
 What it serves: the reference's default sub-step (:data:`gearpi.defaults.REFERENCE_MIN_STEPS`,
-BENCHMARKS.md, "The reference scheme's step"), which sets the cost of every accuracy figure.
+BENCHMARKS.md, "The reference scheme's step, by coupling"), which sets the cost of every
+accuracy figure.
 """
 
 from __future__ import annotations
