@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import pytest
 
@@ -33,7 +34,7 @@ def test_fine_run_is_the_reference_run_and_multiple_one_its_copy(case):
     n = 3000
     cfg = cfg_of(f'model.case="{case}"', "time.end=1", "time.save=[1]", "mcs.dt=0.005",
                  f"mcs.n_samples={n}", "mcs.chunk_size=1000")
-    r = reference_step_bias(cfg, (1,))
+    r = reference_step_bias(cfg, (1,), progress=False)
     ds = solve_mcs(cfg, progress=False)
     for a, c in enumerate(counts(ds, cfg, n)):
         assert np.array_equal(r["hist"][0, -1, a, :c.size], c)
@@ -53,7 +54,7 @@ def test_coarse_run_has_the_coarse_reference_law():
     n = 40_000
     base = ("time.end=3", "time.save=[3]", f"mcs.n_samples={n}")
     cfg = cfg_of(*base, "mcs.dt=0.00625")
-    r = reference_step_bias(cfg, (20,))
+    r = reference_step_bias(cfg, (20,), progress=False)
     coarse = cfg_of(*base, "mcs.dt=0.125", "mcs.seed=7")
     ds = solve_mcs(coarse, progress=False)
     g = resolve_grid(coarse)
@@ -71,10 +72,27 @@ def test_step_error_shrinks_with_the_step():
     another bin fall as the coarse step shrinks from t_p/25 to t_p/100 (an error that did not
     depend on the step, e.g. a wrong coupling, would not)."""
     cfg = cfg_of("time.end=2", "time.save=[2]", "mcs.dt=0.0025", "mcs.n_samples=20000")
-    r = reference_step_bias(cfg, (4, 8, 16))
+    r = reference_step_bias(cfg, (4, 8, 16), progress=False)
     l1, flipped = r["l1"][:, -1, 0], r["flipped"][:, -1, 0]
     assert np.all(np.diff(l1) > 0) and np.all(np.diff(flipped) > 0)
     assert np.allclose(r["dt"] / r["dt"][0], [1, 4, 8, 16])
+
+
+def test_same_seed_same_counts_whatever_the_thread_count():
+    """Each chunk draws from its own generator and writes its own counts, summed as integers
+    batch by batch: one thread and two give the same histograms, flips and crossings."""
+    cfg = cfg_of('model.case="C"', "time.end=0.5", "time.save=[0.5]", "mcs.dt=0.005",
+                 "mcs.n_samples=6000", "mcs.chunk_size=500")
+    old = nb.get_num_threads()
+    try:
+        nb.set_num_threads(1)
+        one = reference_step_bias(cfg, (2, 4), progress=False)
+        nb.set_num_threads(min(2, nb.config.NUMBA_NUM_THREADS))
+        two = reference_step_bias(cfg, (2, 4), progress=False)
+    finally:
+        nb.set_num_threads(old)
+    for key in ("hist", "flipped", "below", "crossings", "l1"):
+        assert np.array_equal(one[key], two[key]), key
 
 
 @pytest.mark.parametrize(("overrides", "multiples", "match"), [
@@ -85,4 +103,4 @@ def test_step_error_shrinks_with_the_step():
 def test_bad_input_is_refused(overrides, multiples, match):
     cfg = cfg_of("time.end=0.1", *overrides)
     with pytest.raises(ValueError, match=match):
-        reference_step_bias(cfg, multiples, n_samples=10)
+        reference_step_bias(cfg, multiples, n_samples=10, progress=False)

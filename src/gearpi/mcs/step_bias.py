@@ -29,11 +29,12 @@ from dataclasses import replace
 import numba as nb
 import numpy as np
 from numba.typed import List as TypedList
+from tqdm.auto import tqdm
 
 from ..problem import Problem, as_problem
 from ..reliability import BACKSIDE_LEVEL, CONTACT_LEVEL
 from . import kernels as K
-from .engine import chunk_generator, make_plan, step_times_for
+from .engine import BATCH_PER_THREAD, chunk_generator, make_plan, step_times_for
 
 __all__ = ["reference_step_bias"]
 
@@ -195,7 +196,8 @@ def _with_step(problem: Problem, dt: float) -> Problem:
 
 
 def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = None,
-                        dt: float | None = None, seed: int | None = None) -> dict:
+                        dt: float | None = None, seed: int | None = None, *,
+                        progress: bool = True) -> dict:
     """Histograms of the reference scheme at sub-steps ``dt`` and ``k dt`` (each ``k`` of
     ``multiples``), the coarse paths driven by the fine ones' noise (module docstring).
 
@@ -217,6 +219,9 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
         The fine sub-step (model time; default the reference's resolved ``[mcs] dt``).
     seed : int, optional
         Default ``[mcs] seed``.
+    progress : bool, optional
+        Show a progress bar over the chunks (run in batches of
+        :data:`gearpi.mcs.engine.BATCH_PER_THREAD` per thread).
 
     Returns
     -------
@@ -271,15 +276,27 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
     size = int(problem.mcs.chunk_size)
     sizes = np.array([min(size, n - s) for s in range(0, n, size)], np.int64)
     nr, n_save, n_max = 1 + ks.size, plan_f.n_save, int(plan_f.nbin[:2].max())
-    hist = np.zeros((sizes.size, nr, n_save, 2, n_max), np.int64)
-    flips = np.zeros((sizes.size, nr - 1, n_save, 2, n_max), np.int64)
-    below = np.zeros((sizes.size, nr, n_save), np.int64)
-    cross = np.zeros((sizes.size, nr, 2), np.int64)
-    gens = TypedList([chunk_generator(seed, k) for k in range(sizes.size)])
-    _coupled_batch(gens, sizes, plan_f.consts, cc, offs, ks, plan_f.save_at, plan_f.init,
-                   plan_f.gp, plan_f.nf, plan_f.lin, plan_f.lo, plan_f.inv_h, plan_f.nbin,
-                   hist, flips, below, cross)
-    hist, flips, below, cross = hist.sum(0), flips.sum(0), below.sum(0), cross.sum(0)
+    hist = np.zeros((nr, n_save, 2, n_max), np.int64)
+    flips = np.zeros((nr - 1, n_save, 2, n_max), np.int64)
+    below = np.zeros((nr, n_save), np.int64)
+    cross = np.zeros((nr, 2), np.int64)
+    batch = BATCH_PER_THREAD * nb.get_num_threads()
+    with tqdm(total=sizes.size, unit="chunk", disable=not progress, desc="step bias") as bar:
+        for first in range(0, sizes.size, batch):  # counts are integers: any order, same sums
+            part = sizes[first:first + batch]
+            h_p = np.zeros((part.size, *hist.shape), np.int64)
+            f_p = np.zeros((part.size, *flips.shape), np.int64)
+            b_p = np.zeros((part.size, *below.shape), np.int64)
+            c_p = np.zeros((part.size, *cross.shape), np.int64)
+            gens = TypedList([chunk_generator(seed, k) for k in range(first, first + part.size)])
+            _coupled_batch(gens, part, plan_f.consts, cc, offs, ks, plan_f.save_at, plan_f.init,
+                           plan_f.gp, plan_f.nf, plan_f.lin, plan_f.lo, plan_f.inv_h,
+                           plan_f.nbin, h_p, f_p, b_p, c_p)
+            hist += h_p.sum(0)
+            flips += f_p.sum(0)
+            below += b_p.sum(0)
+            cross += c_p.sum(0)
+            bar.update(part.size)
     l1 = np.abs(hist[1:] - hist[:1]).sum(-1) / n
     floor = np.sqrt(2.0 * flips / math.pi).sum(-1) / n
     save = times_f[plan_f.save_at >= 0]
