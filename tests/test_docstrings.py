@@ -69,6 +69,7 @@ MODULES = (
     "gearpi.cli",
     "gearpi.first_passage",
     "gearpi.mcs.stationary",
+    "gearpi.mcs.step_bias",
 )
 #: GL08 no docstring; PR01 a parameter not documented, PR02 a documented parameter that does
 #: not exist, PR03 parameters out of order, PR07 a parameter without description, PR10 no
