@@ -25,15 +25,20 @@ def counts(ds, cfg, n):
             for a in ("x1", "x2")]
 
 
-@pytest.mark.parametrize("case", ["A", "D"])
-def test_fine_run_is_the_reference_run_and_multiple_one_its_copy(case):
+@pytest.mark.parametrize(("case", "grid"), [
+    ("A", ()), ("D", ()),
+    # x2 and the filter axis narrower than the ensemble: a path is binned only where it lies
+    # in the whole box, as the engine bins it (and as PI's marginals integrate the box)
+    ("A", ("grid.x2={min=-0.6, max=0.6, n=25}", "grid.x3={min=-1.5, max=1.5, n=9}")),
+])
+def test_fine_run_is_the_reference_run_and_multiple_one_its_copy(case, grid):
     """With multiple 1 the fine schedule is the reference's own at dt: its histograms are the
     engine's (solve_mcs, same seed and chunks) count for count, so the fine ensemble IS the
     reference scheme; the 'coarse' path of multiple 1 takes the fine path's own forcing
     values back from the summed integral and stays in the same bins (no flip, L1 0)."""
     n = 3000
     cfg = cfg_of(f'model.case="{case}"', "time.end=1", "time.save=[1]", "mcs.dt=0.005",
-                 f"mcs.n_samples={n}", "mcs.chunk_size=1000")
+                 f"mcs.n_samples={n}", "mcs.chunk_size=1000", *grid)
     r = reference_step_bias(cfg, (1,), progress=False)
     ds = solve_mcs(cfg, progress=False)
     for a, c in enumerate(counts(ds, cfg, n)):

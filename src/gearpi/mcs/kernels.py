@@ -732,23 +732,49 @@ def advance_block(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, scheme, lin):
 
 
 @nb.njit(cache=True, inline="always")
+def bin_index(v, lo, inv_h, n):
+    """The histogram bin of ``v`` on ``n`` bins from ``lo``, ``1 / inv_h`` wide: its index,
+    or -1 below, -2 above, -3 NaN (:func:`_record`'s ``outside`` columns 0, 1, 2).
+
+    Parameters
+    ----------
+    v : float
+        The value.
+    lo : float
+        The lower edge of bin 0.
+    inv_h : float
+        ``1 / h``, h the bin width.
+    n : int
+        Bins.
+
+    Returns
+    -------
+    int
+        The bin, or -1, -2, -3.
+    """
+    pos = (v - lo) * inv_h
+    if pos >= 0.0 and pos < n:
+        return int(pos)
+    if pos < 0.0:
+        return -1
+    if pos >= n:
+        return -2
+    return -3  # NaN
+
+
+@nb.njit(cache=True, inline="always")
 def _record(s, x, d, lo, inv_h, nbin, idx, marg, joint, outside, sums, sums2):
     """Add one sample ``x`` (d,) to the histograms and moment sums of save index ``s``
     (``idx``: (4,) int64 scratch). A sample is binned only if it lies in the whole grid box,
     as PI's marginals integrate the box; outside it counts per axis below/above/NaN."""
     inside = True
     for a in range(d):
-        pos = (x[a] - lo[a]) * inv_h[a]
-        if pos >= 0.0 and pos < nbin[a]:
-            idx[a] = int(pos)
+        j = bin_index(x[a], lo[a], inv_h[a], nbin[a])
+        if j >= 0:
+            idx[a] = j
         else:
             inside = False
-            if pos < 0.0:
-                outside[s, a, 0] += 1
-            elif pos >= nbin[a]:
-                outside[s, a, 1] += 1
-            else:  # NaN
-                outside[s, a, 2] += 1
+            outside[s, a, -1 - j] += 1
     if inside:
         for a in range(d):
             marg[s, a, idx[a]] += 1

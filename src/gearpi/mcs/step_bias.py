@@ -44,28 +44,31 @@ LEVELS = (BACKSIDE_LEVEL, CONTACT_LEVEL)
 
 
 @nb.njit(cache=True, inline="always")
-def _bin(x, lo, inv_h, n):
-    """The bin of ``x`` on ``n`` bins from ``lo`` of width ``1 / inv_h``, -1 outside."""
-    j = math.floor((x - lo) * inv_h)
-    return int(j) if 0 <= j < n else -1
-
-
-@nb.njit(cache=True, inline="always")
-def _tally(r, s, x1, x2, jf, lo, inv_h, nbin, hist, flips, below):
-    """Add one path's ``(x1, x2)`` to run ``r``'s histograms at save index ``s``; where its
-    bin on an axis differs from the fine path's ``jf`` (2,), one flip in each of the two bins
-    (run 0, the fine path itself: ``jf`` is filled)."""
+def _tally(r, s, x1, x2, z0, z1, d, jf, lo, inv_h, nbin, hist, flips, below):
+    """Add one path's ``(x1, x2)`` to run ``r``'s histograms at save index ``s``, binned as
+    the engine bins it (:func:`gearpi.mcs.kernels._record`): only where the state
+    ``(x1, x2, z0, z1)[:d]`` lies in the whole grid box. Where its (x1, x2) bins differ from
+    the fine path's ``jf`` (2,; -1: not binned), one flip in each binned one (run 0, the fine
+    path itself: ``jf`` is filled)."""
+    inside = True
+    for a in range(2, d):
+        if K.bin_index(z0 if a == 2 else z1, lo[a], inv_h[a], nbin[a]) < 0:
+            inside = False
+    j0 = K.bin_index(x1, lo[0], inv_h[0], nbin[0])
+    j1 = K.bin_index(x2, lo[1], inv_h[1], nbin[1])
+    if not (inside and j0 >= 0 and j1 >= 0):
+        j0 = j1 = -1
     for a in range(2):
-        j = _bin(x1 if a == 0 else x2, lo[a], inv_h[a], nbin[a])
+        b = j0 if a == 0 else j1
         if r == 0:
-            jf[a] = j
-        elif j != jf[a]:
-            if j >= 0:
-                flips[r - 1, s, a, j] += 1
+            jf[a] = b
+        elif b != jf[a]:
+            if b >= 0:
+                flips[r - 1, s, a, b] += 1
             if jf[a] >= 0:
                 flips[r - 1, s, a, jf[a]] += 1
-        if j >= 0:
-            hist[r, s, a, j] += 1
+        if b >= 0:
+            hist[r, s, a, b] += 1
     if x1 < LEVELS[0]:
         below[r, s] += 1
 
@@ -73,8 +76,9 @@ def _tally(r, s, x1, x2, jf, lo, inv_h, nbin, hist, flips, below):
 @nb.njit(cache=True, inline="always")
 def _crossings(r, xp, x, cross):
     """Count run ``r``'s down-crossing of ``LEVELS[0]`` and up-crossing of ``LEVELS[1]``
-    between consecutive step ends ``xp``, ``x``."""
-    if xp >= LEVELS[0] > x:
+    between consecutive step ends ``xp``, ``x`` (the engine's convention,
+    :func:`gearpi.mcs.kernels._count_crossings`: up ``xp <= a < x``, down ``x <= a < xp``)."""
+    if x <= LEVELS[0] < xp:
         cross[r, 0] += 1
     if xp <= LEVELS[1] < x:
         cross[r, 1] += 1
@@ -119,6 +123,7 @@ def _coupled_chunk(rng, n, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv
     (K, n_save, 2, n_max), ``below`` (1 + K, n_save) and ``cross`` (1 + K, 2), run 0 the fine
     one."""
     B = K.BLOCK
+    d = 2 + nf
     n_steps = cf.shape[0]
     nk = ks.shape[0]
     n_pre = K.normals_per_step(K.SCHEME_REFERENCE, nf)[0]
@@ -144,7 +149,8 @@ def _coupled_chunk(rng, n, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv
         if s >= 0:
             for i in range(m):
                 for r in range(nk + 1):
-                    _tally(r, s, X1[i], X2[i], JF[i], lo, inv_h, nbin, hist, flips, below)
+                    _tally(r, s, X1[i], X2[i], Z0[i], Z1[i], d, JF[i], lo, inv_h, nbin, hist,
+                           flips, below)
         for k in range(n_steps):
             K._draw_normals(rng, m, n_pre, 0, W)
             XP[:m] = X1[:m]
@@ -158,7 +164,8 @@ def _coupled_chunk(rng, n, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv
             s = save_at[k + 1]
             if s >= 0:
                 for i in range(m):
-                    _tally(0, s, X1[i], X2[i], JF[i], lo, inv_h, nbin, hist, flips, below)
+                    _tally(0, s, X1[i], X2[i], Z0[i], Z1[i], d, JF[i], lo, inv_h, nbin, hist,
+                           flips, below)
             for j in range(nk):
                 for i in range(m):
                     ACC[j, i] += INT[i]
@@ -175,8 +182,9 @@ def _coupled_chunk(rng, n, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv
                     _crossings(j + 1, XP[i], C1[j, i], cross)
                 if s >= 0:
                     for i in range(m):
-                        _tally(j + 1, s, C1[j, i], C2[j, i], JF[i], lo, inv_h, nbin, hist,
-                               flips, below)
+                        # the coarse path's filter state there is the fine one's
+                        _tally(j + 1, s, C1[j, i], C2[j, i], Z0[i], Z1[i], d, JF[i], lo,
+                               inv_h, nbin, hist, flips, below)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -255,6 +263,9 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
     if np.any(ks.max() % ks):
         raise ValueError(f"multiples: each must divide the largest, got {multiples!r}")
     h = float(problem.mcs.dt if dt is None else dt)
+    problem = replace(problem, mcs=replace(
+        problem.mcs, n_samples=int(problem.mcs.n_samples if n_samples is None else n_samples),
+        seed=int(problem.mcs.seed if seed is None else seed)))
     kmax = int(ks.max())
     # the coarsest schedule is the reference's own at kmax h (equal steps between the
     # stiffness switches); the others split each of its steps into equal parts
@@ -271,10 +282,8 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
     tables = [plan_at(kmax // int(k))[0].consts for k in ks]
     offs = np.concatenate([[0], np.cumsum([t.shape[0] for t in tables])]).astype(np.int64)
     cc = np.ascontiguousarray(np.concatenate(tables))
-    n = int(problem.mcs.n_samples if n_samples is None else n_samples)
-    seed = int(problem.mcs.seed if seed is None else seed)
-    size = int(problem.mcs.chunk_size)
-    sizes = np.array([min(size, n - s) for s in range(0, n, size)], np.int64)
+    n = plan_f.n_samples
+    sizes = np.array([plan_f.chunk_len(k) for k in range(plan_f.n_chunks)], np.int64)
     nr, n_save, n_max = 1 + ks.size, plan_f.n_save, int(plan_f.nbin[:2].max())
     hist = np.zeros((nr, n_save, 2, n_max), np.int64)
     flips = np.zeros((nr - 1, n_save, 2, n_max), np.int64)
@@ -288,7 +297,8 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
             f_p = np.zeros((part.size, *flips.shape), np.int64)
             b_p = np.zeros((part.size, *below.shape), np.int64)
             c_p = np.zeros((part.size, *cross.shape), np.int64)
-            gens = TypedList([chunk_generator(seed, k) for k in range(first, first + part.size)])
+            gens = TypedList([chunk_generator(plan_f.seed, k)
+                              for k in range(first, first + part.size)])
             _coupled_batch(gens, part, plan_f.consts, cc, offs, ks, plan_f.save_at, plan_f.init,
                            plan_f.gp, plan_f.nf, plan_f.lin, plan_f.lo, plan_f.inv_h,
                            plan_f.nbin, h_p, f_p, b_p, c_p)
