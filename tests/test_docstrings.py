@@ -33,6 +33,7 @@ MODULES = (
     "gearpi.model.noise",
     "gearpi.model.physical",
     "gearpi.model.presets",
+    "gearpi.model.trig",
     "gearpi.plot",
     "gearpi.plot_first_passage",
     "gearpi.plot_sweep",

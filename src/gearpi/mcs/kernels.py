@@ -658,25 +658,30 @@ def _rkm_chain_loop(c, m, X1, X2, Z0, Z1, W, gp, lin):
 
 @nb.njit(cache=True, inline="always")
 def _reference_loop(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, lin):
-    """Reference sub-steps of samples ``0 .. m-1``. Cases A/B: the row's numbers are taken
-    before the loop, which then vectorises (:func:`_gear_row`). Cases C/D (a ``cos`` at each
-    stage): the numbers are read per sample (hoisted, the loop vectorises around the scalar
-    calls, measured 1.5x slower), and the loading at the sub-step's start is the previous
-    sub-step's at its end, ``LD`` (BLOCK,), where ``reuse``: the same time and ``F_s`` bit
-    for bit, so the same value with two ``cos`` calls instead of three."""
+    """Reference sub-steps of samples ``0 .. m-1``, the row's numbers taken before the loop,
+    which then vectorises (:func:`_gear_row`; in cases C/D because the loading's cosine is
+    :func:`gearpi.model.trig.cos`, plain arithmetic). Cases C/D: the loading at the
+    sub-step's start is the previous sub-step's at its end, ``LD`` (BLOCK,), where ``reuse``:
+    the same time and ``F_s`` bit for bit, so the same value with two cosines instead of
+    three (a loop of its own, so that neither copy carries the other's work)."""
+    r = _reference_row(c)
     if lin:
-        r = _reference_row(c)
         for i in range(m):
             X1[i], X2[i], Z0[i], Z1[i] = _advance_reference_row(
                 r, X1[i], X2[i], Z0[i], Z1[i], W[0, i], W[1, i], W[2, i], gp, True)
         return
+    g = r[4]
+    if reuse:
+        for i in range(m):
+            fa, fm, fd, wm, y0, y1 = _reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i],
+                                                        W[2, i])
+            X1[i], X2[i], LD[i] = _gear_step_row(g, X1[i], X2[i], LD[i], fm, fd, wm, gp, False)
+            Z0[i], Z1[i] = y0, y1
+        return
     for i in range(m):
-        r = _reference_row(c)
-        fa, fm, fd, wm, y0, y1 = _reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i],
-                                                    W[2, i])
-        g = r[4]
-        la = LD[i] if reuse else _start_loading(g, fa, gp, False)
-        X1[i], X2[i], LD[i] = _gear_step_row(g, X1[i], X2[i], la, fm, fd, wm, gp, False)
+        fa, fm, fd, wm, y0, y1 = _reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i], W[2, i])
+        X1[i], X2[i], LD[i] = _gear_step_row(g, X1[i], X2[i], _start_loading(g, fa, gp, False),
+                                             fm, fd, wm, gp, False)
         Z0[i], Z1[i] = y0, y1
 
 

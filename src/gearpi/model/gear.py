@@ -18,6 +18,8 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from gearpi.model import trig
+
 #: loading cases, eqs. (3)-(6)
 CASES = ("A", "B", "C", "D")
 #: excitation conventions: c = 1 (eq. 1, the default) or c = Omega_h**2 (eqs. 3-6, A11)
@@ -181,9 +183,12 @@ def loading(t, fs, p):
         return p.F_m + p.lam * fs + p.F_ah * p.c * math.cos(p.Omega_h * t)
     if p.case == 1:
         return p.F_m + (p.F_ah + p.lam * fs) * p.c * math.cos(p.Omega_h * t)
-    if p.case == 2:
-        return p.F_m + p.F_ah * p.c * math.cos((p.Omega_h + p.lam * fs) * t)
-    return p.F_m + p.F_ah * p.c * math.cos(p.Omega_h * t + p.lam * fs)
+    # cases C and D: a noisy phase at every stage of every MCS path, so the cosine is
+    # :func:`gearpi.model.trig.cos`, which a sample loop vectorises (math.cos is a call), and
+    # there is one of it: the phase is chosen first (a select), not the cosine (two cosines
+    # in a vectorised loop: measured 57 -> 43 ns a path in case C's reference sub-step)
+    phase = (p.Omega_h + p.lam * fs) * t if p.case == 2 else p.Omega_h * t + p.lam * fs
+    return p.F_m + p.F_ah * p.c * trig.cos(phase)
 
 
 @nb.njit(cache=True, inline="always")
