@@ -413,8 +413,8 @@ def test_memory_does_not_grow_with_n_samples():
 def test_reference_sub_step_default_is_pi_dt_over_10_within_its_case_bounds():
     """The reference scheme's default sub-step: PI's finest step / 10 (case C's graded step:
     the one at the end, t_p/400 for F3 at 10 t_p), but no finer than t_p / 4000 (the frozen
-    chain's case C step for F3 is t_p/2000) and no coarser than t_p / 500 in cases A and B,
-    t_p / 1000 in cases C and D (PI's default t_p/50 for F1, F2 or a coarse PI step leave the
+    chain's case C step for F3 is t_p/2000) and no coarser than t_p / 500 in cases A, B and
+    D, t_p / 1000 in case C (PI's default t_p/50 for F1, F2 or a coarse PI step leave the
     reference where it was measured converged, gearpi.defaults.REFERENCE_MIN_STEPS);
     ``[mcs] dt`` overrides them."""
     from gearpi.defaults import REFERENCE_MAX_STEPS
@@ -423,7 +423,9 @@ def test_reference_sub_step_default_is_pi_dt_over_10_within_its_case_bounds():
     t_p = 2 * math.pi / 0.65
     for sets, want in (([], t_p / 500), (["pi.dt=0.05"], t_p / 500),
                        (["model.case='B'", "pi.dt=0.05"], t_p / 500),
-                       (["model.case='D'"], t_p / 1000),
+                       (["model.case='D'"], t_p / 500),
+                       (["model.case='D'", "noise.preset='F3'"], t_p / 1000),
+                       (["model.case='C'", "pi.dt=0.05"], t_p / 1000),
                        (["noise.preset='F3'", "pi.dt=0.005"], t_p / 2000),
                        (["model.case='C'", "noise.preset='F3'"], t_p / REFERENCE_MAX_STEPS),
                        (["model.case='C'", "noise.preset='F3'", "pi.chain='frozen'"],

@@ -495,15 +495,17 @@ def long_step(case: str, backlash: bool, flt, t_p: float,
 REFERENCE_REFINEMENT = 10
 #: ... but no coarser than t_p / REFERENCE_MIN_STEPS[case] (PI's own default step may be
 #: t_p/50, LONG_STEP_PER_PERIOD). Measured by coupling (gearpi.mcs.step_bias: a coarse
-#: ensemble driven by a fine one's noise, 1e5 paths from t_p/1000, the paper's gear pair, x1 /
-#: x2 marginals on the default grid at 1, 5 and 10 t_p): in cases A and B t_p/500 is within
-#: L1 0.0021 / 0.0011 of t_p/1000 (A-F2, A-F3, B-F3, A-F_alpha2), each distance at the coupled
-#: pair's no-error level (0.0019 / 0.0009), a quarter of a 1e6-path reference's own sampling
-#: noise (0.007-0.009 in x1). Cases C and D keep t_p/1000: their coupled paths part sooner
-#: (C-F1, D-F2, D-F3 at t_p/500: 0.0036-0.0066 against levels of 0.0033-0.0088; C-F1 at
-#: t_p/250 0.0076 against 0.0063, the load phase's error showing), so a step error of a few
-#: 1e-3 is not excluded there
-REFERENCE_MIN_STEPS = {"A": 500, "B": 500, "C": 1000, "D": 1000}
+#: ensemble driven by a fine one's noise, from t_p/1000, the paper's gear pair, x1 / x2
+#: marginals on the default grid at 1, 5 and 10 t_p): in cases A and B (1e5 paths) t_p/500 is
+#: within L1 0.0021 / 0.0011 of t_p/1000 (A-F2, A-F3, B-F3, A-F_alpha2), each distance at the
+#: coupled pair's no-error level (0.0019 / 0.0009), a quarter of a 1e6-path reference's own
+#: sampling noise (0.007-0.009 in x1). In case D the paths part sooner, so it took 3e5 paths:
+#: D-F1, D-F2, D-F3 at t_p/500 are at their levels at every time, bounded by 0.0024, 0.0025,
+#: 0.0039 in x1 at 10 t_p (0.0032, 0.0038, 0.0056 at 5 t_p), below half a 1e6-path
+#: reference's noise (0.009). Case C keeps t_p/1000: C-F1 at t_p/250 is 0.0076 against its
+#: level 0.0063 and C-F2 (from t_p/2000) at t_p/500 0.0112 against 0.0079, the load phase's
+#: error showing
+REFERENCE_MIN_STEPS = {"A": 500, "B": 500, "C": 1000, "D": 500}
 #: ... and no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
 #: otherwise make it t_p/20000). The hardest case, C-F3 at 10 t_p, gets t_p/4000 from PI's
 #: graded t_p/400 and needs it: coupled to it, t_p/1000 is L1 0.0186 away in x1 (no-error
