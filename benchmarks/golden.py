@@ -31,9 +31,10 @@ PAPER = str(ROOT / "examples" / "paper.toml")
 
 #: attributes that differ from run to run or machine to machine, not with the numbers
 VOLATILE_ATTRS = {
-    "gearpi_version", "wall_time_s", "cpu_time_s", "threads", "numba_threads", "machine",
-    "python", "created", "resumed", "elapsed_s", "node_updates_per_s", "time_x_step_s",
-    "time_z_step_s", "time_active_masks_s", "time_active_prefilter_s",
+    "gearpi_version", "source_digest", "wall_time_s", "cpu_time_s", "threads",
+    "numba_threads", "machine", "python", "created", "resumed", "elapsed_s",
+    "node_updates_per_s", "time_x_step_s", "time_z_step_s", "time_active_masks_s",
+    "time_active_prefilter_s",
     "time_active_pullback_s",
 }
 

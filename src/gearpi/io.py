@@ -2,12 +2,14 @@
 
 Coordinates ``time`` (model time), ``x1``, ``x2`` (``x3``, ``x4``); variables ``pdf_x1(time,
 x1)`` ... ``pdf_x1_x2(time, x1, x2)``, ``mass(time)``; attributes ``method``, ``config`` (the
-full TOML), ``gearpi_version``. Every PDF integrates to 1 on its grid (trapezoid rule), up to
-the reported loss.
+full TOML), ``gearpi_version``, ``source_digest`` (:func:`source_digest`). Every PDF
+integrates to 1 on its grid (trapezoid rule), up to the reported loss.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
 import platform
 from pathlib import Path
@@ -28,6 +30,26 @@ _LONG_NAMES = {
     "x4": ("filter state x4", "1"),
     "time": ("model time", "1"),
 }
+
+
+@functools.cache
+def source_digest() -> str:
+    """SHA-256 of gearpi's own source (every ``.py`` file of the package, by relative path
+    and bytes), as 16 hex digits: which code made a result, finer than ``gearpi_version``
+    (which does not change with an edit between releases). A cached result is reused only
+    under the same digest (:func:`read_cached`), so a result of older numerics is computed
+    again, never shown as the current code's.
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits; the same in every process running the same source.
+    """
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
 
 
 def make_result(
@@ -90,6 +112,7 @@ def make_result(
         method=method,
         config=problem.config_toml,
         gearpi_version=__version__,
+        source_digest=source_digest(),
         case=problem.case,
         noise=problem.noise_label,
         t_p=problem.t_p,
@@ -178,8 +201,9 @@ def read_result(path: str | Path) -> xr.Dataset:
 
 
 def read_cached(path: str | Path, method: str) -> xr.Dataset | None:
-    """A cached result at ``path`` made by ``method``, or None when it is absent, unreadable
-    or another method's (the caller then computes it again).
+    """A cached result at ``path`` made by ``method`` with this source, or None when it is
+    absent, unreadable, another method's or made by other code (its ``source_digest`` is not
+    :func:`source_digest`'s): the caller then computes it again.
 
     Parameters
     ----------
@@ -200,4 +224,6 @@ def read_cached(path: str | Path, method: str) -> xr.Dataset | None:
         ds = read_result(path)
     except ResultError:
         return None
-    return ds if ds.attrs.get("method") == method else None
+    if ds.attrs.get("method") != method or ds.attrs.get("source_digest") != source_digest():
+        return None
+    return ds

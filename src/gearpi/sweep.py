@@ -44,7 +44,7 @@ from .config import Config, apply_overrides, config_from_dict, load_config
 from .errors import ConfigError, SweepError
 from .first_passage import mean_time_stderr
 from .grid import resolve_grid
-from .io import read_cached, write_result
+from .io import read_cached, source_digest, write_result
 from .reliability import add_reliability
 
 Solver = Callable[[Config], xr.Dataset]
@@ -639,7 +639,7 @@ def stack(points: list[Point], params: Sequence[Param], results: dict, failed: d
     ds["point_file"].attrs["long_name"] = "the point's result in the cache folder"
     if oks:
         ds = _stack_vars(ds, points, results, oks, dims, shape)
-    ds.attrs.update(method=method, gearpi_version=__version__,
+    ds.attrs.update(method=method, gearpi_version=__version__, source_digest=source_digest(),
                     config=config_from_dict(base).to_toml(),
                     sweep_keys=" ".join(p.key for p in params), n_points=len(points),
                     n_failed=int((~ok).sum()))
