@@ -663,7 +663,8 @@ def _reference_loop(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, lin):
     :func:`gearpi.model.trig.cos`, plain arithmetic). Cases C/D: the loading at the
     sub-step's start is the previous sub-step's at its end, ``LD`` (BLOCK,), where ``reuse``:
     the same time and ``F_s`` bit for bit, so the same value with two cosines instead of
-    three (a loop of its own, so that neither copy carries the other's work)."""
+    three, in a loop of its own: one loop choosing ``LD[i]`` or the start loading per path
+    computed both (measured, one thread, C-F2 over a block: 47 ns a path against 37 ns)."""
     r = _reference_row(c)
     if lin:
         for i in range(m):
