@@ -456,7 +456,9 @@ def test_case_c_graded_schedule_keeps_the_phase_bound_at_fewer_steps():
     interval's end); the steps are whole fractions ``t_p / n`` (n a multiple of 100, at most
     t_p/100), never lengthen through the run, hit every breakpoint, and number fewer than the
     ungraded step of the end's rule needs (F3 to 10 t_p: 1850 against 4000). MCS ``rkm``, PI's
-    chain, takes the same steps; the reference scheme is not graded."""
+    chain, takes the same steps; the reference scheme's sub-steps are graded too
+    (``gearpi.problem.reference_step_at``), hit every breakpoint and are at most
+    ``mcs.dt``."""
     from gearpi.defaults import CASE_C_PHASE_MAX_MATCHED, case_c_phase_per_step
     from gearpi.mcs.engine import step_times_for
     from gearpi.schedule import breakpoints
@@ -478,8 +480,11 @@ def test_case_c_graded_schedule_keeps_the_phase_bound_at_fewer_steps():
     rkm = Problem.from_config(load_config(PAPER_TOML, ["model.case='C'", "noise.preset='F3'",
                                                        "mcs.scheme='rkm'"]))
     assert np.array_equal(step_times_for(rkm)[0], ts)
-    ref_times = step_times_for(pr)[0]  # the reference scheme: uniform steps of mcs.dt
-    assert np.allclose(np.diff(ref_times), pr.mcs.dt, rtol=0.02)
+    ref_times = step_times_for(pr)[0]  # the reference scheme: graded too, on the breakpoints
+    bp = breakpoints(pr)
+    i = np.clip(np.searchsorted(ref_times, bp), 1, ref_times.size - 1)
+    near = np.minimum(np.abs(ref_times[i] - bp), np.abs(ref_times[i - 1] - bp))
+    assert near.max() < 1e-9 and np.diff(ref_times).max() <= pr.mcs.dt * (1 + 1e-9)
     # the guards read the step at the end: no phase warning; the kernel-width one names it
     from gearpi.guards import resolution_warnings
 

@@ -99,6 +99,64 @@ def test_augmented_transition_closed_form():
     np.testing.assert_allclose(Q, want, rtol=1e-10)
 
 
+def test_midpoint_transition_closed_form():
+    """Joint law of (F(h), F(h/2)) for the OU filter dF = -a F dt + g dW from F(0): means
+    (e^{-ah} F0, e^{-ah/2} F0), with q = g^2 (1 - e^{-ah}) / (2a) the variance over h/2:
+    Var F(h) = e^{-ah} q + q, Cov = e^{-ah/2} q, Var F(h/2) = q."""
+    from gearpi.model import NoiseFilter
+
+    a, g, h = 0.7, 1.3, 0.37
+    Phi, Q = K.midpoint_transition(NoiseFilter("first_order", a, 0.0, g), h)
+    e2 = math.exp(-a * h / 2)
+    q = g**2 * (1 - e2 * e2) / (2 * a)
+    np.testing.assert_allclose(Phi, [[e2 * e2, 0], [e2, 0]], rtol=1e-12)
+    np.testing.assert_allclose(Q, [[e2 * e2 * q + q, e2 * q], [e2 * q, q]], rtol=1e-10)
+
+
+def _stage_covariance(cfg):
+    """Covariance of the stage values ``(F_s(t), F_m, F_s(t+h))`` the reference kernel draws on
+    its first step from a stationary filter state: ``_reference_forcing`` is affine in the
+    state and the normals, its coefficients read off at basis vectors. Returns it and h."""
+    plan, _, _ = make_plan(Problem.from_config(cfg))
+    r = K._reference_row(plan.consts[0])
+
+    def f(z, w):
+        return np.array(K._reference_forcing(r, z[0], z[1], w[0], w[1], w[2], plan.lin)[:3])
+
+    base = f(np.zeros(2), np.zeros(3))
+    A = np.column_stack([f(e, np.zeros(3)) - base for e in np.eye(2)])
+    B = np.column_stack([f(np.zeros(2), e) - base for e in np.eye(3)])
+    flt = cfg.noise_filter()
+    S = np.zeros((2, 2))
+    S[:flt.n_states, :flt.n_states] = flt.stationary_covariance()
+    return A @ S @ A.T + B @ B.T, float(plan.consts[0, K.C_DT])
+
+
+@pytest.mark.parametrize("case", ["C", "D"])
+@pytest.mark.parametrize("preset", ["F1", "F3", "F_alpha2"])
+def test_reference_stages_sample_the_filter_path_in_cases_c_d(case, preset):
+    """Cases C and D (F_s inside a cosine): the reference kernel's three stage values have
+    exactly the joint law of the filter's output at t, t + h/2, t + h, ``Cov(F(s), F(u)) = o
+    Phi(|u - s|) P o^T`` (P the stationary covariance), to rounding (1e-12; measured ~1e-16),
+    so the expected load over a sub-step is Simpson's rule on the exact expected load. Cases A
+    and B keep the integral's midpoint value instead, whose variance falls short of the true
+    midpoint's (by 1/4 of the bridge's variance: measured 0.250, 0.253, 0.250 for F1, F3,
+    F_alpha2 at t_p/100; checked here to differ by more than 1e-3 of it, so the comparison
+    could fail)."""
+    over = [f'noise.preset="{preset}"', "time.end=1", "time.save=[1]", 'mcs.scheme="reference"',
+            "mcs.dt=0.01", "mcs.n_samples=10"]
+    cov, h = _stage_covariance(load_config(PAPER_TOML, [f'model.case="{case}"', *over]))
+    flt = load_config(PAPER_TOML, over).noise_filter()
+    P, o = flt.stationary_covariance(), np.eye(flt.n_states)[flt.out]
+    tau = np.array([0.0, 0.5 * h, h])
+    want = np.array([[o @ flt.transition(abs(u - s))[0] @ P @ o for u in tau] for s in tau])
+    np.testing.assert_allclose(cov, want, rtol=0, atol=1e-12)
+    cov_a, _ = _stage_covariance(load_config(PAPER_TOML, ['model.case="A"', *over]))
+    ends = want[np.ix_([0, 2], [0, 2])]
+    bridge = want[1, 1] - want[1, [0, 2]] @ np.linalg.solve(ends, want[[0, 2], 1])
+    assert want[1, 1] - cov_a[1, 1] > 1e-3 * bridge
+
+
 def test_chunk_generator_is_the_spawned_child():
     """chunk k's generator is SeedSequence(seed).spawn(n)[k], built in O(1)."""
     kids = np.random.SeedSequence(42).spawn(5)
@@ -411,27 +469,60 @@ def test_memory_does_not_grow_with_n_samples():
 
 
 def test_reference_sub_step_default_is_pi_dt_over_10_within_its_case_bounds():
-    """The reference scheme's default sub-step: PI's finest step / 10 (case C's graded step:
-    the one at the end, t_p/400 for F3 at 10 t_p), but no finer than t_p / 4000 (the frozen
-    chain's case C step for F3 is t_p/2000) and no coarser than t_p / 500 in cases A, B and
-    D, t_p / 1000 in case C (PI's default t_p/50 for F1, F2 or a coarse PI step leave the
-    reference where it was measured converged, gearpi.defaults.REFERENCE_MIN_STEPS);
-    ``[mcs] dt`` overrides them."""
+    """The reference scheme's default sub-step: PI's step / 10, but no finer than t_p / 4000
+    (the frozen chain's case C step for F3 is t_p/2000) and no coarser than t_p / 500 in
+    every case (PI's default t_p/50 for F1, F2 or a coarse PI step leave the reference where
+    it was measured converged; case C's default PI step, t_p/100, gives t_p/1000,
+    gearpi.defaults.REFERENCE_MIN_STEPS); graded as PI's steps are in case C (F3 at 10 t_p:
+    the longest t_p/1000, the finest, at the end, t_p/4000 from PI's t_p/400; with the frozen
+    chain PI's steps are t_p/2000 and finer, so t_p/4000 throughout); ``[mcs] dt`` overrides
+    them (uniform). Checked: the nominal (longest) step and the finest."""
     from gearpi.defaults import REFERENCE_MAX_STEPS
     from gearpi.mcs.engine import step_times_for
 
     t_p = 2 * math.pi / 0.65
-    for sets, want in (([], t_p / 500), (["pi.dt=0.05"], t_p / 500),
-                       (["model.case='B'", "pi.dt=0.05"], t_p / 500),
-                       (["model.case='D'"], t_p / 500),
-                       (["model.case='D'", "noise.preset='F3'"], t_p / 1000),
-                       (["model.case='C'", "pi.dt=0.05"], t_p / 1000),
-                       (["noise.preset='F3'", "pi.dt=0.005"], t_p / 2000),
-                       (["model.case='C'", "noise.preset='F3'"], t_p / REFERENCE_MAX_STEPS),
-                       (["model.case='C'", "noise.preset='F3'", "pi.chain='frozen'"],
-                        t_p / REFERENCE_MAX_STEPS),
-                       (["model.case='C'", "noise.preset='F3'", "time.end=2"], t_p / 1000),
-                       (["model.case='C'", "noise.preset='F3'", "mcs.dt=0.0001"], t_p / 10000)):
+    fine_c = t_p / REFERENCE_MAX_STEPS
+    for sets, want, finest in (
+            ([], t_p / 500, None), (["pi.dt=0.05"], t_p / 500, None),
+            (["model.case='B'", "pi.dt=0.05"], t_p / 500, None),
+            (["model.case='D'"], t_p / 500, None),
+            (["model.case='D'", "noise.preset='F3'"], t_p / 1000, None),
+            (["model.case='C'", "pi.dt=0.05"], t_p / 500, None),
+            (["model.case='C'"], t_p / 1000, None),
+            (["noise.preset='F3'", "pi.dt=0.005"], t_p / 2000, None),
+            (["model.case='C'", "noise.preset='F3'"], t_p / 1000, fine_c),
+            (["model.case='C'", "noise.preset='F3'", "pi.chain='frozen'"], fine_c, None),
+            (["model.case='C'", "noise.preset='F3'", "time.end=2"], t_p / 1000, None),
+            (["model.case='C'", "noise.preset='F3'", "mcs.dt=0.0001"], t_p / 10000, None)):
         problem = Problem.from_config(load_config(PAPER_TOML, sets))
-        _, dt = step_times_for(problem)
+        times, dt = step_times_for(problem)
         assert dt == pytest.approx(want) == problem.mcs.dt, sets
+        assert np.diff(times).max() == pytest.approx(want, rel=1e-9), sets
+        assert np.diff(times).min() == pytest.approx(finest or want, rel=1e-9), sets
+
+
+@pytest.mark.parametrize("preset", ["F3", "F2"])
+def test_case_c_reference_is_graded_as_pi_is(preset):
+    """Case C with PI's graded steps (its default with a filter): over every interval of
+    PI's schedule the reference's sub-step is the longest t_p / (500 2^j) within PI's step
+    there / 10, and no finer than t_p / 4000 (halvings of one step: a graded reference is a
+    coarsening of the uniform one at its finest step, which the coupling measures). F3 at 10
+    t_p: t_p/1000 .. t_p/4000, 19500 sub-steps where uniform t_p/4000 takes 40000; F2 (PI at
+    t_p/100 throughout): t_p/1000 throughout."""
+    from gearpi.mcs.engine import step_times_for
+    from gearpi.schedule import fixed_schedule
+
+    problem = Problem.from_config(load_config(PAPER_TOML, ["model.case='C'",
+                                                           f"noise.preset='{preset}'"]))
+    assert problem.mcs.graded and problem.pi.graded
+    t_p = problem.t_p
+    pi_t = fixed_schedule(problem)
+    ref_t, _ = step_times_for(problem)
+    mid = 0.5 * (ref_t[:-1] + ref_t[1:])
+    seg = np.searchsorted(pi_t, mid) - 1  # the PI step each sub-step lies in
+    h_pi, h_ref = np.diff(pi_t)[seg], np.diff(ref_t)
+    n = np.rint(t_p / h_ref).astype(int)
+    assert set(n) <= {1000, 2000, 4000}
+    assert np.all(h_ref <= h_pi / 10 * (1 + 1e-9))
+    assert np.all((h_ref > h_pi / 20 * (1 + 1e-9)) | (n == 4000))
+    assert ref_t.size - 1 == (19500 if preset == "F3" else 10000)

@@ -47,17 +47,20 @@ def test_fine_run_is_the_reference_run_and_multiple_one_its_copy(case, grid):
     assert r["l1"].max() == 0.0 and r["flipped"].max() == 0.0
 
 
-def test_coarse_run_has_the_coarse_reference_law():
-    """Driven by the fine paths' noise, the coarse paths (t_p/8 from t_p/160, case A-F2, 3 t_p)
-    have the law of an independent reference run at t_p/8: their x1 / x2 histograms differ
-    from it by its sampling noise only (L1 within 1.3x the expected L1 of the independent
-    pair; the ratio's spread at these bin counts is ~10 %), while they differ from the fine
+@pytest.mark.parametrize("case", ["A", "C"])
+def test_coarse_run_has_the_coarse_reference_law(case):
+    """Driven by the fine paths' noise, the coarse paths (t_p/8 from t_p/160, F2, 3 t_p; case
+    A couples through the summed integral, case C through the fine path's midpoint) have the
+    law of an independent reference run at t_p/8: their x1 / x2 histograms differ from it by
+    its sampling noise only (L1 within 1.3x the expected L1 of the independent pair; the
+    ratio's spread at these bin counts is ~10 %), while they differ from the fine
     ensemble's far beyond the coupled pair's no-error level (t_p/8 is a coarse step: measured
-    L1 x1 0.34 against a level of 0.062; at t_p/20 the error is already below that level), so
-    the test could fail either way: a coupling that lost the integral would give another law,
-    one that copied the fine path would show no step error."""
+    in case A L1 x1 0.34 against a level of 0.062; at t_p/20 the error is already below that
+    level), so the test could fail either way: a coupling that lost the integral or the
+    midpoint would give another law, one that copied the fine path would show no step
+    error."""
     n = 40_000
-    base = ("time.end=3", "time.save=[3]", f"mcs.n_samples={n}")
+    base = (f'model.case="{case}"', "time.end=3", "time.save=[3]", f"mcs.n_samples={n}")
     cfg = cfg_of(*base, "mcs.dt=0.00625")
     r = reference_step_bias(cfg, (20,), progress=False)
     coarse = cfg_of(*base, "mcs.dt=0.125", "mcs.seed=7")
@@ -104,8 +107,35 @@ def test_same_seed_same_counts_whatever_the_thread_count():
     (('noise.preset="none"', 'noise.kind="white"'), (2,), "needs a filter"),
     ((), (0, 2), "each an integer >= 1"),
     ((), (2, 3), "divide the largest"),
+    (('model.case="C"',), (1, 3), "even multiple"),
 ])
 def test_bad_input_is_refused(overrides, multiples, match):
     cfg = cfg_of("time.end=0.1", *overrides)
     with pytest.raises(ValueError, match=match):
         reference_step_bias(cfg, multiples, n_samples=10, progress=False)
+
+
+def test_coarse_schedules_on_the_fine_nodes():
+    """``coarse``: schedules on the fine one's nodes. The fine schedule itself is a copy (no
+    flip, L1 0: each one-step coarse step takes the fine draw's own midpoint), and a schedule
+    of every second node is multiple 2 (case C: midpoints at the fine nodes), count for count;
+    an odd coarsening in case C, a schedule off the nodes, or coarse with multiples are
+    refused."""
+    from gearpi.mcs.engine import step_times_for
+    from gearpi.problem import Problem
+
+    cfg = cfg_of('model.case="C"', "time.end=0.5", "time.save=[0.5]", "mcs.dt=0.005",
+                 "mcs.n_samples=3000", "mcs.chunk_size=1000")
+    times, _ = step_times_for(Problem.from_config(cfg))
+    r = reference_step_bias(cfg, (), coarse=[times, times[::2]], progress=False)
+    m = reference_step_bias(cfg, (1, 2), progress=False)
+    assert r["l1"][0].max() == 0.0 and r["flipped"][0].max() == 0.0
+    for key in ("hist", "flipped", "below", "crossings"):
+        assert np.array_equal(r[key], m[key]), key
+    with pytest.raises(ValueError, match="1 or an even number"):
+        reference_step_bias(cfg, (), coarse=[np.concatenate([times[:4:3], times[4::2]])],
+                            progress=False)
+    with pytest.raises(ValueError, match="on the fine schedule's nodes"):
+        reference_step_bias(cfg, (), coarse=[times[::2] + 1e-4], progress=False)
+    with pytest.raises(ValueError, match="give one of them"):
+        reference_step_bias(cfg, (2,), coarse=[times[::2]], progress=False)

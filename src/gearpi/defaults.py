@@ -502,16 +502,22 @@ REFERENCE_REFINEMENT = 10
 #: sampling noise (0.007-0.009 in x1). In case D the paths part sooner, so it took 3e5 paths:
 #: D-F1, D-F2, D-F3 at t_p/500 are at their levels at every time, bounded by 0.0024, 0.0025,
 #: 0.0039 in x1 at 10 t_p (0.0032, 0.0038, 0.0056 at 5 t_p), below half a 1e6-path
-#: reference's noise (0.009). Case C keeps t_p/1000: C-F1 at t_p/250 is 0.0076 against its
-#: level 0.0063 and C-F2 (from t_p/2000) at t_p/500 0.0112 against 0.0079, the load phase's
-#: error showing
-REFERENCE_MIN_STEPS = {"A": 500, "B": 500, "C": 1000, "D": 500}
+#: reference's noise (0.009). Case C, since its reference draws F_s at the stage times
+#: (session 18; from t_p/2000, 1e5 paths): C-F1 and C-F2 at t_p/500 are at their levels in
+#: x1 at 1, 5 and 10 t_p (C-F2 0.0037 / 0.0119 / 0.0092 against 0.0037 / 0.0120 / 0.0093),
+#: x2 at most 0.0012 above (C-F2 at 10 t_p: 0.0083 against 0.0071); with the integral's
+#: midpoint (before) C-F2 at t_p/500 was 0.0112 against 0.0079, the load phase's error
+#: showing. PI's default t_p/100 in case C still makes it t_p/1000 there (PI dt / 10)
+REFERENCE_MIN_STEPS = {"A": 500, "B": 500, "C": 500, "D": 500}
 #: ... and no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
-#: otherwise make it t_p/20000). The hardest case, C-F3 at 10 t_p, gets t_p/4000 from PI's
-#: graded t_p/400 and needs it: coupled to it, t_p/1000 is L1 0.0186 away in x1 (no-error
-#: level 0.0120) and t_p/2000 0.0095 (0.0077), an error of order one in h that puts
-#: t_p/4000's own near 0.005 (an extrapolation; two independent 2.5e5-path runs, t_p/1000
-#: against t_p/2500, 0.013 at a pair noise of 0.011, could not resolve it)
+#: otherwise make it t_p/20000). In case C, where PI's steps are graded, the reference's are
+#: too (gearpi.problem.reference_step_at: halvings of t_p/500 within PI's step / 10), so
+#: the hardest case, C-F3 at 10 t_p, takes t_p/1000 to 5.5 t_p, t_p/2000 to 7.5, t_p/4000 to
+#: the end (19500 sub-steps instead of 40000). Measured by coupling (session 18, 1e5 paths,
+#: the reference with F_s drawn at the stage times): against the uniform t_p/4000 the graded
+#: schedule is L1 0.0041 / 0.0142 / 0.0097 in x1 at 1 / 5 / 10 t_p, its no-error levels
+#: 0.0046 / 0.0137 / 0.0088 (x2 at 10 t_p 0.0089 against 0.0072), as close as the uniform
+#: t_p/2000 (0.0103 against 0.0089 at 10 t_p); uniform t_p/1000 is 0.0140 against 0.0105
 REFERENCE_MAX_STEPS = 4000
 
 # -- The exact Gaussian of the linear model (gearpi.exact) -----------------------------------------

@@ -44,6 +44,10 @@ class MCSOptions:
         (:meth:`Problem.from_config`).
     seed : int
     chunk_size : int
+    graded : bool
+        The reference scheme's sub-steps follow PI's graded steps (case C, ``[pi] graded``)
+        over :data:`~gearpi.defaults.REFERENCE_REFINEMENT` (:func:`reference_step_at`); ``dt``
+        is then the longest. Set where ``[mcs] dt`` is not given.
     """
 
     n_samples: int
@@ -51,6 +55,7 @@ class MCSOptions:
     dt: float
     seed: int
     chunk_size: int
+    graded: bool = False
 
 
 @dataclass(frozen=True)
@@ -169,7 +174,7 @@ class Problem:
                             stationary_first_passage=fp is not None and t.stationary),
             steady=steady,
             first_passage=None if fp is None else FirstPassageEvent(fp.event, fp.level),
-            pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p,
+            pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p, pi,
                                     pi_step_at(pi, gear, flt, max(times))),
             noise_label=noise.preset if noise.preset not in (None, "none") else noise.kind,
             config_toml=cfg.to_toml(),
@@ -210,22 +215,60 @@ def pi_step_at(pi: PIOptions, gear: GearModel, flt: NoiseFilter, t: float,
                               case_c_phase_max(pi.chain))
 
 
-def _mcs_options(cfg: Config, scale: float, t_p: float, pi_finest: float) -> MCSOptions:
+def _mcs_options(cfg: Config, scale: float, t_p: float, pi: PIOptions,
+                 pi_finest: float) -> MCSOptions:
     """``[mcs]`` with its step resolved: ``[mcs] dt`` if set; else ``rkm`` steps as PI's
     ``[pi] dt`` (graded as PI's are), ``reference`` PI's finest step ``pi_finest`` (model
     time: ``dt``, or the graded step at the end) / :data:`~gearpi.defaults.REFERENCE_REFINEMENT`
-    but no coarser than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MIN_STEPS` (per case) and
-    no finer than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS` (``t_p``: the mesh
-    period, model time)."""
+    within :func:`_reference_bounds`; with PI's steps graded (case C), the reference's are
+    too, each PI's step there over the refinement (:func:`reference_step_at`), and ``dt`` is
+    the longest."""
     m = cfg.mcs
+    graded = False
     if m.dt is not None:
         dt = m.dt * scale
     elif m.scheme == "reference":
-        dt = min(max(pi_finest / REFERENCE_REFINEMENT, t_p / REFERENCE_MAX_STEPS),
-                 t_p / REFERENCE_MIN_STEPS[cfg.model.case])
+        graded = pi.graded
+        dt = _reference_bounds((pi.dt if graded else pi_finest) / REFERENCE_REFINEMENT, t_p,
+                               cfg.model.case)
     else:
         dt = cfg.pi.dt * scale
-    return MCSOptions(int(m.n_samples), m.scheme, dt, int(m.seed), int(m.chunk_size))
+    return MCSOptions(int(m.n_samples), m.scheme, dt, int(m.seed), int(m.chunk_size), graded)
+
+
+def _reference_bounds(h: float, t_p: float, case: str) -> float:
+    """``h`` (model time) no coarser than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MIN_STEPS`
+    (per case) and no finer than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS`
+    (``t_p``: the mesh period, model time)."""
+    return min(max(h, t_p / REFERENCE_MAX_STEPS), t_p / REFERENCE_MIN_STEPS[case])
+
+
+def reference_step_at(problem: Problem, t: float) -> float:
+    """The reference scheme's graded sub-step (``problem.mcs.graded``) for an interval of its
+    schedule that ends at ``t``: the longest ``t_p / (n 2^j)`` (``n`` =
+    :data:`~gearpi.defaults.REFERENCE_MIN_STEPS` of the case) within PI's step there
+    (:func:`pi_step_at`) over :data:`~gearpi.defaults.REFERENCE_REFINEMENT`, within
+    :func:`_reference_bounds`, at most ``problem.mcs.dt``. Halvings of one step: every graded
+    reference is a coarsening of the uniform one at its finest step, so the coupling of
+    :mod:`gearpi.mcs.step_bias` measures the grading against it.
+
+    Parameters
+    ----------
+    problem : Problem
+        The run (its PI options, gear pair, noise and resolved ``mcs.dt``).
+    t : float
+        The end of the interval (model time).
+
+    Returns
+    -------
+    float
+        The sub-step (model time).
+    """
+    target = pi_step_at(problem.pi, problem.gear, problem.noise, t) / REFERENCE_REFINEMENT
+    n = REFERENCE_MIN_STEPS[problem.case]
+    while problem.t_p / n > target * (1.0 + 1e-9) and n < REFERENCE_MAX_STEPS:
+        n *= 2
+    return min(problem.mcs.dt, _reference_bounds(problem.t_p / n, problem.t_p, problem.case))
 
 
 def as_problem(run: Problem | Config) -> Problem:

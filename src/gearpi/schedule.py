@@ -41,10 +41,12 @@ def breakpoints(problem: Problem, t_end: float | None = None) -> np.ndarray:
 
 
 def fixed_schedule(problem: Problem, dt: float | None = None,
-                   graded: bool | None = None) -> np.ndarray:
+                   graded: bool | None = None, step_at=None) -> np.ndarray:
     """Step times ``t_0 = 0 < t_1 < ... < t_N = end`` for steps of at most ``dt``, equal
     within each interval between :func:`breakpoints`; graded (case C, ``[pi] graded``), each
-    interval's steps are at most :func:`~gearpi.problem.pi_step_at` at its end.
+    interval's steps are at most :func:`~gearpi.problem.pi_step_at` at its end, or
+    ``step_at`` there (the reference MCS's graded sub-step,
+    :func:`~gearpi.problem.reference_step_at`).
 
     Parameters
     ----------
@@ -54,6 +56,9 @@ def fixed_schedule(problem: Problem, dt: float | None = None,
         The longest step (model time); default ``problem.pi.dt``.
     graded : bool, optional
         Grade the steps by case C's load phase; default ``problem.pi.graded``.
+    step_at : callable, optional
+        ``step_at(t)``: each interval's longest step from its end ``t`` (model time),
+        instead of ``dt`` and ``graded``.
 
     Returns
     -------
@@ -68,7 +73,10 @@ def fixed_schedule(problem: Problem, dt: float | None = None,
         return pts
     pieces = [pts[:1]]
     for a, b in zip(pts[:-1], pts[1:], strict=True):
-        h = pi_step_at(problem.pi, problem.gear, problem.noise, b, dt) if graded else dt
+        if step_at is not None:
+            h = step_at(b)
+        else:
+            h = pi_step_at(problem.pi, problem.gear, problem.noise, b, dt) if graded else dt
         n = max(1, math.ceil((b - a) / h - CEIL_SLACK))
         pieces.append(np.linspace(a, b, n + 1)[1:])
     return np.concatenate(pieces)

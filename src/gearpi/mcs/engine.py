@@ -24,7 +24,7 @@ from numba.typed import List as TypedList
 
 from ..first_passage import event_code
 from ..model.gear import GearParams
-from ..problem import Problem, as_problem
+from ..problem import Problem, as_problem, reference_step_at
 from ..reliability import BACKSIDE_LEVEL, CONTACT_LEVEL
 from ..schedule import fixed_schedule
 from . import kernels as K
@@ -287,7 +287,8 @@ def step_times_for(problem: Problem, step_times=None) -> tuple[np.ndarray, float
     problem : Problem
         Its ``mcs.dt`` (resolved from ``[mcs] dt`` or the scheme's default by
         :meth:`~gearpi.problem.Problem.from_config`) sets the fixed schedule; ``rkm`` is
-        graded with ``[pi] graded`` (case C), as PI's steps are.
+        graded with ``[pi] graded`` (case C), as PI's steps are, and the reference scheme
+        with ``mcs.graded`` (:func:`~gearpi.problem.reference_step_at`).
     step_times : array_like, optional
         rkm only: the step times (model time, from 0, increasing; e.g. a PI run's steps).
 
@@ -304,6 +305,9 @@ def step_times_for(problem: Problem, step_times=None) -> tuple[np.ndarray, float
     problem = as_problem(problem)
     if problem.mcs.scheme == "reference" and step_times is not None:
         raise ValueError("step_times: apply to mcs.scheme = 'rkm' only, not 'reference'")
+    if step_times is None and problem.mcs.scheme == "reference" and problem.mcs.graded:
+        dt = problem.mcs.dt  # the longest: PI's graded steps over the refinement (case C)
+        return fixed_schedule(problem, dt, step_at=lambda t: reference_step_at(problem, t)), dt
     if step_times is None:  # rkm is PI's chain: graded as PI's steps are (case C)
         dt = problem.mcs.dt
         graded = problem.pi.graded and problem.mcs.scheme == "rkm"

@@ -11,13 +11,21 @@ three RK4 stage times ``t, t + dt/2, t + dt``):
     half the random numbers); the trailing half step is applied only before a save time, so
     the law of the state at every save time is exactly the chain's.
 
-``"reference"`` -- an independent fine scheme on sub-steps ``h`` (PI dt / 10 by default). Per
-    sub-step the filter state AND the integral of its output, ``I = int_t^{t+h} F_s ds``, are
-    drawn from their exact joint Gaussian law (Van Loan on the augmented linear system); the
+``"reference"`` -- an independent fine scheme on sub-steps ``h`` (PI dt / 10 by default). The
     RK4 stages see ``F_s`` varying inside the step: ``F(z_n)`` at ``t``, ``F(z_{n+1})`` at
-    ``t + h`` and, at the midpoint stages, the value ``F_m`` for which Simpson's rule (= RK4 on
-    a pure forcing) reproduces ``I`` exactly. White noise: the forcing ``g dW`` enters the
-    midpoint stages only, ``F_m = 3 dW / (2 h)``, so ``x2`` receives ``dW`` exactly. What is
+    ``t + h`` and a drawn value ``F_m`` at the midpoint stages. Cases A and B (a loading affine
+    in ``F_s``): per sub-step the filter state AND the integral of its output, ``I =
+    int_t^{t+h} F_s ds``, are drawn from their exact joint Gaussian law (Van Loan on the
+    augmented linear system, :func:`augmented_transition`), and ``F_m`` is the value for which
+    Simpson's rule (= RK4 on a pure forcing) reproduces ``I`` exactly: the impulse of the
+    noise is exact. Cases C and D (``F_s`` inside a cosine): ``F_m`` is ``F_s(t + h/2)`` itself,
+    drawn with ``z_{n+1}`` from their exact joint law (:func:`midpoint_transition`), so the
+    stages sample the true path and the expected load over a step is Simpson's rule on the
+    exact expected load, where the integral's ``F_m`` has 3/4 of the bridge's variance at the
+    midpoint, a load bias of order ``h (lambda t)^2`` (measured by coupling: BENCHMARKS.md, "Case
+    C's reference: the filter at the stage times"). White noise (cases A/B only): the forcing
+    ``g dW`` enters the midpoint stages only, ``F_m = 3 dW / (2 h)``, so ``x2`` receives ``dW``
+    exactly. What is
     independent of PI's discretisation: the step (h, not PI's dt), and the coupling of noise
     and gear (F_s moves within the step and its impulse is exact, where the chain freezes F_s
     and splits the step). What is shared: the RK4 formula for the gear (its error is O(h^4)
@@ -105,6 +113,44 @@ def augmented_transition(flt, h: float) -> tuple[np.ndarray, np.ndarray]:
     b = np.zeros(n)
     b[:nf] = flt.diffusion_vector
     return van_loan(A, b, h)
+
+
+def midpoint_transition(flt, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact joint law over ``h`` of ``y = (z(t+h), F_s(t+h/2))`` given ``z(t)``, the filter
+    sampled at the RK4 stage times (the reference scheme in cases C and D, whose loading is
+    not affine in ``F_s``). With ``(Phi_2, Q_2)`` the filter's transition over ``h/2``
+    (:meth:`NoiseFilter.transition`) and ``o`` the output row (``F_s = o z``): mean ``(Phi_2^2
+    z, o Phi_2 z)``, ``Cov z(t+h) = Phi_2 Q_2 Phi_2^T + Q_2``, ``Cov(z(t+h), F_s(t+h/2)) =
+    Phi_2 Q_2 o^T``, ``Var F_s(t+h/2) = o Q_2 o^T``. Laid out as
+    :func:`augmented_transition`'s ``(z, I)`` (the last row and column: the midpoint value; its
+    column of ``Phi`` is zero, nothing depends on it).
+
+    Parameters
+    ----------
+    flt : NoiseFilter
+        The noise filter, with ``nf >= 1`` states.
+    h : float
+        The step (model time).
+
+    Returns
+    -------
+    Phi : numpy.ndarray
+        Shape (nf + 1, nf + 1), the mean of ``(z(t+h), F_s(t+h/2))`` is ``Phi (z(t), 0)``.
+    Q : numpy.ndarray
+        Shape (nf + 1, nf + 1), its covariance.
+    """
+    nf = flt.n_states
+    P2, Q2 = flt.transition(0.5 * h)
+    o = np.zeros(nf)
+    o[flt.out] = 1.0
+    Phi = np.zeros((nf + 1, nf + 1))
+    Phi[:nf, :nf] = P2 @ P2
+    Phi[nf, :nf] = o @ P2
+    Q = np.zeros((nf + 1, nf + 1))
+    Q[:nf, :nf] = P2 @ Q2 @ P2.T + Q2
+    Q[:nf, nf] = Q[nf, :nf] = P2 @ Q2 @ o
+    Q[nf, nf] = o @ Q2 @ o
+    return Phi, Q
 
 
 @nb.njit(cache=True)
@@ -253,7 +299,9 @@ def step_constants(times, gp, flt, scheme: int, post: np.ndarray,
 
     def trans(h):  # the filter's exact transition, factored; few distinct h in a schedule
         if h not in cache:
-            if scheme == SCHEME_REFERENCE:
+            if scheme == SCHEME_REFERENCE and gp.case in (2, 3):  # loading not affine in F_s
+                Phi, Q = midpoint_transition(flt, h)
+            elif scheme == SCHEME_REFERENCE:
                 Phi, Q = augmented_transition(flt, h)
             else:
                 Phi, Q = flt.transition(h)
@@ -594,18 +642,21 @@ def _reference_row(c):
 
 
 @nb.njit(cache=True, inline="always")
-def _reference_forcing(r, z0, z1, w0, w1, w2):
+def _reference_forcing(r, z0, z1, w0, w1, w2, lin):
     """A reference sub-step's noise, on the numbers ``r`` of :func:`_reference_row`: ``F_s`` at
     the stages ``(fa, fm, fd)``, the white-noise midpoint acceleration ``wm`` and the filter
-    state after the sub-step ``(y0, y1)``."""
+    state after the sub-step ``(y0, y1)``. The row's third drawn value is the integral ``I``
+    of ``F_s`` over the sub-step where ``lin`` (cases A/B, :func:`augmented_transition`;
+    ``fm`` then makes Simpson's rule give ``I``), else ``F_s`` at the midpoint itself
+    (cases C/D, :func:`midpoint_transition`)."""
     phi, sq, o, g_pre, g = r
     dt = g[0]
     fa = o[0] * z0 + o[1] * z1
     y0 = phi[0] * z0 + phi[1] * z1 + sq[0] * w0 + sq[1] * w1 + sq[2] * w2
     y1 = phi[2] * z0 + phi[3] * z1 + sq[3] * w0 + sq[4] * w1 + sq[5] * w2
-    integral = phi[4] * z0 + phi[5] * z1 + sq[6] * w0 + sq[7] * w1 + sq[8] * w2
+    third = phi[4] * z0 + phi[5] * z1 + sq[6] * w0 + sq[7] * w1 + sq[8] * w2
     fd = o[0] * y0 + o[1] * y1
-    fm = (6.0 * integral / dt - fa - fd) * 0.25
+    fm = (6.0 * third / dt - fa - fd) * 0.25 if lin else third
     wm = 1.5 * g_pre * w0 / dt
     return fa, fm, fd, wm, y0, y1
 
@@ -613,7 +664,7 @@ def _reference_forcing(r, z0, z1, w0, w1, w2):
 @nb.njit(cache=True, inline="always")
 def _advance_reference_row(r, x1, x2, z0, z1, w0, w1, w2, gp, lin):
     """:func:`advance_reference` on the numbers ``r`` of :func:`_reference_row`."""
-    fa, fm, fd, wm, y0, y1 = _reference_forcing(r, z0, z1, w0, w1, w2)
+    fa, fm, fd, wm, y0, y1 = _reference_forcing(r, z0, z1, w0, w1, w2, lin)
     g = r[4]
     x1, x2, _ = _gear_step_row(g, x1, x2, _start_loading(g, fa, gp, lin), fm, fd, wm, gp, lin)
     return x1, x2, y0, y1
@@ -675,12 +726,13 @@ def _reference_loop(c, m, X1, X2, Z0, Z1, W, LD, reuse, gp, lin):
     if reuse:
         for i in range(m):
             fa, fm, fd, wm, y0, y1 = _reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i],
-                                                        W[2, i])
+                                                        W[2, i], False)
             X1[i], X2[i], LD[i] = _gear_step_row(g, X1[i], X2[i], LD[i], fm, fd, wm, gp, False)
             Z0[i], Z1[i] = y0, y1
         return
     for i in range(m):
-        fa, fm, fd, wm, y0, y1 = _reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i], W[2, i])
+        fa, fm, fd, wm, y0, y1 = _reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i], W[2, i],
+                                                    False)
         X1[i], X2[i], LD[i] = _gear_step_row(g, X1[i], X2[i], _start_loading(g, fa, gp, False),
                                              fm, fd, wm, gp, False)
         Z0[i], Z1[i] = y0, y1

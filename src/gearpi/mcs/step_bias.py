@@ -1,10 +1,12 @@
 """The reference scheme's own step error, measured by coupling: one fine run drives coarser ones.
 
 The reference scheme (:mod:`gearpi.mcs.kernels`) draws, per sub-step ``h``, the filter state
-and the integral of its output ``I = int F_s dt`` from their exact joint law. Over a coarse
-step ``H = k h`` the filter state at its ends is the fine run's state there, and the integral
-is the sum of the ``k`` fine integrals: both have exactly the law the coarse scheme draws
-them from (the exact transition over ``H`` is the composition of the ``k`` exact ones). So a
+and, in cases A and B, the integral of its output ``I = int F_s dt`` from their exact joint
+law; in cases C and D ``F_s`` at the sub-step's midpoint instead. Over a coarse step ``H = k
+h`` the filter state at its ends is the fine run's state there, and the integral is the sum
+of the ``k`` fine integrals, the midpoint value the fine path's ``F_s`` at its node ``k/2``
+(so ``k`` even in cases C and D, or 1): each has exactly the law the coarse scheme draws it
+from (the exact transition over ``H`` is the composition of the ``k`` exact ones). So a
 coarse path driven by the fine path's noise, step by step, is a path of the reference scheme
 at ``H`` -- the same law as an independent run at ``H`` -- and it stays near the fine path:
 the two histograms differ only through the paths whose bins differ, not through sampling
@@ -88,44 +90,52 @@ def _crossings(r, xp, x, cross):
 def _fine_loop(r, dt, m, X1, X2, Z0, Z1, W, FD, INT, gp, lin):
     """One fine reference sub-step of paths ``0 .. m-1`` on the numbers ``r`` of the row
     (:func:`gearpi.mcs.kernels._reference_row`), keeping each path's ``F_s`` at the end
-    ``FD`` and the drawn integral ``INT`` (Simpson's rule on the stage values the scheme
-    forms from it)."""
+    ``FD`` and ``INT``: cases A/B (``lin``) the drawn integral (Simpson's rule on the stage
+    values the scheme forms from it), cases C/D the drawn midpoint value."""
     for i in range(m):
         fa, fm, fd, wm, Z0[i], Z1[i] = K._reference_forcing(r, Z0[i], Z1[i], W[0, i], W[1, i],
-                                                            W[2, i])
+                                                            W[2, i], lin)
         g = r[4]
         X1[i], X2[i], _ = K._gear_step_row(g, X1[i], X2[i], K._start_loading(g, fa, gp, lin),
                                            fm, fd, wm, gp, lin)
         FD[i] = fd
-        INT[i] = dt * (fa + 4.0 * fm + fd) / 6.0
+        INT[i] = dt * (fa + 4.0 * fm + fd) / 6.0 if lin else fm
 
 
 @nb.njit(cache=True, inline="always")
 def _coarse_loop(g, dt, m, C1, C2, FA, ACC, FD, gp, lin):
     """One coarse sub-step of paths ``0 .. m-1`` (row numbers ``g`` of
     :func:`gearpi.mcs.kernels._gear_row`): ``F_s`` at its start ``FA``, at its end the fine
-    path's ``FD``, the midpoint value from the summed fine integrals ``ACC`` as the scheme
-    forms it from its own integral; ``FA`` moves on, ``ACC`` restarts."""
+    path's ``FD``, at its midpoint: cases A/B (``lin``) the value the scheme forms from its
+    own integral, the summed fine integrals ``ACC``, cases C/D ``ACC`` itself (the fine path's
+    ``F_s`` there); ``FA`` moves on, ``ACC`` restarts."""
     for i in range(m):
-        fm = (6.0 * ACC[i] / dt - FA[i] - FD[i]) * 0.25
+        fm = (6.0 * ACC[i] / dt - FA[i] - FD[i]) * 0.25 if lin else ACC[i]
         la = K._start_loading(g, FA[i], gp, lin)
         C1[i], C2[i], _ = K._gear_step_row(g, C1[i], C2[i], la, fm, FD[i], 0.0, gp, lin)
         FA[i], ACC[i] = FD[i], 0.0
 
 
+#: :func:`_coupled_chunk`'s roles of a fine step in a coarse run: the fine node after it is the
+#: coarse step's midpoint (cases C/D) / the coarse step is this one fine step (its own drawn
+#: midpoint value is the coarse one)
+MID_NODE, MID_OWN = 1, 2
+
+
 @nb.njit(cache=True)
-def _coupled_chunk(rng, n, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv_h, nbin,
+def _coupled_chunk(rng, n, cf, cc, ends, mids, save_at, init, gp, nf, lin, lo, inv_h, nbin,
                    hist, flips, below, cross):
     """``n`` fine paths of the reference scheme on the rows ``cf`` (n_steps, N_CONST), each
-    driving one coarse path per multiple ``ks[j]`` on the rows ``cc[offs[j]:offs[j + 1]]``,
-    in blocks of :data:`gearpi.mcs.kernels.BLOCK` paths (normals drawn path by path, as the
-    engine draws them); counts added to ``hist`` (1 + K, n_save, 2, n_max), ``flips``
-    (K, n_save, 2, n_max), ``below`` (1 + K, n_save) and ``cross`` (1 + K, 2), run 0 the fine
-    one."""
+    driving one path of every coarse run ``j`` on the rows of ``cc``: ``ends[j, k]`` the row
+    of the coarse step that ends with fine step ``k`` (-1: none), ``mids[j, k]`` its role
+    (:data:`MID_NODE`, :data:`MID_OWN`, 0); in blocks of :data:`gearpi.mcs.kernels.BLOCK`
+    paths (normals drawn path by path, as the engine draws them); counts added to ``hist``
+    (1 + K, n_save, 2, n_max), ``flips`` (K, n_save, 2, n_max), ``below`` (1 + K, n_save) and
+    ``cross`` (1 + K, 2), run 0 the fine one."""
     B = K.BLOCK
     d = 2 + nf
     n_steps = cf.shape[0]
-    nk = ks.shape[0]
+    nk = ends.shape[0]
     n_pre = K.normals_per_step(K.SCHEME_REFERENCE, nf)[0]
     X1, X2, Z0, Z1 = np.empty(B), np.empty(B), np.zeros(B), np.zeros(B)
     XP = np.empty(B)
@@ -134,7 +144,7 @@ def _coupled_chunk(rng, n, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv
     C1 = np.empty((nk, B))
     C2 = np.empty((nk, B))
     FA = np.empty((nk, B))  # F_s at the start of each path's current coarse step
-    ACC = np.zeros((nk, B))  # the fine integrals summed over it
+    ACC = np.zeros((nk, B))  # A/B: the fine integrals summed over it; C/D: F_s at its middle
     W = np.zeros((6, B))
     JF = np.zeros((B, 2), np.int64)
     o0, o1 = cf[0, K.C_OUT], cf[0, K.C_OUT + 1]
@@ -167,11 +177,18 @@ def _coupled_chunk(rng, n, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv
                     _tally(0, s, X1[i], X2[i], Z0[i], Z1[i], d, JF[i], lo, inv_h, nbin, hist,
                            flips, below)
             for j in range(nk):
-                for i in range(m):
-                    ACC[j, i] += INT[i]
-                if (k + 1) % ks[j] != 0:
+                if lin:  # the coarse integral: the sum of the fine ones
+                    for i in range(m):
+                        ACC[j, i] += INT[i]
+                elif mids[j, k] == MID_OWN:  # the coarse midpoint: the fine one's draw ...
+                    for i in range(m):
+                        ACC[j, i] = INT[i]
+                elif mids[j, k] == MID_NODE:  # ... or the fine path's F_s there
+                    for i in range(m):
+                        ACC[j, i] = FD[i]
+                if ends[j, k] < 0:
                     continue
-                c = cc[offs[j] + (k + 1) // ks[j] - 1]
+                c = cc[ends[j, k]]
                 XP[:m] = C1[j, :m]
                 g = K._gear_row(c)
                 if lin:
@@ -188,13 +205,13 @@ def _coupled_chunk(rng, n, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv
 
 
 @nb.njit(cache=True, parallel=True)
-def _coupled_batch(gens, sizes, cf, cc, offs, ks, save_at, init, gp, nf, lin, lo, inv_h, nbin,
-                   hist, flips, below, cross):
+def _coupled_batch(gens, sizes, cf, cc, ends, mids, save_at, init, gp, nf, lin, lo, inv_h,
+                   nbin, hist, flips, below, cross):
     """:func:`_coupled_chunk` of each chunk ``k`` (generator ``gens[k]``, ``sizes[k]`` paths)
     in parallel, into its own slice of the outputs (leading axis: chunk)."""
     for kk in nb.prange(sizes.shape[0]):
         k = np.int64(kk)
-        _coupled_chunk(gens[k], sizes[k], cf, cc, offs, ks, save_at, init, gp, nf, lin, lo,
+        _coupled_chunk(gens[k], sizes[k], cf, cc, ends, mids, save_at, init, gp, nf, lin, lo,
                        inv_h, nbin, hist[k], flips[k], below[k], cross[k])
 
 
@@ -203,9 +220,33 @@ def _with_step(problem: Problem, dt: float) -> Problem:
     return replace(problem, mcs=replace(problem.mcs, scheme="reference", dt=dt))
 
 
+def _coarse_nodes(times_f: np.ndarray, times: np.ndarray, midpoint: bool) -> np.ndarray:
+    """The indices of a coarse schedule's nodes among the fine ones (each within 1e-9 of a
+    step of one); with ``midpoint`` (cases C/D) every coarse step of more than one fine step
+    has an even number of them, its midpoint at the middle one."""
+    pos = np.searchsorted(times_f, times)
+    pos = np.clip(pos, 0, times_f.size - 1)
+    left = np.clip(pos - 1, 0, None)
+    pos = np.where(np.abs(times_f[left] - times) < np.abs(times_f[pos] - times), left, pos)
+    tol = 1e-9 * float(np.diff(times_f).min())
+    if (times.size < 2 or pos[0] != 0 or pos[-1] != times_f.size - 1
+            or np.any(np.abs(times_f[pos] - times) > tol) or np.any(np.diff(pos) < 1)):
+        raise ValueError("coarse: each schedule runs on the fine schedule's nodes, from its "
+                         "first to its last")
+    n = np.diff(pos)
+    if midpoint and np.any((n > 1) & (n % 2 == 1)):
+        raise ValueError("coarse: in cases C and D each coarse step spans 1 or an even number "
+                         "of fine steps (its midpoint F_s is the fine path's there)")
+    mid = times_f[pos[:-1] + n // 2]
+    if midpoint and np.any((n > 1) & (np.abs(mid - 0.5 * (times[:-1] + times[1:])) > tol)):
+        raise ValueError("coarse: a coarse step's fine steps must be equal (its midpoint is "
+                         "their middle node)")
+    return pos
+
+
 def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = None,
                         dt: float | None = None, seed: int | None = None, *,
-                        progress: bool = True) -> dict:
+                        coarse=None, progress: bool = True) -> dict:
     """Histograms of the reference scheme at sub-steps ``dt`` and ``k dt`` (each ``k`` of
     ``multiples``), the coarse paths driven by the fine ones' noise (module docstring).
 
@@ -227,6 +268,10 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
         The fine sub-step (model time; default the reference's resolved ``[mcs] dt``).
     seed : int, optional
         Default ``[mcs] seed``.
+    coarse : sequence of array_like, optional
+        Instead of ``multiples`` (give ``()``): coarse schedules (step times, model time),
+        each on the nodes of the fine one (the reference's at ``dt``, not graded), e.g. a
+        graded schedule (:func:`gearpi.mcs.engine.step_times_for`).
     progress : bool, optional
         Show a progress bar over the chunks (run in batches of
         :data:`gearpi.mcs.engine.BATCH_PER_THREAD` per thread).
@@ -251,36 +296,63 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
     Raises
     ------
     ValueError
-        White noise; a multiple < 1 or one that does not divide the largest.
+        White noise; a multiple < 1 or one that does not divide the largest; in cases C and
+        D an odd multiple other than 1 (no fine node at the coarse midpoint); ``coarse`` with
+        ``multiples``, or a coarse schedule off the fine nodes.
     """
     problem = as_problem(problem)
     if problem.noise.n_states == 0:
         raise ValueError("reference_step_bias: needs a filter (white noise has no integral "
                          "to couple through)")
-    ks = np.asarray(multiples, dtype=np.int64)
-    if ks.ndim != 1 or ks.size == 0 or np.any(ks < 1):
-        raise ValueError(f"multiples: each an integer >= 1, got {multiples!r}")
-    if np.any(ks.max() % ks):
-        raise ValueError(f"multiples: each must divide the largest, got {multiples!r}")
     h = float(problem.mcs.dt if dt is None else dt)
     problem = replace(problem, mcs=replace(
         problem.mcs, n_samples=int(problem.mcs.n_samples if n_samples is None else n_samples),
-        seed=int(problem.mcs.seed if seed is None else seed)))
-    kmax = int(ks.max())
-    # the coarsest schedule is the reference's own at kmax h (equal steps between the
-    # stiffness switches); the others split each of its steps into equal parts
-    times_c, _ = step_times_for(_with_step(problem, kmax * h))
+        seed=int(problem.mcs.seed if seed is None else seed), graded=False))
+    if coarse is not None:
+        if len(multiples):
+            raise ValueError("multiples and coarse: give one of them (coarse runs on the "
+                             "fine schedule's nodes, or multiples of its step)")
+        times_f, _ = step_times_for(_with_step(problem, h))
+        schedules = [np.asarray(t, dtype=float) for t in coarse]
+        if not schedules:
+            raise ValueError("coarse: at least one schedule")
+        ks = np.zeros(len(schedules), np.int64)  # no single multiple
+    else:
+        ks = np.asarray(multiples, dtype=np.int64)
+        if ks.ndim != 1 or ks.size == 0 or np.any(ks < 1):
+            raise ValueError(f"multiples: each an integer >= 1, got {multiples!r}")
+        if np.any(ks.max() % ks):
+            raise ValueError(f"multiples: each must divide the largest, got {multiples!r}")
+        if problem.case in ("C", "D") and np.any((ks % 2 == 1) & (ks > 1)):
+            raise ValueError(f"multiples: case {problem.case} couples through F_s at each "
+                             f"coarse step's midpoint, a fine node only for an even multiple "
+                             f"(or 1), got {multiples!r}")
+        kmax = int(ks.max())
+        # the coarsest schedule is the reference's own at kmax h (equal steps between the
+        # stiffness switches); the others split each of its steps into equal parts
+        times_c, _ = step_times_for(_with_step(problem, kmax * h))
 
-    def plan_at(parts):
-        frac = np.arange(parts) / parts
-        times = np.append((times_c[:-1, None] + np.diff(times_c)[:, None] * frac).ravel(),
-                          times_c[-1])
-        return make_plan(_with_step(problem, kmax * h / parts), times=times,
-                         dt=kmax * h / parts)
+        def split(parts):
+            frac = np.arange(parts) / parts
+            return np.append((times_c[:-1, None] + np.diff(times_c)[:, None] * frac).ravel(),
+                             times_c[-1])
 
-    plan_f, times_f, _ = plan_at(kmax)
-    tables = [plan_at(kmax // int(k))[0].consts for k in ks]
-    offs = np.concatenate([[0], np.cumsum([t.shape[0] for t in tables])]).astype(np.int64)
+        times_f = split(kmax)
+        schedules = [split(kmax // int(k)) for k in ks]
+    plan_f, times_f, _ = make_plan(_with_step(problem, h), times=times_f,
+                                   dt=float(np.diff(times_f).max()))
+    ends = np.full((len(schedules), times_f.size - 1), -1, np.int64)
+    mids = np.zeros((len(schedules), times_f.size - 1), np.int8)
+    tables, row = [], 0
+    for j, times in enumerate(schedules):
+        pos = _coarse_nodes(times_f, times, problem.case in ("C", "D"))
+        ends[j, pos[1:] - 1] = row + np.arange(pos.size - 1)
+        one = np.diff(pos) == 1
+        mids[j, pos[:-1][one]] = MID_OWN
+        mids[j, (pos[:-1] + np.diff(pos) // 2 - 1)[~one]] = MID_NODE
+        tables.append(make_plan(_with_step(problem, float(np.diff(times).max())),
+                                times=times_f[pos], dt=float(np.diff(times).max()))[0].consts)
+        row += pos.size - 1
     cc = np.ascontiguousarray(np.concatenate(tables))
     n = plan_f.n_samples
     sizes = np.array([plan_f.chunk_len(k) for k in range(plan_f.n_chunks)], np.int64)
@@ -299,9 +371,9 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
             c_p = np.zeros((part.size, *cross.shape), np.int64)
             gens = TypedList([chunk_generator(plan_f.seed, k)
                               for k in range(first, first + part.size)])
-            _coupled_batch(gens, part, plan_f.consts, cc, offs, ks, plan_f.save_at, plan_f.init,
-                           plan_f.gp, plan_f.nf, plan_f.lin, plan_f.lo, plan_f.inv_h,
-                           plan_f.nbin, h_p, f_p, b_p, c_p)
+            _coupled_batch(gens, part, plan_f.consts, cc, ends, mids, plan_f.save_at,
+                           plan_f.init, plan_f.gp, plan_f.nf, plan_f.lin, plan_f.lo,
+                           plan_f.inv_h, plan_f.nbin, h_p, f_p, b_p, c_p)
             hist += h_p.sum(0)
             flips += f_p.sum(0)
             below += b_p.sum(0)
@@ -310,6 +382,8 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
     l1 = np.abs(hist[1:] - hist[:1]).sum(-1) / n
     floor = np.sqrt(2.0 * flips / math.pi).sum(-1) / n
     save = times_f[plan_f.save_at >= 0]
-    return {"dt": np.concatenate([[h], ks * h]), "save": save, "hist": hist, "below": below,
+    steps = [float(np.diff(times_f).max())] + [float(np.diff(t).max()) for t in schedules]
+    return {"dt": np.concatenate([[h], ks * h]) if coarse is None else np.array(steps),
+            "save": save, "hist": hist, "below": below,
             "crossings": cross, "l1": l1, "l1_coupled_noise": floor,
             "flipped": flips.sum(-1) / (2 * n), "n": n}

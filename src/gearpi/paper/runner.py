@@ -122,6 +122,7 @@ def run_units(run: Run) -> float:
     float
         Node-steps (PI) or sample-steps (MCS).
     """
+    from ..mcs.engine import step_times_for
     from ..problem import Problem
     from ..schedule import fixed_schedule
 
@@ -131,7 +132,8 @@ def run_units(run: Run) -> float:
         steps = (fixed_schedule(problem).size - 1 if problem.pi.stepping != "adaptive"
                  else end / problem.pi.dt)
         return math.prod(problem.grid.shape) * steps
-    return problem.mcs.n_samples * end / problem.mcs.dt
+    # the schedule's steps (case C's reference is graded as PI is: not end / dt)
+    return problem.mcs.n_samples * (step_times_for(problem)[0].size - 1)
 
 
 def run_cost_s(run: Run, rates: dict | None = None) -> float:
