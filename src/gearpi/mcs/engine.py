@@ -305,11 +305,12 @@ def step_times_for(problem: Problem, step_times=None) -> tuple[np.ndarray, float
     problem = as_problem(problem)
     if problem.mcs.scheme == "reference" and step_times is not None:
         raise ValueError("step_times: apply to mcs.scheme = 'rkm' only, not 'reference'")
-    if step_times is None and problem.mcs.scheme == "reference" and problem.mcs.graded:
-        dt = problem.mcs.dt  # the longest: PI's graded steps over the refinement (case C)
-        return fixed_schedule(problem, dt, step_at=lambda t: reference_step_at(problem, t)), dt
-    if step_times is None:  # rkm is PI's chain: graded as PI's steps are (case C)
+    if step_times is None:
         dt = problem.mcs.dt
+        if problem.mcs.scheme == "reference" and problem.mcs.graded:  # dt: the longest
+            return fixed_schedule(problem, dt,
+                                  step_at=lambda t: reference_step_at(problem, t)), dt
+        # rkm is PI's chain: graded as PI's steps are (case C)
         graded = problem.pi.graded and problem.mcs.scheme == "rkm"
         return fixed_schedule(problem, dt, graded), dt
     times = np.asarray(step_times, dtype=float)

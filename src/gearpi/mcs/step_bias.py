@@ -316,7 +316,7 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
         schedules = [np.asarray(t, dtype=float) for t in coarse]
         if not schedules:
             raise ValueError("coarse: at least one schedule")
-        ks = np.zeros(len(schedules), np.int64)  # no single multiple
+        steps = np.array([np.diff(t).max() for t in [times_f, *schedules]])
     else:
         ks = np.asarray(multiples, dtype=np.int64)
         if ks.ndim != 1 or ks.size == 0 or np.any(ks < 1):
@@ -339,6 +339,7 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
 
         times_f = split(kmax)
         schedules = [split(kmax // int(k)) for k in ks]
+        steps = np.concatenate([[h], ks * h])
     plan_f, times_f, _ = make_plan(_with_step(problem, h), times=times_f,
                                    dt=float(np.diff(times_f).max()))
     ends = np.full((len(schedules), times_f.size - 1), -1, np.int64)
@@ -346,17 +347,18 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
     tables, row = [], 0
     for j, times in enumerate(schedules):
         pos = _coarse_nodes(times_f, times, problem.case in ("C", "D"))
-        ends[j, pos[1:] - 1] = row + np.arange(pos.size - 1)
-        one = np.diff(pos) == 1
+        n_fine = np.diff(pos)  # fine steps per coarse step
+        ends[j, pos[1:] - 1] = row + np.arange(n_fine.size)
+        one = n_fine == 1
         mids[j, pos[:-1][one]] = MID_OWN
-        mids[j, (pos[:-1] + np.diff(pos) // 2 - 1)[~one]] = MID_NODE
-        tables.append(make_plan(_with_step(problem, float(np.diff(times).max())),
-                                times=times_f[pos], dt=float(np.diff(times).max()))[0].consts)
-        row += pos.size - 1
+        mids[j, (pos[:-1] + n_fine // 2 - 1)[~one]] = MID_NODE
+        h_c = float(np.diff(times).max())
+        tables.append(make_plan(_with_step(problem, h_c), times=times_f[pos], dt=h_c)[0].consts)
+        row += n_fine.size
     cc = np.ascontiguousarray(np.concatenate(tables))
     n = plan_f.n_samples
     sizes = np.array([plan_f.chunk_len(k) for k in range(plan_f.n_chunks)], np.int64)
-    nr, n_save, n_max = 1 + ks.size, plan_f.n_save, int(plan_f.nbin[:2].max())
+    nr, n_save, n_max = 1 + len(schedules), plan_f.n_save, int(plan_f.nbin[:2].max())
     hist = np.zeros((nr, n_save, 2, n_max), np.int64)
     flips = np.zeros((nr - 1, n_save, 2, n_max), np.int64)
     below = np.zeros((nr, n_save), np.int64)
@@ -382,8 +384,6 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
     l1 = np.abs(hist[1:] - hist[:1]).sum(-1) / n
     floor = np.sqrt(2.0 * flips / math.pi).sum(-1) / n
     save = times_f[plan_f.save_at >= 0]
-    steps = [float(np.diff(times_f).max())] + [float(np.diff(t).max()) for t in schedules]
-    return {"dt": np.concatenate([[h], ks * h]) if coarse is None else np.array(steps),
-            "save": save, "hist": hist, "below": below,
+    return {"dt": steps, "save": save, "hist": hist, "below": below,
             "crossings": cross, "l1": l1, "l1_coupled_noise": floor,
             "flipped": flips.sum(-1) / (2 * n), "n": n}
