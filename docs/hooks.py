@@ -74,8 +74,8 @@ MEANINGS = {
     "pi.box_tail": "mass per side and axis a shrinking box may drop",
     "mcs.n_samples": "number of paths",
     "mcs.scheme": "rkm (PI's chain) or reference (a fine, independent scheme)",
-    "mcs.dt": "reference scheme's sub-step (default PI dt / 10, within t_p / 1000 and "
-              "t_p / 4000)",
+    "mcs.dt": "reference scheme's sub-step (default t_p / 500; beside a PI step shorter "
+              "than t_p / 100, PI dt / 10 or finer, down to t_p / 4000)",
     "mcs.seed": "random seed (results are identical for any thread count)",
     "mcs.chunk_size": "paths per chunk (the unit of work and of checkpoints)",
     "physical.I_g1": "rotary inertia of the pinion",

@@ -468,15 +468,16 @@ def test_memory_does_not_grow_with_n_samples():
     assert memory_estimate(make_plan(Problem.from_config(cfg))[0], 2) < 2**30
 
 
-def test_reference_sub_step_default_is_pi_dt_over_10_within_its_case_bounds():
-    """The reference scheme's default sub-step: PI's step / 10, but no finer than t_p / 4000
-    (the frozen chain's case C step for F3 is t_p/2000) and no coarser than t_p / 500 in
-    every case (PI's default t_p/50 for F1, F2 or a coarse PI step leave the reference where
-    it was measured converged; case C's default PI step, t_p/100, gives t_p/1000,
-    gearpi.defaults.REFERENCE_MIN_STEPS); graded as PI's steps are in case C (F3 at 10 t_p:
-    the longest t_p/1000, the finest, at the end, t_p/4000 from PI's t_p/400; with the frozen
-    chain PI's steps are t_p/2000 and finer, so t_p/4000 throughout); ``[mcs] dt`` overrides
-    them (uniform). Checked: the nominal (longest) step and the finest."""
+def test_reference_sub_step_default_is_t_p_over_500_unless_pi_steps_faster():
+    """The reference scheme's default sub-step (gearpi.problem.reference_step): t_p / 500 in
+    every case, where the coupling measured it converged for every case and filter of the
+    paper (gearpi.defaults.REFERENCE_MIN_STEPS), whatever PI's step of t_p / 100 or longer
+    (PI's default t_p/50 and t_p/100: A-F2, D-F1, D-F3, case C's F2); a PI step shorter than
+    t_p / 100 makes it the longest t_p / (500 2^j) within PI's step / 10, no finer than
+    t_p / 4000 (A-F3 at t_p/200: t_p/2000; at t_p/1000: t_p/4000; case C's frozen-chain F3
+    step, t_p/2000: t_p/4000); graded as PI's steps are in case C (F3 at 10 t_p: the longest
+    t_p/500, the finest, at the end, t_p/4000 from PI's t_p/400); ``[mcs] dt`` overrides them
+    (uniform). Checked: the nominal (longest) step and the finest."""
     from gearpi.defaults import REFERENCE_MAX_STEPS
     from gearpi.mcs.engine import step_times_for
 
@@ -486,13 +487,14 @@ def test_reference_sub_step_default_is_pi_dt_over_10_within_its_case_bounds():
             ([], t_p / 500, None), (["pi.dt=0.05"], t_p / 500, None),
             (["model.case='B'", "pi.dt=0.05"], t_p / 500, None),
             (["model.case='D'"], t_p / 500, None),
-            (["model.case='D'", "noise.preset='F3'"], t_p / 1000, None),
+            (["model.case='D'", "noise.preset='F3'"], t_p / 500, None),
             (["model.case='C'", "pi.dt=0.05"], t_p / 500, None),
-            (["model.case='C'"], t_p / 1000, None),
+            (["model.case='C'"], t_p / 500, None),
             (["noise.preset='F3'", "pi.dt=0.005"], t_p / 2000, None),
-            (["model.case='C'", "noise.preset='F3'"], t_p / 1000, fine_c),
+            (["noise.preset='F3'", "pi.dt=0.001"], fine_c, None),
+            (["model.case='C'", "noise.preset='F3'"], t_p / 500, fine_c),
             (["model.case='C'", "noise.preset='F3'", "pi.chain='frozen'"], fine_c, None),
-            (["model.case='C'", "noise.preset='F3'", "time.end=2"], t_p / 1000, None),
+            (["model.case='C'", "noise.preset='F3'", "time.end=2"], t_p / 500, None),
             (["model.case='C'", "noise.preset='F3'", "mcs.dt=0.0001"], t_p / 10000, None)):
         problem = Problem.from_config(load_config(PAPER_TOML, sets))
         times, dt = step_times_for(problem)
@@ -504,11 +506,12 @@ def test_reference_sub_step_default_is_pi_dt_over_10_within_its_case_bounds():
 @pytest.mark.parametrize("preset", ["F3", "F2"])
 def test_case_c_reference_is_graded_as_pi_is(preset):
     """Case C with PI's graded steps (its default with a filter): over every interval of
-    PI's schedule the reference's sub-step is the longest t_p / (500 2^j) within PI's step
-    there / 10, and no finer than t_p / 4000 (halvings of one step: a graded reference is a
-    coarsening of the uniform one at its finest step, which the coupling measures). F3 at 10
-    t_p: t_p/1000 .. t_p/4000, 19500 sub-steps where uniform t_p/4000 takes 40000; F2 (PI at
-    t_p/100 throughout): t_p/1000 throughout."""
+    PI's schedule the reference's sub-step is t_p / 500 where PI's step is t_p / 100, else the
+    longest t_p / (500 2^j) within PI's step there / 10, no finer than t_p / 4000 (halvings of
+    one step: a graded reference is a coarsening of the uniform one at its finest step, which
+    the coupling measures). F3 at 10 t_p: t_p/500 to 5.5 t_p, t_p/2000 to 7.5, t_p/4000 to the
+    end, 16750 sub-steps where uniform t_p/4000 takes 40000; F2 (PI at t_p/100 throughout):
+    t_p/500 throughout."""
     from gearpi.mcs.engine import step_times_for
     from gearpi.schedule import fixed_schedule
 
@@ -522,7 +525,9 @@ def test_case_c_reference_is_graded_as_pi_is(preset):
     seg = np.searchsorted(pi_t, mid) - 1  # the PI step each sub-step lies in
     h_pi, h_ref = np.diff(pi_t)[seg], np.diff(ref_t)
     n = np.rint(t_p / h_ref).astype(int)
-    assert set(n) <= {1000, 2000, 4000}
-    assert np.all(h_ref <= h_pi / 10 * (1 + 1e-9))
-    assert np.all((h_ref > h_pi / 20 * (1 + 1e-9)) | (n == 4000))
-    assert ref_t.size - 1 == (19500 if preset == "F3" else 10000)
+    assert set(n) <= {500, 1000, 2000, 4000}
+    slow = np.isclose(h_pi, t_p / 100, rtol=1e-9)  # PI at its general default step
+    assert np.all(n[slow] == 500)
+    assert np.all(h_ref[~slow] <= h_pi[~slow] / 10 * (1 + 1e-9))
+    assert np.all((h_ref[~slow] > h_pi[~slow] / 20 * (1 + 1e-9)) | (n[~slow] == 4000))
+    assert ref_t.size - 1 == (16750 if preset == "F3" else 5000)

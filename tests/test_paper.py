@@ -108,7 +108,7 @@ def test_runtime_estimate_counts_each_runs_work():
     """The estimate's work per run: PI's nodes times its steps as its schedule has them (C-F3's
     graded steps at the full level: 1850 to 10 t_p, not 10 t_p / dt = 1000) and MCS's paths
     times its sub-steps as its schedule has them (the reference scheme's default there,
-    graded as PI's steps: 19500 to 10 t_p, not 10 t_p / its longest t_p/1000), each at RATES
+    graded as PI's steps: 16750 to 10 t_p, not 10 t_p / its longest t_p/500), each at RATES
     plus the per-run overhead."""
     import math
 
@@ -120,8 +120,8 @@ def test_runtime_estimate_counts_each_runs_work():
     assert pi_run.preset == mcs_run.preset == "F3"
     nodes = math.prod(Problem.from_config(pi_run.cfg).grid.shape)
     assert run_units(pi_run) == nodes * 1850
-    assert run_units(mcs_run) == 1_000_000 * 19500
-    assert run_cost_s(mcs_run) == pytest.approx(OVERHEAD_S["run"] + 1.95e10 / RATES[("mcs", 3)])
+    assert run_units(mcs_run) == 1_000_000 * 16750
+    assert run_cost_s(mcs_run) == pytest.approx(OVERHEAD_S["run"] + 1.675e10 / RATES[("mcs", 3)])
 
 
 def test_every_expected_file(paper_run):

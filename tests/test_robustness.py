@@ -538,7 +538,7 @@ def small_valid(draw):
     first = draw(st.one_of(st.just(0.0), st.floats(0.01, 0.9)))
     sets += [f"time.end={end}", f"time.save=[{end * first}, {end}]"
              if end > 0 else "time.save=[0.0]"]
-    sets += ["pi.dt=0.05", "pi.dt_max=0.05"]  # the step cap (also mcs reference dt / 10)
+    sets += ["pi.dt=0.05", "pi.dt_max=0.05"]  # the step cap (and so the reference sub-step)
     for name in ("x1", "x2", "x3", "x4"):
         lo, hi, n = draw(axes)
         sets.append(f"grid.{name}={{min={lo}, max={hi}, n={n}}}")

@@ -323,7 +323,7 @@ class PIConfig(_Section):
 class MCSConfig(_Section):
     n_samples: Annotated[int, Field(ge=1)] = 100_000
     scheme: Literal["rkm", "reference"] = "reference"
-    # None: PI's schedule for "rkm", PI dt / 10 (at least t_p / 4000) for "reference"
+    # None: PI's schedule for "rkm", gearpi.problem.reference_step for "reference"
     dt: Pos | None = None
     seed: Annotated[int, Field(ge=0)] = 0
     chunk_size: Annotated[int, Field(ge=1)] = 65_536

@@ -44,6 +44,7 @@ __all__ = [
     "CASE_C_GRADED",
     "case_c_graded_step",
     "PHASE_CASE_PI_DEFAULTS",
+    "REFERENCE_FOLLOWS_PI_BELOW",
     "REFERENCE_REFINEMENT",
     "REFERENCE_MIN_STEPS",
     "LONG_STEP_PER_PERIOD",
@@ -491,33 +492,42 @@ def long_step(case: str, backlash: bool, flt, t_p: float,
 # Measured in BENCHMARKS.md, "The reference scheme's step, by coupling (session 16)", "Session 3:
 # the default node-count rule, case C at finer steps" (the reference scheme's convergence in h,
 # C-F3) and "Case C against an independent oracle".
-#: reference scheme default: sub-steps of PI dt / REFERENCE_REFINEMENT
+#: reference scheme default (gearpi.problem.reference_step): t_p / REFERENCE_MIN_STEPS[case],
+#: or where PI's step is shorter than t_p / REFERENCE_FOLLOWS_PI_BELOW (PI's general default
+#: step: a shorter one follows a faster scale, case C's load phase or the user's choice),
+#: halvings of it within PI's step / REFERENCE_REFINEMENT
+REFERENCE_FOLLOWS_PI_BELOW = 100
+#: ... PI's step over this
 REFERENCE_REFINEMENT = 10
-#: ... but no coarser than t_p / REFERENCE_MIN_STEPS[case] (PI's own default step may be
-#: t_p/50, LONG_STEP_PER_PERIOD). Measured by coupling (gearpi.mcs.step_bias: a coarse
-#: ensemble driven by a fine one's noise, from t_p/1000, the paper's gear pair, x1 / x2
-#: marginals on the default grid at 1, 5 and 10 t_p): in cases A and B (1e5 paths) t_p/500 is
-#: within L1 0.0021 / 0.0011 of t_p/1000 (A-F2, A-F3, B-F3, A-F_alpha2), each distance at the
-#: coupled pair's no-error level (0.0019 / 0.0009), a quarter of a 1e6-path reference's own
-#: sampling noise (0.007-0.009 in x1). In case D the paths part sooner, so it took 3e5 paths:
-#: D-F1, D-F2, D-F3 at t_p/500 are at their levels at every time, bounded by 0.0024, 0.0025,
-#: 0.0039 in x1 at 10 t_p (0.0032, 0.0038, 0.0056 at 5 t_p), below half a 1e6-path
-#: reference's noise (0.009). Case C, since its reference draws F_s at the stage times
-#: (session 18; from t_p/2000, 1e5 paths): C-F1 and C-F2 at t_p/500 are at their levels in
-#: x1 at 1, 5 and 10 t_p (C-F2 0.0037 / 0.0119 / 0.0092 against 0.0037 / 0.0120 / 0.0093),
-#: x2 at most 0.0012 above (C-F2 at 10 t_p: 0.0083 against 0.0071); with the integral's
-#: midpoint (before) C-F2 at t_p/500 was 0.0112 against 0.0079, the load phase's error
-#: showing. PI's default t_p/100 in case C still makes it t_p/1000 there (PI dt / 10)
+#: the reference's sub-step per case (t_p / this) beside PI steps of t_p / 100 and longer (PI's
+#: default t_p/50, LONG_STEP_PER_PERIOD, and t_p/100). Measured by coupling (gearpi.mcs.step_bias: a
+#: coarse ensemble driven by a fine one's noise, from t_p/1000, the paper's gear pair, x1 / x2
+#: marginals on the default grid at 1, 5 and 10 t_p): in cases A and B (1e5 paths) t_p/500 is within
+#: L1 0.0021 / 0.0011 of t_p/1000 (A-F2, A-F3, B-F3, A-F_alpha2), each distance at the coupled
+#: pair's no-error level (0.0019 / 0.0009), a quarter of a 1e6-path reference's own sampling noise
+#: (0.007-0.009 in x1). In case D the paths part sooner, so it took 3e5 paths: D-F1, D-F2, D-F3 at
+#: t_p/500 are at their levels at every time, bounded by 0.0024, 0.0025, 0.0039 in x1 at 10 t_p
+#: (0.0032, 0.0038, 0.0056 at 5 t_p), below half a 1e6-path reference's noise (0.009). Case C, since
+#: its reference draws F_s at the stage times (session 18; from t_p/2000, 1e5 paths): C-F1 and C-F2
+#: at t_p/500 are at their levels in x1 at 1, 5 and 10 t_p (C-F2 0.0037 / 0.0119 / 0.0092 against
+#: 0.0037 / 0.0120 / 0.0093), x2 at most 0.0012 above (C-F2 at 10 t_p: 0.0083 against 0.0071); with
+#: the integral's midpoint (before) C-F2 at t_p/500 was 0.0112 against 0.0079, the load phase's
+#: error showing. Session 19: D-F3 (PI at t_p/100, its reference t_p/1000 until then) with F_s at
+#: the stage times, 3e5 paths from t_p/1000: t_p/500 at its level at 1, 5, 10 t_p (x1 0.0147 /
+#: 0.0141, 0.0184 / 0.0183, 0.0080 / 0.0102; x2 within 0.0001); so PI's t_p/100 no longer refines
+#: the reference (REFERENCE_FOLLOWS_PI_BELOW): C-F1, C-F2, D-F3 at t_p/500
 REFERENCE_MIN_STEPS = {"A": 500, "B": 500, "C": 500, "D": 500}
-#: ... and no finer than t_p / REFERENCE_MAX_STEPS (case C's fine default PI steps would
+#: ... and no finer than t_p / REFERENCE_MAX_STEPS (case C's frozen-chain PI steps would
 #: otherwise make it t_p/20000). In case C, where PI's steps are graded, the reference's are
-#: too (gearpi.problem.reference_step_at: halvings of t_p/500 within PI's step / 10), so
-#: the hardest case, C-F3 at 10 t_p, takes t_p/1000 to 5.5 t_p, t_p/2000 to 7.5, t_p/4000 to
-#: the end (19500 sub-steps instead of 40000). Measured by coupling (session 18, 1e5 paths,
-#: the reference with F_s drawn at the stage times): against the uniform t_p/4000 the graded
-#: schedule is L1 0.0041 / 0.0142 / 0.0097 in x1 at 1 / 5 / 10 t_p, its no-error levels
-#: 0.0046 / 0.0137 / 0.0088 (x2 at 10 t_p 0.0089 against 0.0072), as close as the uniform
-#: t_p/2000 (0.0103 against 0.0089 at 10 t_p); uniform t_p/1000 is 0.0140 against 0.0105
+#: too (gearpi.problem.reference_step_at, interval by interval), so the hardest case, C-F3
+#: at 10 t_p, takes t_p/500 to 5.5 t_p (PI at t_p/100), t_p/2000 to 7.5, t_p/4000 to the end
+#: (16750 sub-steps instead of 40000). Measured by coupling to the uniform t_p/4000 (1e5
+#: paths, F_s drawn at the stage times; BENCHMARKS.md, "Case C's reference: the filter at the
+#: stage times", sessions 18 and 19): L1 0.0069 / 0.0168 / 0.0102 in x1 at 1 / 5 / 10 t_p
+#: against its no-error levels 0.0064 / 0.0177 / 0.0099 (x2 at 10 t_p 0.0089 / 0.0085);
+#: session 18's t_p/1000 to 5.5 t_p was 0.0097 / 0.0088 at 10 t_p, the uniform t_p/2000
+#: 0.0103 / 0.0089, t_p/1000 0.0140 / 0.0105, and t_p/500 / 1000 / 2000 graded (PI's step /
+#: 5, session 19) 0.0132 / 0.0106: not taken
 REFERENCE_MAX_STEPS = 4000
 
 # -- The exact Gaussian of the linear model (gearpi.exact) -----------------------------------------

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 from .config import Config
 from .defaults import (
+    REFERENCE_FOLLOWS_PI_BELOW,
     REFERENCE_MAX_STEPS,
     REFERENCE_MIN_STEPS,
     REFERENCE_REFINEMENT,
@@ -218,39 +219,61 @@ def pi_step_at(pi: PIOptions, gear: GearModel, flt: NoiseFilter, t: float,
 def _mcs_options(cfg: Config, scale: float, t_p: float, pi: PIOptions,
                  pi_finest: float) -> MCSOptions:
     """``[mcs]`` with its step resolved: ``[mcs] dt`` if set; else ``rkm`` steps as PI's
-    ``[pi] dt`` (graded as PI's are), ``reference`` PI's finest step ``pi_finest`` (model
-    time: ``dt``, or the graded step at the end) / :data:`~gearpi.defaults.REFERENCE_REFINEMENT`
-    within :func:`_reference_bounds`; with PI's steps graded (case C), the reference's are
-    too, each PI's step there over the refinement (:func:`reference_step_at`), and ``dt`` is
-    the longest."""
+    ``[pi] dt`` (graded as PI's are), ``reference`` :func:`reference_step` of PI's finest step
+    ``pi_finest`` (model time: ``dt``, or the graded step at the end); with PI's steps graded
+    (case C), the reference's are too, each of PI's steps there (:func:`reference_step_at`),
+    and ``dt`` is the longest (that of PI's ``dt``)."""
     m = cfg.mcs
     graded = False
     if m.dt is not None:
         dt = m.dt * scale
     elif m.scheme == "reference":
         graded = pi.graded
-        dt = _reference_bounds((pi.dt if graded else pi_finest) / REFERENCE_REFINEMENT, t_p,
-                               cfg.model.case)
+        dt = reference_step(pi.dt if graded else pi_finest, t_p, cfg.model.case)
     else:
         dt = cfg.pi.dt * scale
     return MCSOptions(int(m.n_samples), m.scheme, dt, int(m.seed), int(m.chunk_size), graded)
 
 
-def _reference_bounds(h: float, t_p: float, case: str) -> float:
-    """``h`` (model time) no coarser than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MIN_STEPS`
-    (per case) and no finer than ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MAX_STEPS`
-    (``t_p``: the mesh period, model time)."""
-    return min(max(h, t_p / REFERENCE_MAX_STEPS), t_p / REFERENCE_MIN_STEPS[case])
+def reference_step(pi_step: float, t_p: float, case: str) -> float:
+    """The reference scheme's default sub-step (model time) beside a PI step ``pi_step``:
+    ``t_p /`` :data:`~gearpi.defaults.REFERENCE_MIN_STEPS` (per case; measured converged by
+    coupling in every case and filter of the paper), or, where PI's step is shorter than
+    ``t_p /`` :data:`~gearpi.defaults.REFERENCE_FOLLOWS_PI_BELOW` (PI's general default: a
+    shorter step follows a faster scale, case C's load phase or the user's choice), the
+    longest ``t_p / (n 2^j)`` within ``pi_step /``
+    :data:`~gearpi.defaults.REFERENCE_REFINEMENT`, no finer than ``t_p /``
+    :data:`~gearpi.defaults.REFERENCE_MAX_STEPS`. Halvings of one step: every graded
+    reference is a coarsening of the uniform one at its finest step, so the coupling of
+    :mod:`gearpi.mcs.step_bias` measures the grading against it.
+
+    Parameters
+    ----------
+    pi_step : float
+        PI's step (model time).
+    t_p : float
+        The mesh period (model time).
+    case : str
+        The loading case, ``"A"`` ... ``"D"``.
+
+    Returns
+    -------
+    float
+        The sub-step (model time).
+    """
+    n = REFERENCE_MIN_STEPS[case]
+    if pi_step >= t_p / REFERENCE_FOLLOWS_PI_BELOW * (1.0 - 1e-9):
+        return t_p / n
+    target = pi_step / REFERENCE_REFINEMENT
+    while t_p / n > target * (1.0 + 1e-9) and n < REFERENCE_MAX_STEPS:
+        n *= 2
+    return t_p / n
 
 
 def reference_step_at(problem: Problem, t: float) -> float:
     """The reference scheme's graded sub-step (``problem.mcs.graded``) for an interval of its
-    schedule that ends at ``t``: the longest ``t_p / (n 2^j)`` (``n`` =
-    :data:`~gearpi.defaults.REFERENCE_MIN_STEPS` of the case) within PI's step there
-    (:func:`pi_step_at`) over :data:`~gearpi.defaults.REFERENCE_REFINEMENT`, within
-    :func:`_reference_bounds`, at most ``problem.mcs.dt``. Halvings of one step: every graded
-    reference is a coarsening of the uniform one at its finest step, so the coupling of
-    :mod:`gearpi.mcs.step_bias` measures the grading against it.
+    schedule that ends at ``t``: :func:`reference_step` of PI's step there
+    (:func:`pi_step_at`), at most ``problem.mcs.dt``.
 
     Parameters
     ----------
@@ -264,11 +287,8 @@ def reference_step_at(problem: Problem, t: float) -> float:
     float
         The sub-step (model time).
     """
-    target = pi_step_at(problem.pi, problem.gear, problem.noise, t) / REFERENCE_REFINEMENT
-    n = REFERENCE_MIN_STEPS[problem.case]
-    while problem.t_p / n > target * (1.0 + 1e-9) and n < REFERENCE_MAX_STEPS:
-        n *= 2
-    return min(problem.mcs.dt, _reference_bounds(problem.t_p / n, problem.t_p, problem.case))
+    pi_step = pi_step_at(problem.pi, problem.gear, problem.noise, t)
+    return min(problem.mcs.dt, reference_step(pi_step, problem.t_p, problem.case))
 
 
 def as_problem(run: Problem | Config) -> Problem:

@@ -11,7 +11,8 @@ three RK4 stage times ``t, t + dt/2, t + dt``):
     half the random numbers); the trailing half step is applied only before a save time, so
     the law of the state at every save time is exactly the chain's.
 
-``"reference"`` -- an independent fine scheme on sub-steps ``h`` (PI dt / 10 by default). The
+``"reference"`` -- an independent fine scheme on sub-steps ``h`` (t_p / 500 by default,
+    :func:`gearpi.problem.reference_step`). The
     RK4 stages see ``F_s`` varying inside the step: ``F(z_n)`` at ``t``, ``F(z_{n+1})`` at
     ``t + h`` and a drawn value ``F_m`` at the midpoint stages. Cases A and B (a loading affine
     in ``F_s``): per sub-step the filter state AND the integral of its output, ``I =
@@ -29,7 +30,7 @@ three RK4 stage times ``t, t + dt/2, t + dt``):
     independent of PI's discretisation: the step (h, not PI's dt), and the coupling of noise
     and gear (F_s moves within the step and its impulse is exact, where the chain freezes F_s
     and splits the step). What is shared: the RK4 formula for the gear (its error is O(h^4)
-    and so negligible at h = dt/10) and the model functions of :mod:`gearpi.model.gear`.
+    and so negligible at h = t_p/500) and the model functions of :mod:`gearpi.model.gear`.
     Measured on the linear model (exact moments of the kernel, tests/test_mcs.py): the
     covariance error falls at order 4 with a filter and order 2 with white noise, and is
     3.8e-7 / 1.1e-6 at h = t_p/100, where the chain has 3e-5.

@@ -34,8 +34,8 @@ class Level:
     graded step that a config without ``[grid]`` and ``[pi]`` gets (:mod:`gearpi.defaults`,
     the rules measured per case and filter in BENCHMARKS.md); a level with node counts fixes
     the grid and a fixed step ``pi_dt`` and switches the adaptive box and active set off.
-    ``mcs_dt = None``: the reference scheme's default sub-step (PI's finest step / 10,
-    :func:`gearpi.problem.pi_step_at`). Times in mesh periods."""
+    ``mcs_dt = None``: the reference scheme's default sub-step
+    (:func:`gearpi.problem.reference_step`). Times in mesh periods."""
 
     name: str
     n3d: tuple[int, int, int] | None  # (x1, x2, x3) nodes, first-order filter
