@@ -20,7 +20,8 @@ from gearpi.paper.figures import PI4D_MISSING
 #: tiny grids and few samples: the reduced set runs in seconds (its grids lose more than the
 #: guard's limit in some runs: accepted here, test_a_refused_run_is_reported_as_refused)
 TINY = with_level(QUICK, name="tiny", n3d=(20, 16, 6), n4d=(16, 12, 5, 5), pi_dt=0.1,
-                  mcs_n=1000, mcs_dt=0.05, stationary_end=11, basins=(11, 9), allow_loss=True)
+                  mcs_n=1000, mcs_dt=0.05, stationary_end=11, mcs_stationary=True,
+                  basins=(11, 9), allow_loss=True, figures=None, note="")
 #: one figure of every kind: basins, PSD, 3D marginals, stationary joint (sharing Fig. 4's
 #: runs), 4D
 ONLY = (2, 3, 4, 8, 13)
@@ -70,14 +71,14 @@ def test_full_level_runs_at_gearpi_defaults():
     """The full set runs every case at gearpi's defaults (the accuracy BENCHMARKS.md measured
     them at): each PI run's [pi] section and grid are those of the paper's config written
     without [grid] and [pi], and each MCS run bins on its PI run's nodes (the distances need
-    one grid). A level that forced its own step, box or active set (as the quick one does)
-    fails the first check; one that resolved the MCS grid at another end time, the last."""
+    one grid). A level that forced its own step, box or active set (as TINY does) fails the
+    first check; one that resolved the MCS grid at another end time, the last."""
     from gearpi.config import config_from_dict
     from gearpi.grid import resolve_grid
     from gearpi.model.presets import PAPER_INITIAL, PAPER_MODEL
     from gearpi.paper import FULL
 
-    assert FULL.defaults and not QUICK.defaults
+    assert FULL.defaults and QUICK.defaults and not TINY.defaults
 
     def axes(cfg):
         return [(a.name, a.min, a.max, a.n) for a in resolve_grid(cfg).axes]
@@ -102,6 +103,28 @@ def test_full_level_runs_at_gearpi_defaults():
     assert d.adapt_box and d.active_threshold > 0
     assert runs_for(figure(6), FULL)[4].cfg.pi.graded
     assert runs_for(figure(15), FULL)[0].cfg.pi.active_threshold > 0
+
+
+def test_quick_level_is_the_full_sets_cases_a_and_b():
+    """The quick set (``make run``) draws the figures of cases A and B and those without runs,
+    each run the full set's (gearpi's defaults: the same [pi] and [grid]) with 4e5 MCS paths
+    (sampling noise below 0.02 in x1 on PI's nodes, BENCHMARKS.md); no case C, D or 4D run,
+    which take minutes each at their defaults."""
+    from gearpi.paper import FULL
+    from gearpi.paper.runner import select
+
+    figs = select(QUICK.figures)
+    assert [f.number for f in figs] == [2, 3, 4, 5, 8, 9, 12, 16]
+    runs = 0
+    for fig in figs:
+        quick, full = runs_for(fig, QUICK), runs_for(fig, FULL)
+        assert len(quick) == len(full) and (fig.case in ("A", "B") or not quick)
+        for q, f in zip(quick, full, strict=True):
+            assert q.method == f.method and q.dim == 3
+            assert q.cfg.mcs.n_samples == 400_000
+            assert q.cfg.model_copy(update={"mcs": f.cfg.mcs}) == f.cfg
+            runs += 1
+    assert runs == 24  # Figs. 8 and 9 share Figs. 4 and 5's 12 runs
 
 
 def test_runtime_estimate_counts_each_runs_work():

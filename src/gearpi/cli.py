@@ -386,13 +386,16 @@ def plot(
 
 @app.command()
 def paper(
-    quick: Annotated[bool, typer.Option(help="Coarser grids, fewer samples (minutes).")] = False,
+    quick: Annotated[bool, typer.Option(
+        help="Cases A and B only (Figs. 2-5, 8, 9, 12, 16), at gearpi's defaults against "
+             "4e5 MCS paths (minutes).")] = False,
     output: Annotated[Path, typer.Option("--output", "-o", help="Output folder.")] = Path("out"),
     only: Annotated[str | None, typer.Option(
         help="Comma-separated paper figure numbers (2-19) to make, e.g. 4,8,13.")] = None,
 ):
-    """Every figure of the paper (figNN_*.png), the results behind them (cached by config hash
-    in OUT/results, reused when rerun) and OUT/report.html with the PI vs MCS distances."""
+    """The paper's figures (figNN_*.png; the full set: every one), the results behind them
+    (cached by config hash in OUT/results, reused when rerun) and OUT/report.html with the PI
+    vs MCS distances."""
     from .paper import FULL, QUICK, run_paper
     from .paper.catalogue import figure
 

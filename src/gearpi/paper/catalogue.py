@@ -51,6 +51,9 @@ class Level:
     #: accept runs that lost more than the guard's limit through a face (a warning in their
     #: status instead of a refusal; :func:`gearpi.api.solve`)
     allow_loss: bool = False
+    #: the figures the set draws by default (None: every figure of :data:`CATALOGUE`);
+    #: ``gearpi paper --only`` picks any
+    figures: tuple[int, ...] | None = None
 
     @property
     def defaults(self) -> bool:
@@ -72,17 +75,26 @@ class Level:
             pi = (f"3D grid {'x'.join(map(str, self.n3d))}, 4D grid "
                   f"{'x'.join(map(str, self.n4d))}, PI dt = {self.pi_dt} t_p (fixed)")
         sub = "its default sub-step" if self.mcs_dt is None else f"dt = {self.mcs_dt} t_p"
+        figs = ("" if self.figures is None else
+                f", Figs. {', '.join(map(str, self.figures))}")
         return (f"{self.name}: {pi}, MCS {self.mcs_n} samples (reference scheme, {sub}), "
                 f"stationary time {self.stationary_end} t_p, basins "
-                f"{self.basins[0]}x{self.basins[1]}")
+                f"{self.basins[0]}x{self.basins[1]}{figs}")
 
 
-#: the quick set (``make run``) is a demonstration on coarse grids, some of which lose more than
-#: the guard's limit through a face: those runs are kept, with the loss as their status's
-#: warning in the log and the report, rather than refused (the default job must finish)
-QUICK = Level("quick", (56, 41, 15), (41, 31, 11, 11), 0.02, 20_000, 0.005, 20, True, (31, 21),
-              note="coarse grids and few samples: the whole set in minutes",
-              allow_loss=True)
+#: the quick set (``make run``): the figures of cases A and B (marginals, Figs. 4 and 5, and
+#: joint PDFs at 10 t_p, Figs. 8 and 9, from the same runs) and the pictures without runs
+#: (basins, PSDs) at gearpi's defaults, the accuracy of the full set, against 4 x 10^5
+#: reference paths: MCS sampling noise 0.013-0.015 in x1 on PI's nodes (1e5 paths gave
+#: 0.022-0.030, at which PI's L1 sat: BENCHMARKS.md, "The quick set at gearpi's defaults",
+#: session 19). Cases C, D and the 4D figures take minutes a run at their defaults: the
+#: full set. (Before session 19 it ran every figure on coarse fixed grids, 56 x 41 x 15 at
+#: t_p/50, whose L1 to MCS reached 0.05-1.4.)
+QUICK = Level("quick", None, None, None, 400_000, None, MARGINAL_TIME, False, (31, 21),
+              note="the quick set: cases A and B at gearpi's defaults (the full set's accuracy) "
+                   "against 4 x 10^5 reference MCS paths, in minutes; cases C, D and the 4D "
+                   "figures take minutes a run: `gearpi paper` (the full set) draws them",
+              figures=(2, 3, 4, 5, 8, 9, 12, 16))
 #: the full set: every run at gearpi's defaults (the accuracy BENCHMARKS.md measured them at),
 #: against 10^6 reference MCS paths. The joint ("stationary") figures are drawn at the
 #: marginals' time, 10 t_p, from the same runs: case A's slowest mode relaxes by 1.2 % a period

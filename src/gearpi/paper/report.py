@@ -288,6 +288,8 @@ def write_report(summary) -> Path:
         f"machine: {s.load.get('cpus')} CPUs; load average (1, 5, 15 min) at start "
         f"{s.load.get('start')}, at end {s.load.get('end')}",
     ]
+    if s.level.note:
+        head.insert(1, html.escape(s.level.note))
     if s.failed:
         head.append('<span class="warn">failures: ' + html.escape("; ".join(s.failed)) + "</span>")
     assumptions = "".join(f"<li><b>{html.escape(k)}.</b> {html.escape(v)}</li>"

@@ -329,11 +329,12 @@ def _load() -> list[float]:
 def run_paper(out: str | Path, level: Level, *, only: Sequence[int] | None = None,
               solver: Callable | None = None, log: Callable[[str], None] = print,
               report: bool = True) -> Summary:
-    """Produce the figures ``only`` (default all) of ``level`` in ``out``: the PNGs, the cached
-    results in ``out/results``, and ``out/report.html``. ``solver(cfg, method, progress=)``
-    defaults to :func:`gearpi.api.solve`, under its guards: a run they refuse, or one they warn
-    on, is reported with its message (``level.allow_loss``: a loss above the limit is then a
-    warning). Progress goes to ``log``.
+    """Produce the figures ``only`` (default ``level.figures``) of ``level`` in ``out``: the
+    PNGs, the cached results in ``out/results``, and ``out/report.html``.
+    ``solver(cfg, method, progress=)`` defaults to :func:`gearpi.api.solve`, under its guards:
+    a run they refuse, or one they warn on, is reported with its message
+    (``level.allow_loss``: a loss above the limit is then a warning). Progress goes to
+    ``log``.
 
     Parameters
     ----------
@@ -342,7 +343,7 @@ def run_paper(out: str | Path, level: Level, *, only: Sequence[int] | None = Non
     level : Level
         The numerical level.
     only : sequence of int, optional
-        Figure numbers to produce (default all).
+        Figure numbers to produce (default the level's, ``level.figures``: all where None).
     solver : callable, optional
         ``solver(cfg, method, progress=)``; default :func:`gearpi.api.solve`.
     log : callable
@@ -366,7 +367,7 @@ def run_paper(out: str | Path, level: Level, *, only: Sequence[int] | None = Non
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cache = ResultCache(out / "results")
-    figs = select(only)
+    figs = select(only if only is not None else level.figures)
     est = estimate_s(figs, level, cache)
     summary = Summary(level, out, [], est, load={"start": _load(), "cpus": os.cpu_count()})
     log(f"gearpi paper ({level.describe()})")
