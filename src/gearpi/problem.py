@@ -175,8 +175,7 @@ class Problem:
                             stationary_first_passage=fp is not None and t.stationary),
             steady=steady,
             first_passage=None if fp is None else FirstPassageEvent(fp.event, fp.level),
-            pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p, pi,
-                                    pi_step_at(pi, gear, flt, max(times))),
+            pi=pi, mcs=_mcs_options(cfg, scale, gear.t_p, pi),
             noise_label=noise.preset if noise.preset not in (None, "none") else noise.kind,
             config_toml=cfg.to_toml(),
             derived=() if cfg.physical is None else tuple(derived_attrs(
@@ -216,20 +215,18 @@ def pi_step_at(pi: PIOptions, gear: GearModel, flt: NoiseFilter, t: float,
                               case_c_phase_max(pi.chain))
 
 
-def _mcs_options(cfg: Config, scale: float, t_p: float, pi: PIOptions,
-                 pi_finest: float) -> MCSOptions:
+def _mcs_options(cfg: Config, scale: float, t_p: float, pi: PIOptions) -> MCSOptions:
     """``[mcs]`` with its step resolved: ``[mcs] dt`` if set; else ``rkm`` steps as PI's
-    ``[pi] dt`` (graded as PI's are), ``reference`` :func:`reference_step` of PI's finest step
-    ``pi_finest`` (model time: ``dt``, or the graded step at the end); with PI's steps graded
-    (case C), the reference's are too, each of PI's steps there (:func:`reference_step_at`),
-    and ``dt`` is the longest (that of PI's ``dt``)."""
+    ``[pi] dt`` (graded as PI's are), ``reference`` :func:`reference_step` of PI's ``dt``
+    (model time); with PI's steps graded (case C), the reference's are too, each beside PI's
+    step there (:func:`reference_step_at`), and ``dt`` is the longest."""
     m = cfg.mcs
     graded = False
     if m.dt is not None:
         dt = m.dt * scale
     elif m.scheme == "reference":
         graded = pi.graded
-        dt = reference_step(pi.dt if graded else pi_finest, t_p, cfg.model.case)
+        dt = reference_step(pi.dt, t_p, cfg.model.case)
     else:
         dt = cfg.pi.dt * scale
     return MCSOptions(int(m.n_samples), m.scheme, dt, int(m.seed), int(m.chunk_size), graded)

@@ -85,7 +85,7 @@ class Level:
 #: the quick set (``make run``): the figures of cases A and B (marginals, Figs. 4 and 5, and
 #: joint PDFs at 10 t_p, Figs. 8 and 9, from the same runs) and the pictures without runs
 #: (basins, PSDs) at gearpi's defaults, the accuracy of the full set, against 4 x 10^5
-#: reference paths: MCS sampling noise 0.013-0.015 in x1 on PI's nodes (1e5 paths gave
+#: reference paths: MCS sampling noise 0.011-0.015 in x1 on PI's nodes (1e5 paths gave
 #: 0.022-0.030, at which PI's L1 sat: BENCHMARKS.md, "The quick set at gearpi's defaults",
 #: session 19). Cases C, D and the 4D figures take minutes a run at their defaults: the
 #: full set. (Before session 19 it ran every figure on coarse fixed grids, 56 x 41 x 15 at
