@@ -30,7 +30,7 @@ gallery: $(STAMP)
 	for f in examples/gallery/*.py; do $(BIN)/python $$f || exit 1; done
 
 bench: $(STAMP)
-	$(BIN)/python -m pytest -m slow benchmarks tests
+	$(BIN)/python -m pytest -n 0 -m slow benchmarks tests
 
 clean:
 	rm -rf $(VENV) out build site *.egg-info
