@@ -15,9 +15,11 @@ from gearpi.pi.pullback import (
     MODE_BACKWARD,
     MODE_EVENT,
     MODE_NEWTON,
+    departure_x1,
     event_inverse,
     pullback,
     rk4_frozen,
+    rk4_sub,
     stage_constants,
     step_constants,
 )
@@ -216,3 +218,32 @@ def test_pullback_matches_the_node_by_node_reference_on_any_thread_count(order):
 
 def test_modes_are_distinct_constants():
     assert len({MODE_BACKWARD, MODE_NEWTON, MODE_EVENT}) == 3
+
+
+@nb.njit
+def _rk4_sub_nodes(y1, y2, dt, Lb, kb, zeta2, bl, out):
+    for i in range(y1.size):
+        for j in range(y2.size):
+            out[i, j] = rk4_sub(y1[i], y2[j], -dt, Lb, kb, zeta2, bl)[0]
+
+
+@pytest.mark.parametrize("case", ["A", "C", "D"])
+@pytest.mark.parametrize("m", [2, 3])
+def test_substep_departures_are_rk4_sub_bit_for_bit(case, m):
+    """The backward sub-steps run the sub-step loop outside the node loop (so that it
+    vectorises); each node still goes through the same operations as :func:`rk4_sub`, so the
+    departures are equal bit for bit, across both kinks and at t_p/25."""
+    gp = params(f"model.case={case!r}")
+    dst = np.array([-2.5, 5.0 / 60, -2.0, 4.0 / 90])
+    y1 = dst[0] + dst[1] * np.arange(61)
+    y2 = dst[2] + dst[3] * np.arange(91)
+    fs = np.array([0.0, -1.1])
+    for dt in (TP / 100, TP / 25):
+        Lb, kb, Lf, kf = step_constants(2.3, dt, fs, gp, m)
+        dep = np.empty((2, 61, 91))
+        departure_x1(dep, 0, dst, 2.3, dt, fs, Lb, kb, Lf, kf, gp, MODE_BACKWARD)
+        for s in range(2):
+            want = np.empty((61, 91))
+            _rk4_sub_nodes(y1, y2, dt, np.ascontiguousarray(Lb[s]), kb, 2.0 * gp.zeta,
+                           gp.backlash, want)
+            assert np.array_equal(dep[s], want)

@@ -493,7 +493,11 @@ def departures_one(y1, y2min, k2, j0, n, t, dt, lb, kb, lf, kf, f_s, gp, zeta2, 
 def departures_sub(y1, y2min, k2, j0, n, dt, lb, kb, lf, kf, zeta2, bl, mode, x1min, ih1,
                    x2min, ih2, u1, u2):
     """:func:`departures` of ``m`` RK4 sub-steps per gear step (backward or Newton; the
-    event split has no sub-steps).
+    event split has no sub-steps). Backward, the sub-step loop runs outside the node loop,
+    which then vectorises like the one-step loop of :func:`departures_one` (each node the
+    operations of :func:`rk4_sub`, bit for bit): with the sub-steps inside, node by node,
+    the points cost 14.5 ns a node in case D (m = 2, 2 threads), 3.3 after, and the tile
+    pullback 2.2x less (BENCHMARKS.md, "The sub-stepped pullback, vectorised").
 
     Parameters
     ----------
@@ -510,11 +514,20 @@ def departures_sub(y1, y2min, k2, j0, n, dt, lb, kb, lf, kf, zeta2, bl, mode, x1
             x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
             x1, x2 = _newton_inverse_sub(y1, y2, x1, x2, dt, lf, kf, zeta2, bl)
             u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
-    else:
+    else:  # rk4_sub node by node, the sub-steps outer: the node loop vectorises (SIMD)
+        m = lb.shape[0] // 4
+        h = -dt / m
+        zeta = 0.5 * zeta2
         for k in range(n):
-            y2 = y2min + (j0 + k) * k2
-            x1, x2 = rk4_sub(y1, y2, -dt, lb, kb, zeta2, bl)
-            u1[k], u2[k] = (x1 - x1min) * ih1, (x2 - x2min) * ih2
+            u1[k], u2[k] = y1, y2min + (j0 + k) * k2
+        for j in range(m):
+            la, lm, ld = lb[4 * j], lb[4 * j + 1], lb[4 * j + 3]
+            ka, km, kd = kb[4 * j], kb[4 * j + 1], kb[4 * j + 3]
+            for k in range(n):
+                u1[k], u2[k] = rk4_gear_stages(h, u1[k], u2[k], la, lm, ld, ka, km, kd, zeta,
+                                               bl)
+        for k in range(n):
+            u1[k], u2[k] = (u1[k] - x1min) * ih1, (u2[k] - x2min) * ih2
 
 
 @nb.njit(cache=True, parallel=True)
