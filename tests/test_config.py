@@ -251,9 +251,10 @@ def test_slow_first_order_filter_gets_the_long_step_where_not_given():
     second-order filter with alpha dt <= 0.44 (all six presets), fixed stepping and a numeric
     end: ``[pi] dt`` not given is t_p/50 (stored in the TOML, in the run's time unit), and so
     is case B's with a second-order filter with alpha dt <= 0.2 (F_alpha1, F_alpha2); a given
-    step, the linear model, F3 with the frozen chain, the faster second-order filters in case
-    B and every one in cases C and D, white noise, adaptive or event stepping, a stationary
-    end and ``[first_passage]`` keep their own rules (gearpi.defaults.long_step)."""
+    step, the linear model, F3 with the frozen chain (in case D too), the faster second-order
+    filters in case B and every one in cases C and D, white noise, adaptive or event
+    stepping, a stationary end and ``[first_passage]`` keep their own rules
+    (gearpi.defaults.long_step)."""
     from gearpi.defaults import LONG_STEP_PER_PERIOD, long_step
     from gearpi.model import NoiseFilter, filter_preset
 
@@ -284,7 +285,7 @@ def test_slow_first_order_filter_gets_the_long_step_where_not_given():
                   ["model.case='D'", "noise.preset='F_alpha2'"],
                   ["noise.preset='none'", "noise.kind='white'"],
                   ["model.case='C'", "noise.preset='F1'", "time.end=1"],
-                  ["model.case='D'", "noise.preset='F3'"],
+                  ["model.case='D'", "noise.preset='F3'", "pi.chain='frozen'"],
                   ["pi.stepping='adaptive'"], ["pi.stepping='event'"],
                   ["time.end='stationary'"], [fp]):
         cfg = load_config(PAPER_TOML, other)
@@ -299,7 +300,7 @@ def test_slow_first_order_filter_gets_the_long_step_where_not_given():
     assert long_step("C", True, filter_preset("F1"), t_p) is None
     assert long_step("D", True, filter_preset("F2"), t_p) == pytest.approx(t_p / 50)
     assert long_step("D", True, filter_preset("F3"), t_p) is None
-    assert long_step("D", True, filter_preset("F3"), t_p, "matched") is None
+    assert long_step("D", True, filter_preset("F3"), t_p, "matched") == pytest.approx(t_p / 50)
     assert long_step("A", True, filter_preset("F_alpha3"), t_p) == pytest.approx(t_p / 50)
     assert long_step("B", True, filter_preset("F_alpha2"), t_p) == pytest.approx(t_p / 50)
     assert long_step("B", True, filter_preset("F_alpha3"), t_p) is None
@@ -331,11 +332,14 @@ def test_case_d_gets_the_adaptive_box_where_not_given():
     """Case D with a filter and a numeric end: ``adapt_box = true`` and ``box_tail = 1e-6``
     where not given (its PDF runs along thin filaments the fixed grid smears: BENCHMARKS), with
     a first-order filter the active set at ``active_threshold = 1e-8`` (0: dense) and the
-    matched chain, and with F1 and F2 (alpha dt <= 0.2 at t_p/50) ``dt = t_p/50`` with two
-    RK4 sub-steps where neither is given (with one its filaments moved with the step:
-    gearpi.defaults.long_step, LONG_STEP_SUBSTEPS_CASE_D); F3 keeps t_p/100 (its default grid
-    at t_p/50 missed the target in x2); given values are kept."""
-    for preset, dt, m in (("F1", 1 / 50, 2), ("F2", 1 / 50, 2), ("F3", PIConfig().dt, 1)):
+    matched chain, and ``dt = t_p/50`` with two RK4 sub-steps where neither is given (with
+    one its filaments moved with the step: gearpi.defaults.long_step,
+    LONG_STEP_SUBSTEPS_CASE_D): F1 and F2 (alpha dt <= 0.2 at t_p/50) with either chain, F3
+    (0.97) with the matched one only; given values are kept."""
+    frozen = load_config(PAPER_TOML, ["model.case='D'", "noise.preset='F3'",
+                                      "pi.chain='frozen'"])
+    assert frozen.pi.dt == PIConfig().dt and frozen.pi.substeps == 1
+    for preset, dt, m in (("F1", 1 / 50, 2), ("F2", 1 / 50, 2), ("F3", 1 / 50, 2)):
         d = load_config(PAPER_TOML, ["model.case='D'", f"noise.preset='{preset}'"])
         assert d.pi.adapt_box is True and d.pi.box_tail == 1e-6 and d.pi.chain == "matched"
         assert d.pi.dt == pytest.approx(dt) and d.pi.substeps == m, preset

@@ -151,12 +151,14 @@ def test_stationary_first_passage_refines_x1_and_widens_the_filter_axis():
 def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
     """Case D (adaptive box by default): x3 the fewest odd count, >= MIN_N3_CASE_D, whose
     neighbouring slices' responses differ by <= CASE_D_SHIFT_PER_NODE conditional std and
-    whose spacing is within one step's noise std; x1, x2 at BOX_NODES_PER_NOISE_STD spacings
-    per noise-driven std, both scaled down by one factor where the grid would exceed
-    MAX_DEFAULT_NODES_BOX nodes (F1: 53 x3 nodes; F3: std 0.0069 asks for 1921 x 1155)."""
+    whose spacing is within the noise std of one step (of at most CASE_D_X3_ALPHA_DT_MAX /
+    alpha: F3 at t_p/50 gets 15, 13 from its step); x1, x2 at BOX_NODES_PER_NOISE_STD
+    spacings per noise-driven std, both scaled down by one factor where the grid would exceed
+    MAX_DEFAULT_NODES_BOX nodes (F3: std 0.0069 asks for 1921 x 1155)."""
     from gearpi.grid import (
         BOX_NODES_PER_NOISE_STD,
         CASE_D_SHIFT_PER_NODE,
+        CASE_D_X3_ALPHA_DT_MAX,
         MAX_DEFAULT_N,
         MAX_DEFAULT_N3,
         MAX_DEFAULT_NODES_BOX,
@@ -170,7 +172,8 @@ def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
         p = Problem.from_config(cfg)
         g = p.grid
         x3, shift = g["x3"], conditional_shift_per_x3(*_model(p))
-        step_std = math.sqrt(p.noise.transition(longest_pi_step(p.pi)[0])[1][0, 0])
+        step = min(longest_pi_step(p.pi)[0], CASE_D_X3_ALPHA_DT_MAX / p.noise.alpha)
+        step_std = math.sqrt(p.noise.transition(step)[1][0, 0])
         assert x3.n % 2 == 1 and x3.n >= MIN_N3_CASE_D
         assert shift * x3.h <= CASE_D_SHIFT_PER_NODE and x3.h <= step_std
         coarser = (x3.max - x3.min) / (x3.n - 3)  # the next odd count down breaks one of them
@@ -188,6 +191,11 @@ def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
             r = [n / w for n, w in zip(got, want, strict=True)]
             assert r[0] == pytest.approx(r[1], abs=3 / min(got))
             assert math.prod(got) * x3.n > 0.97 * MAX_DEFAULT_NODES_BOX  # ... and use it
+    f3 = Problem.from_config(load_config(PAPER_TOML, ["model.case='D'", "noise.preset='F3'"]))
+    assert f3.grid["x3"].n == 15 and f3.pi.dt == pytest.approx(f3.gear.t_p / 50)
+    # from the step's own transition (alpha dt 0.97) the rule would give 13
+    std = math.sqrt(f3.noise.transition(f3.pi.dt)[1][0, 0])
+    assert nodes_to_resolve(10.0, std) < 15
     f2 = load_config(PAPER_TOML, ["model.case='D'", "grid.x3.n=11"])  # a given x3 count
     assert resolve_grid(f2).shape == (1169, 737, 11)
     tiny = load_config(PAPER_TOML, ["model.case='D'", "pi.dt=1e-5"])  # would ask for 721

@@ -27,6 +27,7 @@ __all__ = [
     "MAX_DEFAULT_N3",
     "CASE_D_SHIFT_PER_NODE",
     "MIN_N3_CASE_D",
+    "CASE_D_X3_ALPHA_DT_MAX",
     "CASE_D_ACTIVE_THRESHOLD",
     "SECOND_ORDER_ACTIVE_THRESHOLD",
     "active_threshold_default",
@@ -312,6 +313,14 @@ def case_c_graded_step(flt, lam: float, t_p: float, t: float, dt_max: float,
 CASE_D_SHIFT_PER_NODE = 0.23
 #: the fewest default x3 nodes in case D (the fewest measured: 11, +-5 std at 1 std spacing)
 MIN_N3_CASE_D = 11
+#: case D's x3 spacing rule reads the filter's transition over the PI step, but over at most
+#: this / alpha: over a step with a larger alpha dt (F3 at t_p/50: 0.97) the transition is
+#: near the stationary law and no longer says how finely x3 must be resolved. D-F3 at t_p/50
+#: (matched chain, two sub-steps): 13 nodes from its step, 0.0117 / 0.0171 (x1 / x2) against
+#: the reference (session 12); 15, the rule at 0.5 / alpha (its t_p/100 count), 0.0117 /
+#: 0.0144 (noise 0.0095 / 0.0077; BENCHMARKS.md, "Case D-F3 at t_p/50", session 20). F1 and
+#: F2 (alpha dt <= 0.2 at their steps) do not reach it
+CASE_D_X3_ALPHA_DT_MAX = 0.5
 #: case D with a first-order filter and a numeric end: the active set's default threshold
 #: (``[pi] active_threshold``, :mod:`gearpi.pi.active`). BENCHMARKS.md, "Case D's active set
 #: at 10 t_p (session 10)": D-F2 at its defaults to 10 t_p, 1.64x faster than the dense
@@ -416,10 +425,12 @@ LONG_STEP_ALPHA_DT_MAX_SECOND_B = 0.2
 #: the matched chain, at the defaults (the x3 rule at t_p/50: D-F1 937 x 683 x 39, D-F2 1169 x
 #: 737 x 19), 10 t_p, PI against PI at t_p/100: D-F1 0.0007 / 0.0010, D-F2 0.0002 / 0.0004;
 #: D-F1 against the reference MCS (1e6 paths) 0.0099 / 0.0059, noise 0.0081 / 0.0069; in
-#: 0.67x and 0.56x the time (191.7 -> 127.5 s, 139.5 -> 77.6 s on the active set). F3 (alpha dt
-#: 0.97) is not given it even with the matched chain: its t_p/50 grid (13 x3 nodes for 15) was
-#: 0.0171 from the reference in x2. BENCHMARKS.md, "The matched chain of cases A and B, and
-#: case D at t_p/50", session 12
+#: 0.67x and 0.56x the time (191.7 -> 127.5 s, 139.5 -> 77.6 s on the active set). BENCHMARKS.md,
+#: "The matched chain of cases A and B, and case D at t_p/50", session 12. F3 (alpha dt 0.97)
+#: takes it with the matched chain (frozen: 0.0201 / 0.0228 from the reference, session 12)
+#: and its t_p/100 grid's 15 x3 nodes (:data:`CASE_D_X3_ALPHA_DT_MAX`; with 13, 0.0171 in x2):
+#: 0.0117 / 0.0144 against the 1e6-path reference (noise 0.0095 / 0.0077), 0.0003 / 0.0006
+#: from PI at t_p/100, in 0.6x the time ("Case D-F3 at t_p/50", session 20)
 LONG_STEP_SUBSTEPS_CASE_D = 2
 
 
@@ -448,8 +459,7 @@ def long_step(case: str, backlash: bool, flt, t_p: float,
     - case A or B with a first-order filter has ``alpha dt`` at most
       :data:`LONG_STEP_ALPHA_DT_MAX` (:data:`LONG_STEP_ALPHA_DT_MAX_MATCHED` with the matched
       chain);
-    - case D with a first-order filter has it at most :data:`LONG_STEP_ALPHA_DT_MAX`, with
-      either chain (with :func:`long_step_substeps` sub-steps);
+    - case D with a first-order filter likewise (with :func:`long_step_substeps` sub-steps);
     - case A with a second-order filter has it at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND`,
       case B at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND_B`;
 
@@ -480,8 +490,9 @@ def long_step(case: str, backlash: bool, flt, t_p: float,
     if flt.kind == "first_order" and case in ("A", "B"):
         bound = LONG_STEP_ALPHA_DT_MAX_MATCHED if chain == "matched" else LONG_STEP_ALPHA_DT_MAX
         return dt if flt.alpha * dt <= bound else None
-    if flt.kind == "first_order" and case == "D":  # either chain: F3 measured short of it
-        return dt if flt.alpha * dt <= LONG_STEP_ALPHA_DT_MAX else None
+    if flt.kind == "first_order" and case == "D":  # F3: with the matched chain only
+        bound = LONG_STEP_ALPHA_DT_MAX_MATCHED if chain == "matched" else LONG_STEP_ALPHA_DT_MAX
+        return dt if flt.alpha * dt <= bound else None
     if flt.kind == "second_order" and case in ("A", "B"):
         bound = LONG_STEP_ALPHA_DT_MAX_SECOND if case == "A" else LONG_STEP_ALPHA_DT_MAX_SECOND_B
         return dt if flt.alpha * dt <= bound else None

@@ -13,6 +13,7 @@ from .defaults import (  # the measured rules (the section of each: gearpi.defau
     BOX_NODES_PER_NOISE_STD,
     CASE_C_PHASE_PER_NODE,
     CASE_D_SHIFT_PER_NODE,
+    CASE_D_X3_ALPHA_DT_MAX,
     DEFAULT_N,
     FILTER_HALF_WIDTH_STD,
     FP_STATIONARY_FILTER_HALF_WIDTH_STD,
@@ -336,7 +337,8 @@ def default_x3_nodes(gear: GearModel, flt: NoiseFilter, t_end: float, pi: PIOpti
     :data:`MAX_DEFAULT_N3`) whose
     neighbouring slices' responses differ by at most :data:`CASE_D_SHIFT_PER_NODE`
     conditional std (:func:`conditional_shift_per_x3`) and whose spacing is at most one PI
-    step's noise std (:func:`longest_pi_step`).
+    step's noise std (:func:`longest_pi_step`; a step of at most
+    :data:`CASE_D_X3_ALPHA_DT_MAX` / alpha).
 
     Parameters
     ----------
@@ -361,7 +363,8 @@ def default_x3_nodes(gear: GearModel, flt: NoiseFilter, t_end: float, pi: PIOpti
         need = nodes_to_resolve(width, CASE_D_SHIFT_PER_NODE / shift) if shift > 0 else 0
         # and a spacing within one step's noise std (the kernel guard of gearpi.guards: on 11
         # nodes, 2.4 of F2's step std, the x3 marginal was 0.011 off in L1, 4e-4 on 31)
-        _, Q = flt.transition(longest_pi_step(pi)[0])
+        step = min(longest_pi_step(pi)[0], CASE_D_X3_ALPHA_DT_MAX / flt.alpha)
+        _, Q = flt.transition(step)
         if Q[0, 0] > 0.0:
             need = max(need, nodes_to_resolve(width, math.sqrt(Q[0, 0])))
         return min(MAX_DEFAULT_N3, max(MIN_N3_CASE_D, need))
