@@ -195,7 +195,7 @@ def test_case_d_default_grid_follows_the_box_rule_within_the_node_budget():
     assert f3.grid["x3"].n == 15 and f3.pi.dt == pytest.approx(f3.gear.t_p / 50)
     # from the step's own transition (alpha dt 0.97) the rule would give 13
     std = math.sqrt(f3.noise.transition(f3.pi.dt)[1][0, 0])
-    assert nodes_to_resolve(10.0, std) < 15
+    assert nodes_to_resolve(f3.grid["x3"].max - f3.grid["x3"].min, std) < 15
     f2 = load_config(PAPER_TOML, ["model.case='D'", "grid.x3.n=11"])  # a given x3 count
     assert resolve_grid(f2).shape == (1169, 737, 11)
     tiny = load_config(PAPER_TOML, ["model.case='D'", "pi.dt=1e-5"])  # would ask for 721

@@ -456,10 +456,9 @@ def long_step(case: str, backlash: bool, flt, t_p: float,
     """The default fixed PI step of a run with the gear's backlash: ``t_p /
     LONG_STEP_PER_PERIOD`` where, at that step,
 
-    - case A or B with a first-order filter has ``alpha dt`` at most
+    - case A, B or D with a first-order filter has ``alpha dt`` at most
       :data:`LONG_STEP_ALPHA_DT_MAX` (:data:`LONG_STEP_ALPHA_DT_MAX_MATCHED` with the matched
-      chain);
-    - case D with a first-order filter likewise (with :func:`long_step_substeps` sub-steps);
+      chain; case D with :func:`long_step_substeps` sub-steps);
     - case A with a second-order filter has it at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND`,
       case B at most :data:`LONG_STEP_ALPHA_DT_MAX_SECOND_B`;
 
@@ -487,10 +486,7 @@ def long_step(case: str, backlash: bool, flt, t_p: float,
     dt = t_p / LONG_STEP_PER_PERIOD
     if not backlash:
         return None
-    if flt.kind == "first_order" and case in ("A", "B"):
-        bound = LONG_STEP_ALPHA_DT_MAX_MATCHED if chain == "matched" else LONG_STEP_ALPHA_DT_MAX
-        return dt if flt.alpha * dt <= bound else None
-    if flt.kind == "first_order" and case == "D":  # F3: with the matched chain only
+    if flt.kind == "first_order" and case in ("A", "B", "D"):  # F3: the matched chain only
         bound = LONG_STEP_ALPHA_DT_MAX_MATCHED if chain == "matched" else LONG_STEP_ALPHA_DT_MAX
         return dt if flt.alpha * dt <= bound else None
     if flt.kind == "second_order" and case in ("A", "B"):

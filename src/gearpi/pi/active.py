@@ -61,7 +61,7 @@ from .pullback import departures
 from .spline import PAD, PAD_LO, spline_cells, spline_gather
 
 #: bumped with every change to the kernels :func:`pullback_active` inlines (module docstring)
-INLINED_KERNELS_REVISION = 3
+INLINED_KERNELS_REVISION = 4
 #: tile edge in nodes (x1 and x2)
 TILE = 16
 #: nodes beyond the spline's support where the destination of a pullback can still read a

@@ -517,15 +517,12 @@ def departures_sub(y1, y2min, k2, j0, n, dt, lb, kb, lf, kf, zeta2, bl, mode, x1
     else:  # rk4_sub node by node, the sub-steps outer: the node loop vectorises (SIMD)
         m = lb.shape[0] // 4
         h = -dt / m
-        zeta = 0.5 * zeta2
         for k in range(n):
             u1[k], u2[k] = y1, y2min + (j0 + k) * k2
         for j in range(m):
-            la, lm, ld = lb[4 * j], lb[4 * j + 1], lb[4 * j + 3]
-            ka, km, kd = kb[4 * j], kb[4 * j + 1], kb[4 * j + 3]
+            lj, kj = lb[4 * j : 4 * j + 4], kb[4 * j : 4 * j + 4]
             for k in range(n):
-                u1[k], u2[k] = rk4_gear_stages(h, u1[k], u2[k], la, lm, ld, ka, km, kd, zeta,
-                                               bl)
+                u1[k], u2[k] = rk4_frozen(u1[k], u2[k], h, lj, kj, zeta2, bl)
         for k in range(n):
             u1[k], u2[k] = (u1[k] - x1min) * ih1, (u2[k] - x2min) * ih2
 
