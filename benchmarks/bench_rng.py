@@ -1,17 +1,26 @@
 """What one standard normal costs inside a numba kernel, per bit generator: the reference
 MCS draws 2 (first-order filter) or 3 (second-order) normals per path and sub-step through
 numba's ``Generator.standard_normal`` (PCG64 by default, gearpi's), against numpy's own bulk
-fill. One thread, best of 3:
+fill, and gearpi's own inlined xoshiro256++ and ziggurat (``gearpi.mcs.rng``, session 21),
+which the engine now uses. One thread, best of 3:
 
     .venv/bin/python benchmarks/bench_rng.py
 
-BENCHMARKS.md, "Where the reference MCS's time goes" (session 20).
+BENCHMARKS.md, "Where the reference MCS's time goes" (session 20) and "The reference MCS's
+own random numbers" (session 21).
 """
 
 import time
 
+import sys
+from pathlib import Path
+
 import numba as nb
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+from gearpi.mcs import rng as R  # noqa: E402
 
 
 @nb.njit
@@ -24,6 +33,18 @@ def _draw(rng, n, w):
     return s
 
 
+@nb.njit
+def _draw_inlined(s, n, w):
+    t = 0.0
+    st = R.load(s)
+    for _ in range(n):
+        for i in range(w.shape[0]):
+            w[i], st = R.normal(st)
+        t += w[0]
+    R.store(s, st)
+    return t
+
+
 def main() -> None:
     w = np.empty(1024)
     reps = 20_000
@@ -34,6 +55,11 @@ def main() -> None:
         bulk = _timed(rng.standard_normal, 10**7)
         print(f"{name:10s} numba kernel {best / (reps * w.size) * 1e9:5.2f} ns a normal   "
               f"numpy bulk {bulk / 1e7 * 1e9:5.2f} ns")
+    s = R.chunk_state(1, 0)
+    _draw_inlined(s, 10, w)
+    best = min(_timed(_draw_inlined, s, reps, w) for _ in range(3))
+    print(f"{'gearpi':10s} numba kernel {best / (reps * w.size) * 1e9:5.2f} ns a normal   "
+          "(xoshiro256++ and ziggurat, inlined)")
 
 
 def _timed(f, *args) -> float:

@@ -124,11 +124,21 @@ def test_run_mcs_then_compare_end_to_end(tmp_path):
     assert res.exit_code == 0, res.output
     lines = [ln for ln in res.output.splitlines() if ln.startswith("| ")]
     assert len(lines) == 1 + 2 * 4  # header + 2 times x (x1, x2, x3, x1_x2)
-    rows = compare_rows(read_result(a), read_result(b))
+    ds = read_result(a)
+    rows = compare_rows(ds, read_result(b))
     for r in rows:
         # two correct MCS runs (rkm at t_p/100 is converged, see test_mcs) differ by noise:
-        # L1 is a sum of many |normal| bin terms, within +-30 % of its expectation
-        assert 0.7 * r["noise_l1"] < r["l1"] < 1.3 * r["noise_l1"], r
+        # L1 is a sum of |normal| bin terms (sd sigma_i ~ sqrt(p_i) for two equal samples), so
+        # its relative sd is sqrt((1 - 2/pi) sum sigma^2) / (sqrt(2/pi) sum sigma): 0.07-0.13
+        # for x1 and x2 (36-110 effective bins), 0.19 for x3 (15 effective bins of 31 nodes).
+        # Band: 4 of those sd, or +-30 % (the joint's 2300-2700 sparse bins, where the two
+        # schemes' small difference adds ~10 %), whichever is wider
+        p = np.clip(ds[f"pdf_{r['pdf']}"].sel(time=r["time"], method="nearest").values, 0, None)
+        sig = np.sqrt(p.ravel())
+        rel_sd = math.sqrt((1 - 2 / math.pi) * (sig**2).sum()) / (math.sqrt(2 / math.pi)
+                                                                   * sig.sum())
+        band = max(0.3, 4 * rel_sd)
+        assert (1 - band) * r["noise_l1"] < r["l1"] < (1 + band) * r["noise_l1"], r
 
 
 def test_compare_identical_results_is_zero(tmp_path):

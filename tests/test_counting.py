@@ -25,7 +25,8 @@ from gearpi.config import load_config
 from gearpi.exact import chain_moments, gaussian_moments
 from gearpi.mcs import kernels as K
 from gearpi.mcs import make_plan, solve_mcs
-from gearpi.mcs.engine import EXTRA_LEVELS, chunk_generator, run_chunks
+from gearpi.mcs.engine import EXTRA_LEVELS, run_chunks
+from gearpi.mcs.rng import chunk_states
 from gearpi.mcs.solve import counted_measures
 from gearpi.problem import Problem
 
@@ -57,12 +58,12 @@ def test_kernel_counts_are_the_counts_of_the_paths(save):
     assert plan.n_chunks == 1 and plan.n_samples <= 256
     whole = run_chunks(plan, 0, 1)
     # the same paths, one step at a time: first the initial draw (a segment of no step)
-    gen, states = chunk_generator(plan.seed, 0), np.empty((200, 4))
+    gens, states = chunk_states(plan.seed, 0, 1), np.empty((200, 4))
     x = []
     for i in range(times.size):
         seg, _, _ = make_plan(problem, times=times[max(i - 1, 0) : i + 1], save=[times[i]],
                               dt=dt)
-        run_chunks(seg, 0, 1, gens=[gen], states=states, fresh=i == 0)
+        run_chunks(seg, 0, 1, gens=gens, states=states, fresh=i == 0)
         x.append(states[:, 0].copy())
     x = np.array(x)  # (n_steps + 1, n): x1 of every path at every step time
     levels = grid["x1"].nodes

@@ -22,7 +22,7 @@ from gearpi.analysis import sampling_l1
 from gearpi.config import load_config
 from gearpi.exact import chain_moments, gaussian_moments
 from gearpi.grid import resolve_grid
-from gearpi.mcs import chunk_generator, make_plan, memory_estimate, solve_mcs
+from gearpi.mcs import chunk_states, make_plan, memory_estimate, solve_mcs
 from gearpi.mcs import kernels as K
 from gearpi.model.sde import gear_rk4_step
 from gearpi.problem import Problem
@@ -157,13 +157,14 @@ def test_reference_stages_sample_the_filter_path_in_cases_c_d(case, preset):
     assert want[1, 1] - cov_a[1, 1] > 1e-3 * bridge
 
 
-def test_chunk_generator_is_the_spawned_child():
-    """chunk k's generator is SeedSequence(seed).spawn(n)[k], built in O(1)."""
+def test_chunk_state_is_the_spawned_child():
+    """chunk k's stream starts from the state SeedSequence(seed).spawn(n)[k] generates, built
+    in O(1) for any range of chunks."""
     kids = np.random.SeedSequence(42).spawn(5)
-    for k in (0, 3, 4):
-        a = chunk_generator(42, k).standard_normal(4)
-        b = np.random.Generator(np.random.PCG64(kids[k])).standard_normal(4)
-        np.testing.assert_array_equal(a, b)
+    got = chunk_states(42, 2, 3)
+    assert got.dtype == np.uint64 and got.shape == (3, 4)
+    for j, k in enumerate((2, 3, 4)):
+        np.testing.assert_array_equal(got[j], kids[k].generate_state(4, np.uint64))
 
 
 @nb.njit
@@ -203,7 +204,7 @@ def test_reference_block_loop_is_the_per_sample_step_bit_for_bit(case, preset):
     from gearpi.mcs.engine import run_chunks
 
     run_chunks(plan, 0, 1, states=states, fresh=True)
-    want = _per_sample_reference(chunk_generator(plan.seed, 0), 300, plan.consts, plan.init,
+    want = _per_sample_reference(chunk_states(plan.seed, 0, 1)[0], 300, plan.consts, plan.init,
                                  plan.gp, plan.nf, plan.lin)
     assert np.isfinite(want).all() and np.abs(want[:, 0]).max() > 1.0  # impacts happen
     np.testing.assert_array_equal(states, want)

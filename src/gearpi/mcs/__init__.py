@@ -7,10 +7,11 @@ chain PI approximates, and "reference", an independent fine scheme) are describe
 error by coupling (:mod:`gearpi.mcs.step_bias`).
 """
 
-from .engine import chunk_generator, make_plan, memory_estimate
+from .engine import make_plan, memory_estimate
 from .kernels import SCHEMES
+from .rng import chunk_states
 from .solve import solve_mcs
 from .step_bias import reference_step_bias
 
-__all__ = ["SCHEMES", "chunk_generator", "make_plan", "memory_estimate", "reference_step_bias",
+__all__ = ["SCHEMES", "chunk_states", "make_plan", "memory_estimate", "reference_step_bias",
            "solve_mcs"]

@@ -1,7 +1,7 @@
 """The Monte Carlo engine: chunked, streaming, reproducible ensembles, local or on dask.
 
 Samples are simulated in chunks of ``[mcs] chunk_size``; chunk ``k`` draws from its own
-``numpy.random.Generator(PCG64(SeedSequence(seed).spawn(n_chunks)[k]))`` and keeps only
+xoshiro256++ stream seeded by ``SeedSequence(seed).spawn(n_chunks)[k]`` (:mod:`.rng`) and keeps only
 histograms (integer counts), moment sums and the counts of the reliability measures
 (regimes, exceedance and level crossings along the paths, issue 7). Chunks are merged in
 chunk order (counts are integers, so their sum is exact in any order; the float moment sums
@@ -20,7 +20,6 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-from numba.typed import List as TypedList
 
 from ..first_passage import event_code
 from ..model.gear import GearParams
@@ -28,6 +27,7 @@ from ..problem import Problem, as_problem, reference_step_at
 from ..reliability import BACKSIDE_LEVEL, CONTACT_LEVEL
 from ..schedule import fixed_schedule
 from . import kernels as K
+from .rng import chunk_states
 
 #: chunks per numba thread in one local batch (load balance when chunk sizes differ)
 BATCH_PER_THREAD = 2
@@ -196,31 +196,12 @@ class Tally:
         self.next_chunk += part.sums.shape[0]
 
 
-def chunk_generator(seed: int, k: int) -> np.random.Generator:
-    """Generator of chunk ``k``: the ``k``-th child of ``SeedSequence(seed).spawn(...)``
-    (``spawn`` gives child ``k`` the spawn key ``(k,)``; built directly, O(1)).
-
-    Parameters
-    ----------
-    seed : int
-        The run's seed (``[mcs] seed``).
-    k : int
-        The chunk's index.
-
-    Returns
-    -------
-    numpy.random.Generator
-        A PCG64 generator.
-    """
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(k,))))
-
-
 def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
                fresh: bool = True) -> Tally:
     """Simulate chunks ``first .. first + count - 1`` (in parallel over numba threads);
     returns their per-chunk results (leading axis: chunk).
 
-    ``gens``: the chunks' generators (default: fresh ones, :func:`chunk_generator`; given
+    ``gens``: the chunks' stream states (default: fresh ones, :func:`.rng.chunk_states`; given
     ones advance in place); ``states``: (sum of the chunk lengths, 4) sample states the
     chunks start from (unless ``fresh``) and end in, chunk after chunk (default: none kept);
     6 columns also carry the paths' first-passage ``(alive, armed)``
@@ -234,8 +215,8 @@ def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
         The first chunk's index.
     count : int
         Chunks to simulate.
-    gens : list of numpy.random.Generator, optional
-        The chunks' generators, ``count`` of them.
+    gens : numpy.ndarray, optional
+        Shape (count, 4), uint64, the chunks' stream states (:mod:`.rng`).
     states : numpy.ndarray, optional
         Shape (sum of the chunk lengths, 4 or 6), the samples' ``(x1, x2, z...)`` states
         (model units), with 6 columns also each path's first-passage ``(alive, armed)`` as
@@ -255,7 +236,7 @@ def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
     """
     part = Tally.zeros(plan, count)
     if gens is None:
-        gens = [chunk_generator(plan.seed, k) for k in range(first, first + count)]
+        gens = chunk_states(plan.seed, first, count)
     sizes = np.array([plan.chunk_len(k) for k in range(first, first + count)], np.int64)
     part.size[...] = sizes
     if states is None:
@@ -264,7 +245,7 @@ def run_chunks(plan: Plan, first: int, count: int, gens=None, states=None,
         offsets = np.concatenate([[0], np.cumsum(sizes)])
         if states.ndim != 2 or states.shape[0] != offsets[-1] or states.shape[1] not in (4, 6):
             raise ValueError(f"states: shape {states.shape}, expected ({offsets[-1]}, 4 or 6)")
-    K.simulate_batch(TypedList(gens), sizes, plan.consts, plan.save_at, plan.init, plan.gp,
+    K.simulate_batch(gens, sizes, plan.consts, plan.save_at, plan.init, plan.gp,
                      plan.nf, plan.out, plan.scheme, plan.lin, plan.lo, plan.inv_h, plan.nbin,
                      plan.lev, plan.n_lev, plan.extra, plan.mark_ptr, plan.mark_save,
                      plan.mark_sign, states, offsets, fresh, part.marg, part.joint,

@@ -51,7 +51,12 @@ import numpy as np
 from ..model.gear import CASES, loading, mesh_stiffness_piece, white_noise_variance
 from ..model.noise import van_loan
 from ..model.sde import rk4_gear_stages
+from . import rng as R
 from .fp_kernels import fp_start, fp_update
+
+#: bumped with every change to :mod:`.rng`, whose generator these kernels inline (numba's
+#: on-disk cache keys a kernel on its own file only)
+RNG_REVISION = 1
 
 SCHEME_RKM, SCHEME_REFERENCE = 0, 1
 SCHEMES = ("rkm", "reference")
@@ -1004,26 +1009,36 @@ def _apply_marks(i, mark_ptr, mark_save, mark_sign, bc, bx, cross, cross_x):
 @nb.njit(cache=True, inline="always")
 def _draw_initial(rng, m, init, nf, X1, X2, Z0, Z1):
     """Samples ``0 .. m-1`` from the initial law (``init``: see :func:`simulate_chunk`), the
-    normals drawn sample by sample: x1, x2, then the filter's."""
+    normals drawn sample by sample: x1, x2, then the filter's (``rng``: the chunk's (4,)
+    uint64 stream state, :mod:`.rng`; advanced)."""
+    st = R.load(rng)
     for i in range(m):
-        X1[i] = init[0] + init[2] * rng.standard_normal()
-        X2[i] = init[1] + init[3] * rng.standard_normal()
+        w1, st = R.normal(st)
+        w2, st = R.normal(st)
+        X1[i] = init[0] + init[2] * w1
+        X2[i] = init[1] + init[3] * w2
         if nf > 0:
-            u0 = rng.standard_normal()
-            u1 = rng.standard_normal() if nf == 2 else 0.0
+            u0, st = R.normal(st)
+            u1 = 0.0
+            if nf == 2:
+                u1, st = R.normal(st)
             Z0[i] = init[4] * u0 + init[5] * u1
             Z1[i] = init[6] * u0 + init[7] * u1
+    R.store(rng, st)
 
 
 @nb.njit(cache=True, inline="always")
 def _draw_normals(rng, m, n_pre, n_post, W):
     """One step's standard normals of samples ``0 .. m-1``, sample by sample: ``n_pre`` into
-    ``W[0:n_pre]``, then ``n_post`` (0 unless a trailing half step) into ``W[3:3 + n_post]``."""
+    ``W[0:n_pre]``, then ``n_post`` (0 unless a trailing half step) into ``W[3:3 + n_post]``
+    (``rng``: the chunk's (4,) uint64 stream state, :mod:`.rng`; advanced)."""
+    st = R.load(rng)
     for i in range(m):
         for j in range(n_pre):
-            W[j, i] = rng.standard_normal()
+            W[j, i], st = R.normal(st)
         for j in range(n_post):
-            W[3 + j, i] = rng.standard_normal()
+            W[3 + j, i], st = R.normal(st)
+    R.store(rng, st)
 
 
 @nb.njit(cache=True, inline="always")
@@ -1068,8 +1083,8 @@ def simulate_chunk(rng, n, consts, save_at, init, gp, nf, out, scheme, lin,
 
     Parameters
     ----------
-    rng : numpy.random.Generator
-        The chunk's generator; advanced.
+    rng : numpy.ndarray
+        Shape (4,), uint64, the chunk's stream state (:mod:`.rng`); advanced.
     n : int
         Samples.
     consts : numpy.ndarray
@@ -1207,15 +1222,15 @@ def simulate_batch(gens, sizes, consts, save_at, init, gp, nf, out, scheme, lin,
                    lo, inv_h, nbin, lev, n_lev, extra, mark_ptr, mark_save, mark_sign,
                    states, offsets, fresh, marg, joint, outside, sums, sums2, above, above_x,
                    cross, cross_x, fp, fp_count):
-    """:func:`simulate_chunk` for chunk ``j`` of the batch with ``gens[j]`` (a typed list of
-    ``numpy.random.Generator``) into slot ``j`` of every output (leading axis: chunk).
+    """:func:`simulate_chunk` for chunk ``j`` of the batch with stream ``gens[j]`` (:mod:`.rng`)
+    into slot ``j`` of every output (leading axis: chunk).
     ``states`` (sum of sizes, 4 or 6) with chunk ``j`` in rows ``offsets[j]:offsets[j + 1]``,
     or (0, 4) with ``offsets`` all 0 for a run in one piece.
 
     Parameters
     ----------
-    gens : numba.typed.List
-        The chunks' ``numpy.random.Generator``, one per chunk; advanced.
+    gens : numpy.ndarray
+        Shape (n_chunks, 4), uint64, the chunks' stream states (:mod:`.rng`); advanced.
     sizes : numpy.ndarray
         Shape (n_chunks,), int64, samples per chunk.
     consts : numpy.ndarray

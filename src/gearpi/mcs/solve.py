@@ -230,7 +230,8 @@ def assemble(problem: Problem, plan: Plan, tally: Tally, times, dt,
         "n_samples": n, "seed": plan.seed, "scheme": problem.mcs.scheme, "dt": dt,
         "dt_min": float(steps.min(initial=dt)), "dt_max": float(steps.max(initial=dt)),
         "n_steps": int(steps.size), "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks,
-        "rng": "PCG64, SeedSequence(seed).spawn(n_chunks)[k] for chunk k",
+        "rng": ("xoshiro256++ from SeedSequence(seed).spawn(n_chunks)[k] for chunk k, "
+                "ziggurat normals"),
         "binning": "bins centred on the nodes; a sample is binned only inside the whole grid",
     }
     data_vars.update(counted_measures(plan, tally, problem.t_p))

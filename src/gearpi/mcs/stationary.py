@@ -39,11 +39,11 @@ from .engine import (
     Plan,
     Tally,
     _save_indices,
-    chunk_generator,
     make_plan,
     run_chunks,
     step_times_for,
 )
+from .rng import chunk_states
 from .solve import assemble
 
 
@@ -64,7 +64,7 @@ class _Ensemble:
     def __init__(self, plan: Plan, client=None, fp: bool = False):
         self.n, self.size = plan.n_samples, plan.chunk_size
         self.n_chunks = plan.n_chunks
-        self.gens = [chunk_generator(plan.seed, k) for k in range(self.n_chunks)]
+        self.gens = chunk_states(plan.seed, 0, self.n_chunks)  # (n_chunks, 4) uint64
         # (x1, x2, z0, z1), and with [first_passage] each path's (alive, armed)
         self.states = np.empty((self.n, 6 if fp else 4))
         self.client = client

@@ -30,13 +30,13 @@ from dataclasses import replace
 
 import numba as nb
 import numpy as np
-from numba.typed import List as TypedList
 from tqdm.auto import tqdm
 
 from ..problem import Problem, as_problem
 from ..reliability import BACKSIDE_LEVEL, CONTACT_LEVEL
 from . import kernels as K
-from .engine import BATCH_PER_THREAD, chunk_generator, make_plan, step_times_for
+from .engine import BATCH_PER_THREAD, make_plan, step_times_for
+from .rng import chunk_states
 
 __all__ = ["reference_step_bias"]
 
@@ -120,6 +120,9 @@ def _coarse_loop(g, dt, m, C1, C2, FA, ACC, FD, gp, lin):
 #: coarse step's midpoint (cases C/D) / the coarse step is this one fine step (its own drawn
 #: midpoint value is the coarse one)
 MID_NODE, MID_OWN = 1, 2
+#: bumped with ``RNG_REVISION`` of :mod:`.kernels`: :func:`_coupled_chunk` inlines the
+#: generator of :mod:`.rng` through the kernels' draws (numba's cache keys on this file only)
+RNG_REVISION = 1
 
 
 @nb.njit(cache=True)
@@ -207,8 +210,8 @@ def _coupled_chunk(rng, n, cf, cc, ends, mids, save_at, init, gp, nf, lin, lo, i
 @nb.njit(cache=True, parallel=True)
 def _coupled_batch(gens, sizes, cf, cc, ends, mids, save_at, init, gp, nf, lin, lo, inv_h,
                    nbin, hist, flips, below, cross):
-    """:func:`_coupled_chunk` of each chunk ``k`` (generator ``gens[k]``, ``sizes[k]`` paths)
-    in parallel, into its own slice of the outputs (leading axis: chunk)."""
+    """:func:`_coupled_chunk` of each chunk ``k`` (stream ``gens[k]`` of :mod:`.rng`,
+    ``sizes[k]`` paths) in parallel, into its own slice of the outputs (leading axis: chunk)."""
     for kk in nb.prange(sizes.shape[0]):
         k = np.int64(kk)
         _coupled_chunk(gens[k], sizes[k], cf, cc, ends, mids, save_at, init, gp, nf, lin, lo,
@@ -371,8 +374,7 @@ def reference_step_bias(problem, multiples=(2, 4, 8), n_samples: int | None = No
             f_p = np.zeros((part.size, *flips.shape), np.int64)
             b_p = np.zeros((part.size, *below.shape), np.int64)
             c_p = np.zeros((part.size, *cross.shape), np.int64)
-            gens = TypedList([chunk_generator(plan_f.seed, k)
-                              for k in range(first, first + part.size)])
+            gens = chunk_states(plan_f.seed, first, part.size)
             _coupled_batch(gens, part, plan_f.consts, cc, ends, mids, plan_f.save_at,
                            plan_f.init, plan_f.gp, plan_f.nf, plan_f.lin, plan_f.lo,
                            plan_f.inv_h, plan_f.nbin, h_p, f_p, b_p, c_p)
