@@ -1,7 +1,8 @@
 """PI against Monte Carlo for the second-order filter presets (4D) and white noise (2D), 10 t_p.
 
     .venv/bin/python benchmarks/bench_pi_4d.py [--presets F_alpha1,...,F_beta3,white]
-        [--grid 81,61,25,25 | default] [--case A] [--samples 1000000] [--mcs-dt 0.0025] [--end 10]
+        [--grid 81,61,25,25 | default] [--case A] [--samples 1000000] [--mcs-dt 0.0025|default]
+        [--end 10]
         [--filter-nodes 25,21,17] [--set section.key=value ...] [--cache DIR] [--json out.json]
 
 Issue 5: case A with the second-order presets F_alpha1-3 (same width, PSD peaks at 0.5, 1,
@@ -78,7 +79,9 @@ def main() -> None:
                          "default grid)")
     ap.add_argument("--case", default="A")
     ap.add_argument("--samples", type=int, default=1_000_000)
-    ap.add_argument("--mcs-dt", type=float, default=0.0025, help="reference dt in t_p")
+    ap.add_argument("--mcs-dt", default="0.0025",
+                    help="reference dt in t_p, or 'default' (the reference's own default "
+                         "sub-step rule, graded in case C as PI's steps are)")
     ap.add_argument("--end", type=float, default=10.0, help="end time in t_p")
     ap.add_argument("--filter-nodes", default=None,
                     help="with --grid default: comma-separated node counts per filter axis, "
@@ -105,7 +108,7 @@ def main() -> None:
         base = [f"model.case={args.case!r}", *noise_overrides(preset),
                 *grid, f"time.end={args.end}",
                 f"mcs.n_samples={args.samples}", "mcs.scheme='reference'",
-                f"mcs.dt={args.mcs_dt}"]
+                *([] if args.mcs_dt == "default" else [f"mcs.dt={float(args.mcs_dt)}"])]
         mc, t_mc, _ = cached_solve(load_config(ROOT / "examples" / "paper.toml", base),
                                    args.cache, "mcs")
         first = None
