@@ -476,6 +476,18 @@ def test_resolution_warnings_fire_with_suggested_values():
     for preset in ("F1", "F2", "F3"):  # each measured to meet the target at its defaults
         quiet_d = resolution_warnings(load_config(PAPER_TOML, [*d, f"noise.preset='{preset}'"]))
         assert quiet_d == [], quiet_d
+    # in 4D the node budget cuts case D's default to 361 x 241 (measured L1 0.17 / 0.19 with
+    # F_alpha2): it warns with the rule's counts; C-F_alpha2's default (measured 0.0102 /
+    # 0.0072) and a D-F_alpha2 grid at the counts it suggests are quiet
+    d4 = [*d, "noise.preset='F_alpha2'"]
+    (msg,) = resolution_warnings(load_config(PAPER_TOML, d4))
+    assert "node budget" in msg and "361 x 241 of the 663 x 407" in msg
+    assert msg.endswith("suggested grid.x1.n >= 663, grid.x2.n >= 407 (0.9 GiB a PDF array)")
+    fine = [*d4, "grid.x1={min=-2.5, max=2.890758052068899, n=663}",
+            "grid.x2={min=-1.7382138655261041, max=1.5628696748214856, n=407}"]
+    assert not any("node budget" in m for m in resolution_warnings(load_config(PAPER_TOML, fine)))
+    c4 = ["model.case='C'", "noise.preset='F_alpha2'"]
+    assert not any("node budget" in m for m in resolution_warnings(load_config(PAPER_TOML, c4)))
     # the CFL ratio is per RK4 sub-step: D-F2's default t_p/50 with two is quiet (measured
     # accurate: 53 cells of x2 per sub-step), with one it is 105 cells a step (measured: the
     # filaments move, L1 0.023 in x2)

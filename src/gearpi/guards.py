@@ -311,16 +311,31 @@ def _response_resolution(problem: Problem, grid: Grid) -> list[str]:
 
 
 def _box_resolution(problem: Problem, grid: Grid) -> list[str]:
-    """The adaptive box's part of :func:`_response_resolution`."""
+    """The adaptive box's part of :func:`_response_resolution`; in 4D also a default whose
+    node budget (:data:`MAX_DEFAULT_NODES_BOX`) cut (x1, x2) below the rule: measured
+    inaccurate there (case D, F_alpha2 at 10 t_p on 361 x 241 x 21 x 21, 0.54 x 0.59 of the
+    rule's 663 x 407: L1 0.168 / 0.188 against 1e6 reference paths, target 0.02; BENCHMARKS.md,
+    "Cases C and D in 4D", session 21), where the same cut in 3D was measured accurate
+    (D-F1 at 0.59 x 0.59: 0.0087 / 0.0081)."""
     a1, a2 = grid["x1"], grid["x2"]
     n_filter = math.prod(a.n for a in grid.axes[2:])
-    want = default_xnodes(problem.gear, problem.noise, problem.t_end, problem.pi,
-                          (a1.min, a1.max, a2.min, a2.max), n_filter)
-    return [f"warning: {ax.name} has {ax.n} nodes, fewer than the {n} of the default rule with "
-            f"the adaptive box ({BOX_NODES_PER_NOISE_STD:g} spacings per noise-driven std, at "
-            f"most {MAX_DEFAULT_NODES_BOX:.3g} nodes; measured inaccurate below): narrow "
-            f"features of the PDF are smeared; suggested grid.{ax.name}.n >= {n}"
-            for ax, n in zip((a1, a2), want, strict=True) if ax.n < n]
+    box = (a1.min, a1.max, a2.min, a2.max)
+    want = default_xnodes(problem.gear, problem.noise, problem.t_end, problem.pi, box, n_filter)
+    out = [f"warning: {ax.name} has {ax.n} nodes, fewer than the {n} of the default rule with "
+           f"the adaptive box ({BOX_NODES_PER_NOISE_STD:g} spacings per noise-driven std, at "
+           f"most {MAX_DEFAULT_NODES_BOX:.3g} nodes; measured inaccurate below): narrow "
+           f"features of the PDF are smeared; suggested grid.{ax.name}.n >= {n}"
+           for ax, n in zip((a1, a2), want, strict=True) if ax.n < n]
+    if len(grid.axes) == 4 and not out:
+        free = default_xnodes(problem.gear, problem.noise, problem.t_end, problem.pi, box, 1)
+        if a1.n < free[0] or a2.n < free[1]:
+            gib = free[0] * free[1] * n_filter * 8 / 2**30
+            out.append(f"warning: the 4D default grid's node budget ({MAX_DEFAULT_NODES_BOX:.3g}) "
+                       f"cut (x1, x2) to {a1.n} x {a2.n} of the {free[0]} x {free[1]} the "
+                       f"noise-driven spread asks for (measured inaccurate: case D, F_alpha2, "
+                       f"L1 0.17 / 0.19 at 10 t_p); suggested grid.x1.n >= {free[0]}, "
+                       f"grid.x2.n >= {free[1]} ({gib:.1f} GiB a PDF array)")
+    return out
 
 
 def resolution_warnings(problem: Problem | Config) -> list[str]:
