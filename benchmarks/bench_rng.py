@@ -10,9 +10,8 @@ BENCHMARKS.md, "Where the reference MCS's time goes" (session 20) and "The refer
 own random numbers" (session 21).
 """
 
-import time
-
 import sys
+import time
 from pathlib import Path
 
 import numba as nb
