@@ -56,7 +56,7 @@ from .fp_kernels import fp_start, fp_update
 
 #: bumped with every change to :mod:`.rng`, whose generator these kernels inline (numba's
 #: on-disk cache keys a kernel on its own file only)
-RNG_REVISION = 1
+RNG_REVISION = 2
 
 SCHEME_RKM, SCHEME_REFERENCE = 0, 1
 SCHEMES = ("rkm", "reference")

@@ -177,9 +177,23 @@ def uniform(st):
 @nb.njit(cache=True, inline="always")
 def normal(st):
     """A standard normal by the ziggurat (module docstring) and the advanced state:
-    ``(x, st)``."""
+    ``(x, st)``. Only the accept-at-once test (98.8 % of draws) is inlined; the rest is
+    :func:`_normal_rest`, a call, which keeps the kernels that draw normals in several places
+    small to compile."""
+    r, st = next_u64(st)
+    i = np.intp(r & np.uint64(0xFF))
+    j = np.int64(r) >> np.int64(8)
+    if abs(j) < _K[i]:
+        return np.float64(j) * _W[i], st
+    return _normal_rest(r, st)
+
+
+@nb.njit(cache=True)
+def _normal_rest(r, st):
+    """:func:`normal` from a draw ``r`` that failed the accept-at-once test: the tail (layer
+    0), the wedge test, and on rejection fresh draws (the same draws in the same order as one
+    loop over all three tests)."""
     while True:
-        r, st = next_u64(st)
         i = np.intp(r & np.uint64(0xFF))
         j = np.int64(r) >> np.int64(8)
         x = np.float64(j) * _W[i]
@@ -196,6 +210,7 @@ def normal(st):
         u, st = uniform(st)
         if _F[i] + u * (_F[i + 1] - _F[i]) < math.exp(-0.5 * x * x):
             return x, st
+        r, st = next_u64(st)
 
 
 @nb.njit(cache=True)

@@ -122,7 +122,7 @@ def _coarse_loop(g, dt, m, C1, C2, FA, ACC, FD, gp, lin):
 MID_NODE, MID_OWN = 1, 2
 #: bumped with ``RNG_REVISION`` of :mod:`.kernels`: :func:`_coupled_chunk` inlines the
 #: generator of :mod:`.rng` through the kernels' draws (numba's cache keys on this file only)
-RNG_REVISION = 1
+RNG_REVISION = 2
 
 
 @nb.njit(cache=True)
