@@ -34,13 +34,11 @@ def _draw(rng, n, w):
 
 @nb.njit
 def _draw_inlined(s, n, w):
+    """:func:`_draw` on gearpi's stream ``s``: ``n`` fills of ``w`` by ``fill_normals``."""
     t = 0.0
-    st = R.load(s)
     for _ in range(n):
-        for i in range(w.shape[0]):
-            w[i], st = R.normal(st)
+        R.fill_normals(s, w)
         t += w[0]
-    R.store(s, st)
     return t
 
 

@@ -5,7 +5,8 @@ Why not numba's ``numpy.random.Generator``: its ``standard_normal`` calls the bi
 through a function pointer that LLVM cannot inline, 9.6-12.8 ns a normal on the 2-core
 machine, 62-81 % of a reference sub-step (BENCHMARKS.md, "Where the reference MCS's time goes";
 ``benchmarks/bench_rng.py``). Here the generator state lives in four local ``uint64`` and the
-fast path of a normal is one 64-bit draw, a table look-up and a compare (about 3.5 ns).
+fast path of a normal is one 64-bit draw, a table look-up and a compare (2.2-2.7 ns a
+normal, ``benchmarks/bench_rng.py``).
 
 **Bit stream** -- xoshiro256++ (Blackman and Vigna, "Scrambled linear pseudorandom number
 generators", ACM TOMS 47, 2021): 256 bits of state, period ``2^256 - 1``, passes BigCrush and
